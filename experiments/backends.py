@@ -13,10 +13,11 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from experiments.runs import RunSpec, execute, is_done
-from savmarl.errors import ConfigError, SavmarlError
+from savmarl.experiments.runs import RunSpec, execute, is_done
 
-BACKENDS = ("local", "ray")
+from savmarl.errors import ConfigError, SavmarlError
+from savmarl.vocabulary import BACKENDS
+
 # Rough seconds per simulated week of atlanta21 on one core, to start the longest runs first
 # so that no worker is left with a long run at the end. Results do not depend on the order.
 _WEEK_COST = {"dqn": 1.2, "ddqn": 1.2, "reinforce": 0.4, "lp": 1.4, "imbalance": 0.3}

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from experiments.backends import BACKENDS, run_specs
-from experiments.report import collect
-from experiments.runs import Arm
+from savmarl.experiments.backends import run_specs
+from savmarl.experiments.report import collect
+from savmarl.experiments.runs import Arm
+
 from savmarl.errors import ConfigError
+from savmarl.scenario import list_scenarios
+from savmarl.validation import check_choice, check_integer
+from savmarl.vocabulary import BACKENDS
 
 TAIL_WEEKS = 10
 """The honest tables also average each run's last 10 weeks: one week is one demand draw."""
@@ -19,41 +23,46 @@ BEST_SEEDS = 2
 NAMES = {"dqn": "DQN", "ddqn": "DDQN", "reinforce": "REINFORCE", "lp": "LP"}
 """Display names; a policy not listed is shown by its registered name."""
 ACTION_NAMES = {"all": "all zones", "nearest": "{k} nearest"}
+QUICK_BUDGET = {"weeks": 2, "seeds": 2}
+"""``--quick``: the smallest budgets that still give every table (best of 2 needs 2 seeds)."""
+RESUME = (
+    " Running the same command again resumes: completed runs are kept and a half-finished run "
+    "continues from its last week."
+)
 
 
 @dataclass(frozen=True)
 class ExperimentArgs:
     """Options every experiment takes (see ``savmarl experiment NAME --help``)."""
 
-    out: str
-    """The run directory: results, figures and the report; runs under ``OUT/runs``."""
-    scenario: str = "atlanta21"
-    """A built-in scenario name or the path of a scenario folder."""
+    out: str = field(metadata={"metavar": "DIR"})
+    """The run directory: results.csv, summary.json, report.md, PNG figures and runs/."""
+    scenario: str = field(default="atlanta21", metadata={"metavar": "NAME_OR_PATH"})
+    """A built-in scenario or the path of a scenario folder."""
     seeds: int = 5
     """Seeds per arm: 0, 1, ..., seeds - 1."""
     weeks: int = 100
     """Weeks per run (training weeks for learners)."""
     workers: int = 1
-    """Runs at a time (local processes, or CPUs of a local Ray instance)."""
-    backend: str = "local"
-    """``"local"`` or ``"ray"``."""
-    address: str | None = None
-    """A Ray cluster's address; None starts a local Ray instance."""
+    """Runs at a time (1: in this process; more: local processes or CPUs of a local Ray)."""
+    backend: str = field(default="local", metadata={"choices": BACKENDS})
+    """Local processes, or a Ray cluster (savmarl[ray])."""
+    address: str | None = field(default=None, metadata={"metavar": "ADDR"})
+    """With the ray backend: the cluster's address (none: start a local Ray)."""
     progress: bool = True
     """Progress bars on stderr."""
-    runs: str | None = None
-    """Where the runs live (default ``OUT/runs``); experiments pointed at one store share the
-    runs they have in common."""
+    runs: str | None = field(default=None, metadata={"metavar": "DIR"})
+    """Where the runs live (default OUT/runs); experiments sharing one reuse its runs."""
 
     def __post_init__(self) -> None:
-        for name, low in (("seeds", 1), ("weeks", 1), ("workers", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(name, value, f"an integer >= {low}")
-        if self.backend not in BACKENDS:
-            raise ConfigError("backend", self.backend, f"one of {BACKENDS}")
+        for name in ("seeds", "weeks", "workers"):
+            check_integer(name, getattr(self, name), 1)
+        check_choice("backend", self.backend, BACKENDS)
         if self.address is not None and self.backend != "ray":
             raise ConfigError("address", self.address, "no address unless --backend ray")
+        if isinstance(self.scenario, str) and self.scenario:
+            # a path made absolute, so that every worker finds it
+            object.__setattr__(self, "scenario", scenario_key(self.scenario))
 
     @property
     def run_dir(self) -> Path:
@@ -63,8 +72,6 @@ class ExperimentArgs:
 
 def scenario_key(name_or_path: str) -> str:
     """A built-in name as it is, a path made absolute (every worker must find it)."""
-    from savmarl.scenarios import list_scenarios
-
     if name_or_path in list_scenarios():
         return name_or_path
     return str(Path(name_or_path).resolve())

@@ -11,19 +11,20 @@ each decentralised variant's improvement over the centralised planner.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from experiments.common import (
+from savmarl.experiments.common import (
     BEST_SEEDS,
     NAMES,
+    QUICK_BUDGET,
     TAIL_WEEKS,
     ExperimentArgs,
     action_name,
     prepare,
     run_arms,
 )
-from experiments.report import (
+from savmarl.experiments.report import (
     KPI_HEADER,
     Results,
     arm_summary,
@@ -35,13 +36,20 @@ from experiments.report import (
     plot_component_costs,
     plot_learning_curves,
 )
-from experiments.runs import Arm, RunSpec
-from experiments.stats import estimate, improvement
-from policies.config import ALGORITHMS
-from policies.networks import SHARING
+from savmarl.experiments.runs import Arm, RunSpec
+from savmarl.experiments.stats import estimate, improvement
+
 from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.validation import check_choice
+from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, SHARING
 
+QUICK = QUICK_BUDGET
+HELP = "the centralised planner against decentralised zone agents"
+DESCRIPTION = (
+    "The centralised planner against parameter-shared zone agents and independent per-zone "
+    "learners, under the same budget of weeks."
+)
 SHARING_NAMES = {
     "centralised": "centralised planner",
     "shared": "shared zone agents",
@@ -53,26 +61,26 @@ SHARING_NAMES = {
 class Args(ExperimentArgs):
     """decentral's options."""
 
-    algorithms: tuple[str, ...] = ("dqn",)
-    sharing: tuple[str, ...] = SHARING
-    """The centralised planner is always included: it is the reference."""
-    actions: str = "nearest"
+    algorithms: tuple[str, ...] = field(default=("dqn",), metadata={"choices": ALGORITHMS})
+    """The learners."""
+    sharing: tuple[str, ...] = field(default=SHARING, metadata={"choices": SHARING})
+    """The variants; the centralised planner, the reference, is always included."""
+    actions: str = field(default="nearest", metadata={"choices": ACTION_KINDS})
+    """The action space: the k nearest zones, or all zones."""
     k: int = 4
+    """Zones per nearest action."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.seeds < BEST_SEEDS:
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
-            if algorithm not in ALGORITHMS:
-                raise ConfigError("algorithms", algorithm, f"one of {ALGORITHMS}")
+            check_choice("algorithms", algorithm, ALGORITHMS)
         for sharing in self.sharing:
-            if sharing not in SHARING:
-                raise ConfigError("sharing", sharing, f"one of {SHARING}")
+            check_choice("sharing", sharing, SHARING)
         if "centralised" not in self.sharing:
             object.__setattr__(self, "sharing", ("centralised", *self.sharing))
-        if self.actions not in ("nearest", "all"):
-            raise ConfigError("actions", self.actions, "'nearest' or 'all'")
+        check_choice("actions", self.actions, ACTION_KINDS)
 
 
 def label(algorithm: str, sharing: str) -> str:

@@ -9,19 +9,20 @@ first two seeds, week by week) next to the mean and 95% interval over all seeds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from experiments.common import (
+from savmarl.experiments.common import (
     BEST_SEEDS,
     NAMES,
+    QUICK_BUDGET,
     TAIL_WEEKS,
     ExperimentArgs,
     action_name,
     prepare,
     run_arms,
 )
-from experiments.report import (
+from savmarl.experiments.report import (
     KPI_HEADER,
     Results,
     arm_summary,
@@ -33,30 +34,39 @@ from experiments.report import (
     plot_component_costs,
     plot_learning_curves,
 )
-from experiments.runs import Arm, RunSpec
-from experiments.stats import estimate, improvement
-from policies.config import ALGORITHMS
+from savmarl.experiments.runs import Arm, RunSpec
+from savmarl.experiments.stats import estimate, improvement
+
 from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.validation import check_choice
+from savmarl.vocabulary import ALGORITHMS
 
 SPACES = ("all", "nearest")
+QUICK = QUICK_BUDGET
+HELP = 'the study\'s experiment 1: "all zones" against "4 nearest"'
+DESCRIPTION = (
+    'The study\'s experiment 1: DQN, DDQN and REINFORCE under the "all zones" and "4 nearest" '
+    "action spaces; the week-100 table (best of 2 seeds, as in the study) and the mean with a "
+    "95% interval over all seeds."
+)
 
 
 @dataclass(frozen=True)
 class Args(ExperimentArgs):
     """exp1's options."""
 
-    algorithms: tuple[str, ...] = ALGORITHMS
+    algorithms: tuple[str, ...] = field(default=ALGORITHMS, metadata={"choices": ALGORITHMS})
+    """The learners."""
     k: int = 4
-    """Zones per "nearest" action (the study's 4)."""
+    """Zones per nearest action (the study's 4)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.seeds < BEST_SEEDS:
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
-            if algorithm not in ALGORITHMS:
-                raise ConfigError("algorithms", algorithm, f"one of {ALGORITHMS}")
+            check_choice("algorithms", algorithm, ALGORITHMS)
 
 
 def label(algorithm: str, actions: str, k: int) -> str:

@@ -10,19 +10,20 @@ interval over all seeds, with each method's improvement over imbalance.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from experiments.common import (
+from savmarl.experiments.common import (
     BEST_SEEDS,
     NAMES,
+    QUICK_BUDGET,
     TAIL_WEEKS,
     ExperimentArgs,
     action_name,
     prepare,
     run_arms,
 )
-from experiments.report import (
+from savmarl.experiments.report import (
     KPI_HEADER,
     Results,
     arm_summary,
@@ -34,37 +35,48 @@ from experiments.report import (
     plot_component_costs,
     plot_learning_curves,
 )
-from experiments.runs import Arm, RunSpec
-from experiments.stats import estimate, improvement
-from policies.config import ALGORITHMS
+from savmarl.experiments.runs import Arm, RunSpec
+from savmarl.experiments.stats import estimate, improvement
+from savmarl.policies import fixed_policies
+
 from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.validation import check_choice
+from savmarl.vocabulary import ALGORITHMS
 
 BASELINES = ("imbalance", "lp", "stay")
 REFERENCE = "imbalance"
+QUICK = QUICK_BUDGET
+HELP = "the study's experiment 2: imbalance against the learners"
+DESCRIPTION = (
+    "The study's experiment 2: imbalance relocation against DQN, DDQN and REINFORCE on "
+    '"4 nearest", with LP rebalancing and stay as references; baselines are evaluated on the '
+    "very weeks the learners train on."
+)
 
 
 @dataclass(frozen=True)
 class Args(ExperimentArgs):
     """exp2's options."""
 
-    algorithms: tuple[str, ...] = ALGORITHMS
-    baselines: tuple[str, ...] = BASELINES
+    algorithms: tuple[str, ...] = field(default=ALGORITHMS, metadata={"choices": ALGORITHMS})
+    """The learners."""
+    baselines: tuple[str, ...] = field(
+        default=BASELINES, metadata={"choices": tuple(fixed_policies())}
+    )
     """Fixed policies; imbalance, the study's reference, is always included."""
     k: int = 4
+    """Zones per nearest action (the study's 4)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from policies import POLICIES
-
         if self.seeds < BEST_SEEDS:
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
-            if algorithm not in ALGORITHMS:
-                raise ConfigError("algorithms", algorithm, f"one of {ALGORITHMS}")
+            check_choice("algorithms", algorithm, ALGORITHMS)
+        fixed = fixed_policies()
         for policy in self.baselines:
-            if policy not in POLICIES or policy in ALGORITHMS:
-                fixed = [p for p in POLICIES if p not in ALGORITHMS]
+            if policy not in fixed:
                 raise ConfigError("baselines", policy, f"a fixed policy, one of {fixed}")
         if REFERENCE not in self.baselines:
             object.__setattr__(self, "baselines", (REFERENCE, *self.baselines))

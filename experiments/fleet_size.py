@@ -13,11 +13,11 @@ replaces about 11 private cars: divide it by the trips a private car makes a day
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from experiments.common import NAMES, ExperimentArgs, action_name, prepare, run_arms
-from experiments.report import (
+from savmarl.experiments.common import NAMES, ExperimentArgs, action_name, prepare, run_arms
+from savmarl.experiments.report import (
     Results,
     interval,
     markdown_table,
@@ -25,14 +25,22 @@ from experiments.report import (
     plot_component_costs,
     plot_fleet_kpis,
 )
-from experiments.runs import Arm, RunSpec, file_sha256
-from experiments.stats import estimate
-from policies.config import ALGORITHMS
+from savmarl.experiments.runs import Arm, RunSpec, file_sha256
+from savmarl.experiments.stats import estimate
+from savmarl.policies import POLICIES, list_policies, trained_policies
+
 from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
-from savmarl.scenario import Scenario
-from savmarl.scenario_io import load_scenario
+from savmarl.scenario import Scenario, load_scenario
+from savmarl.validation import check_choice
+from savmarl.vocabulary import ACTION_KINDS
 
+QUICK = {"weeks": 1, "seeds": 1, "fleets": ("60%", "100%")}
+HELP = "served share, waits and empty km as the fleet grows"
+DESCRIPTION = (
+    "Served share, mean wait, empty-km share and trips per SAV per day as the fleet grows, "
+    "under one policy, and the smallest fleet that meets the service target."
+)
 DEFAULT_FLEETS = tuple(f"{p}%" for p in range(40, 201, 20))
 """40%, 60%, ..., 200% of the scenario's fleet."""
 KPIS = {
@@ -48,34 +56,37 @@ class Args(ExperimentArgs):
     """fleet-size's options."""
 
     seeds: int = 3
+    """Seeds per fleet size: 0, 1, ..., seeds - 1."""
     weeks: int = 4
     """Independent weeks per seed (no learning happens here, so every week is a sample)."""
-    policy: str = "imbalance"
-    checkpoint: str | None = None
-    """Trained weights, for the policies dqn, ddqn and reinforce."""
+    policy: str = field(default="imbalance", metadata={"choices": tuple(list_policies())})
+    """The policy; a trained one (dqn, ddqn, reinforce) needs --checkpoint."""
+    checkpoint: str | None = field(default=None, metadata={"metavar": "FILE"})
+    """Trained weights (savmarl train), for a trained policy."""
     fleets: tuple[str, ...] = DEFAULT_FLEETS
-    """Fleet sizes: a number of SAVs ("800") or a share of the scenario's fleet ("40%")."""
-    target_served: float = 0.99
-    """The service target: at least this share of requests served..."""
-    target_wait: float = 10.0
-    """...and a mean wait of at most this many minutes."""
-    actions: str = "nearest"
+    """Fleet sizes: SAVs ("800") or shares of the scenario's fleet ("40%")."""
+    target_served: float = field(default=0.99, metadata={"metavar": "SHARE"})
+    """Service target: a served share of at least this."""
+    target_wait: float = field(default=10.0, metadata={"metavar": "MIN"})
+    """Service target: a mean wait of at most this many minutes."""
+    actions: str = field(default="nearest", metadata={"choices": ACTION_KINDS})
+    """The action space: the k nearest zones, or all zones."""
     k: int = 4
+    """Zones per nearest action."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from policies import POLICIES
-
-        if self.policy not in POLICIES:
-            raise ConfigError("policy", self.policy, f"one of {tuple(POLICIES)}")
-        if self.policy in ALGORITHMS and self.checkpoint is None:
+        check_choice("policy", self.policy, POLICIES)
+        trained = trained_policies()
+        if self.policy in trained and self.checkpoint is None:
             raise ConfigError("checkpoint", None, f"a checkpoint for policy {self.policy!r}")
-        if self.policy not in ALGORITHMS and self.checkpoint is not None:
+        if self.policy not in trained and self.checkpoint is not None:
             raise ConfigError(
                 "checkpoint",
                 self.checkpoint,
-                "none: only dqn, ddqn and reinforce policies take a checkpoint",
+                f"none: only the trained policies ({', '.join(trained)}) take a checkpoint",
             )
+        check_choice("actions", self.actions, ACTION_KINDS)
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
             raise ConfigError("checkpoint", self.checkpoint, "an existing checkpoint file")
         if not self.fleets:

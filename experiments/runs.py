@@ -69,9 +69,9 @@ class RunSpec:
     """The checkpoint file's digest: the run id follows the weights, not the path."""
 
     def __post_init__(self) -> None:
-        from policies import POLICIES
-        from policies.config import ALGORITHMS
-        from policies.networks import SHARING
+        from savmarl.policies import POLICIES
+        from savmarl.policies.config import ALGORITHMS
+        from savmarl.policies.networks import SHARING
 
         if self.kind not in KINDS:
             raise ConfigError("kind", self.kind, f"one of {KINDS}")
@@ -192,8 +192,9 @@ def _locked(folder: Path) -> Iterator[None]:
 
 
 def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None) -> None:
-    from policies.training import write_weeks_csv
-    from savmarl.scenario_io import load_scenario
+    from savmarl.policies.training import write_weeks_csv
+
+    from savmarl.scenario import load_scenario
 
     write_json_atomic(folder / SPEC, {"run_id": spec.run_id, **spec.as_dict()})
     scenario = load_scenario(spec.scenario)
@@ -215,8 +216,8 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
 
 
 def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
-    from policies.config import LearnerConfig
-    from policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
+    from savmarl.policies.config import LearnerConfig
+    from savmarl.policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
 
     config = LearnerConfig(
         algorithm=spec.method, sharing=spec.sharing, weeks=spec.weeks, seed=spec.seed
@@ -247,12 +248,13 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
 
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
     """Simulate the policy for each week on the training weeks' env seeds."""
-    from policies import PolicyContext, make_policy
-    from policies.training import WeekRecord, week_seed, write_weeks_csv
+    from savmarl.policies import PolicyContext, make_policy
+    from savmarl.policies.training import WeekRecord, week_seed, write_weeks_csv
+
     from savmarl.envs.core import EnvConfig
     from savmarl.envs.parallel import FleetPlannerParallelEnv
-    from savmarl.planner import action_table
-    from savmarl.rollout import play_episode
+    from savmarl.envs.planner import action_table
+    from savmarl.envs.rollout import play_episode
     from savmarl.sim import summarize
 
     k = max(spec.k, 1)
@@ -284,7 +286,7 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
 
 def read_weeks_csv(path: str | os.PathLike) -> list:
     """The `WeekRecord`s of a ``weeks.csv``, with the exact values written (floats round-trip)."""
-    from policies.training import WeekRecord
+    from savmarl.policies.training import WeekRecord
 
     fields = dataclasses.fields(WeekRecord)
     # WeekRecord's annotations are strings under postponed evaluation

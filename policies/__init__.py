@@ -2,29 +2,58 @@
 
 The registry names each policy's class by import path, so listing policies (as every CLI
 command does) imports neither torch nor scipy; a class is imported when it is first built.
+Each entry also says what the policy needs: a trained policy reads its weights from a
+checkpoint (``savmarl train`` writes one), a fixed policy needs nothing.
 """
 
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass
 from types import MappingProxyType
 
-from policies.base import Policy, PolicyContext
+from savmarl.policies.base import Policy, PolicyContext
+
 from savmarl.errors import ConfigError
 
-POLICIES: MappingProxyType[str, str] = MappingProxyType(
+
+@dataclass(frozen=True)
+class PolicyEntry:
+    """One registered policy: where its class is, and what it needs."""
+
+    target: str
+    """``"module:Class"`` of the policy."""
+    trained: bool = False
+    """True for a learned policy, which needs a checkpoint of trained weights."""
+    summary: str = ""
+    """One line on what the policy does."""
+
+
+POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
     {
-        "stay": "policies.heuristics:StayPolicy",
-        "random": "policies.heuristics:RandomPolicy",
-        "imbalance": "policies.imbalance:ImbalancePolicy",
-        "imbalance_literal": "policies.imbalance:LiteralImbalancePolicy",
-        "lp": "policies.lp:LPPolicy",
-        "dqn": "policies.learned:DQNPolicy",
-        "ddqn": "policies.learned:DoubleDQNPolicy",
-        "reinforce": "policies.learned:ReinforcePolicy",
+        "stay": PolicyEntry("savmarl.policies.heuristics:StayPolicy", summary="never relocate"),
+        "random": PolicyEntry(
+            "savmarl.policies.heuristics:RandomPolicy", summary="a uniformly random legal action"
+        ),
+        "imbalance": PolicyEntry(
+            "savmarl.policies.imbalance:ImbalancePolicy",
+            summary="Fagnant & Kockelman's block balance, vehicle shares against demand shares",
+        ),
+        "imbalance_literal": PolicyEntry(
+            "savmarl.policies.imbalance:LiteralImbalancePolicy",
+            summary="the study's imbalance rule read literally",
+        ),
+        "lp": PolicyEntry(
+            "savmarl.policies.lp:LPPolicy", summary="hourly LP rebalancing towards demand shares"
+        ),
+        "dqn": PolicyEntry("savmarl.policies.learned:DQNPolicy", True, "a trained DQN"),
+        "ddqn": PolicyEntry("savmarl.policies.learned:DoubleDQNPolicy", True, "a trained DDQN"),
+        "reinforce": PolicyEntry(
+            "savmarl.policies.learned:ReinforcePolicy", True, "a trained REINFORCE policy"
+        ),
     }
 )
-"""Registered name -> ``"module:Class"`` of the policy."""
+"""Registered name -> `PolicyEntry`."""
 
 
 def list_policies() -> list[str]:
@@ -32,11 +61,21 @@ def list_policies() -> list[str]:
     return list(POLICIES)
 
 
+def trained_policies() -> list[str]:
+    """The names of the policies that need a checkpoint."""
+    return [name for name, entry in POLICIES.items() if entry.trained]
+
+
+def fixed_policies() -> list[str]:
+    """The names of the policies that need no training: the baselines."""
+    return [name for name, entry in POLICIES.items() if not entry.trained]
+
+
 def policy_class(name: str) -> type[Policy]:
     """The class registered as ``name``."""
     if name not in POLICIES:
         raise ConfigError("policy", name, f"one of: {', '.join(POLICIES)}")
-    module, attribute = POLICIES[name].split(":")
+    module, attribute = POLICIES[name].target.split(":")
     return getattr(importlib.import_module(module), attribute)
 
 
@@ -45,4 +84,14 @@ def make_policy(name: str, context: PolicyContext) -> Policy:
     return policy_class(name)(context)
 
 
-__all__ = ["POLICIES", "Policy", "PolicyContext", "list_policies", "make_policy", "policy_class"]
+__all__ = [
+    "POLICIES",
+    "Policy",
+    "PolicyContext",
+    "PolicyEntry",
+    "fixed_policies",
+    "list_policies",
+    "make_policy",
+    "policy_class",
+    "trained_policies",
+]

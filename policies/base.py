@@ -18,7 +18,7 @@ class PolicyContext:
 
     scenario: Scenario
     action_table: np.ndarray
-    """(n, A) destination zone of each zone's action index (see `savmarl.planner`)."""
+    """(n, A) destination zone of each zone's action index (see `savmarl.envs.planner`)."""
     checkpoint: str | None = None
     """Where a trained policy's weights are; unused by the others."""
 

@@ -7,11 +7,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from policies.networks import SHARING
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK
-
-ALGORITHMS = ("dqn", "ddqn", "reinforce")
+from savmarl.vocabulary import ALGORITHMS, SHARING
 
 
 @dataclass(frozen=True)

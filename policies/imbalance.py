@@ -4,7 +4,7 @@ Each hour, every zone's imbalance compares its share of the fleet with its share
 
     imbalance_i = (fleet share_i - demand share_i) / demand share_i
 
-Both shares come from the planner's observation (`savmarl.planner`):
+Both shares come from the planner's observation (`savmarl.envs.planner`):
 
 * **fleet share**: vehicles parked in the zone or on a leg ending there, busy or not, over the
   fleet;
@@ -49,10 +49,10 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from savmarl.policies.base import Policy, PolicyContext
 
-from policies.base import Policy, PolicyContext
+from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
-from savmarl.planner import stay_actions
 
 RULES = ("deficit", "literal")
 WEIGHTINGS = ("gap", "uniform")

@@ -6,10 +6,10 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from savmarl.policies.base import Policy, PolicyContext
+from savmarl.policies.config import LearnerConfig
+from savmarl.policies.training import load_checkpoint, make_learner
 
-from policies.base import Policy, PolicyContext
-from policies.config import LearnerConfig
-from policies.training import load_checkpoint, make_learner
 from savmarl.errors import ConfigError
 
 

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+from savmarl.policies.config import LearnerConfig
+from savmarl.policies.networks import ZoneNetwork, masked
+from savmarl.policies.replay import ReplayBuffer
 
-from policies.config import LearnerConfig
-from policies.networks import ZoneNetwork, masked
-from policies.replay import ReplayBuffer
 from savmarl.errors import SavmarlError
 
 

@@ -17,7 +17,7 @@ import math
 import torch
 from torch import nn
 
-SHARING = ("centralised", "shared", "independent")
+from savmarl.vocabulary import SHARING
 
 
 def _mlp(sizes: tuple[int, ...]) -> nn.Sequential:

@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 import torch
+from savmarl.policies.config import LearnerConfig
+from savmarl.policies.learners import DQNLearner, ReinforceLearner, check_finite
 
-from policies.config import LearnerConfig
-from policies.learners import DQNLearner, ReinforceLearner, check_finite
 from savmarl.envs.core import METRICS_KEY, EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.errors import ConfigError, SavmarlError

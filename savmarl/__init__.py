@@ -1,8 +1,7 @@
 """savmarl: shared autonomous vehicle fleets as a multi-agent RL environment."""
 
 from savmarl.errors import ConfigError, SavmarlError, ScenarioError
-from savmarl.scenario import Scenario, ValueOfTime
-from savmarl.scenario_io import load_scenario
+from savmarl.scenario import Scenario, ValueOfTime, load_scenario
 
 __version__ = "0.1.0"
 

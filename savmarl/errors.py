@@ -5,7 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 
-def _short(value: Any, limit: int = 80) -> str:
+def short(value: Any, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters for an error message."""
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
@@ -39,7 +40,7 @@ class ScenarioError(SavmarlError, ValueError):
         where = f"{source}: field '{field}'"
         if row is not None:
             where += f" at row {row}"
-        super().__init__(f"{where}: got {_short(value)}, expected {expected}")
+        super().__init__(f"{where}: got {short(value)}, expected {expected}")
 
     def __reduce__(self):  # so the error crosses process boundaries (pools, Ray) intact
         field, value, expected, source, row = self._args
@@ -57,7 +58,7 @@ class ConfigError(SavmarlError, ValueError):
         self.field = field
         self.value = value
         self.expected = expected
-        super().__init__(f"{field}: got {_short(value)}, expected {expected}")
+        super().__init__(f"{field}: got {short(value)}, expected {expected}")
 
     def __reduce__(self):  # so the error crosses process boundaries (pools, Ray) intact
         return ConfigError, (self.field, self.value, self.expected)

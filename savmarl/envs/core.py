@@ -11,21 +11,17 @@ from typing import Any
 
 import numpy as np
 
-from savmarl.errors import ConfigError
-from savmarl.planner import (
-    ACTION_KINDS,
+from savmarl.envs.planner import (
     action_mask,
     action_table,
     planner_observation,
     to_destinations,
 )
-from savmarl.scenario import HOURS_PER_WEEK, Scenario
-from savmarl.scenarios import get_builtin
+from savmarl.errors import ConfigError
+from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
 from savmarl.sim import HourMetrics, Simulator
-from savmarl.sim.metrics import REWARDS
+from savmarl.vocabulary import ACTION_KINDS, MASK_MODES, RENDER_MODES, REWARDS
 
-MASK_MODES = ("dict", "info")
-RENDER_MODES = ("human", "rgb_array")
 METRICS_KEY = "metrics"
 """``info[METRICS_KEY]`` holds the hour's `HourMetrics.as_dict()`."""
 ZONES_KEY = "zones"
@@ -165,7 +161,7 @@ class FleetCore:
         if self.config.render_mode is None:
             return None
         if self._renderer is None:
-            from savmarl.render import Renderer  # matplotlib only when rendering
+            from savmarl.envs.render import Renderer  # matplotlib only when rendering
 
             self._renderer = Renderer(self.scenario, self.config.render_mode)
         return self._renderer.draw(self.sim, self.last_metrics)

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from savmarl.vocabulary import REWARDS
+
 # Slots of the kernel's per-hour output vector.
 REQUESTS = 0
 SERVED = 1
@@ -51,8 +53,6 @@ N_PARKED_VEHICLES = 15
 RELOCATIONS = 16
 CRUISES = 17
 N_SLOTS = 18
-
-REWARDS = ("paper", "total_cost")
 
 
 @dataclass(frozen=True)

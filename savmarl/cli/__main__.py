@@ -1,0 +1,7 @@
+"""``python -m savmarl.cli``: the ``savmarl`` command."""
+
+import sys
+
+from savmarl.cli import main
+
+sys.exit(main())

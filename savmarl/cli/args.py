@@ -1,0 +1,184 @@
+"""Every argument type and option the ``savmarl`` commands share, defined once.
+
+A type raises `argparse.ArgumentTypeError`, which `Parser` prints as one line naming the
+command and its ``--help`` (exit status 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import math
+import os
+import textwrap
+from collections.abc import Callable
+from typing import Any, NoReturn
+
+from savmarl.scenario import list_scenarios
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, naming the command and its --help."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def number_arg(
+    low: float, *, above: bool = False, integer: bool = False, high: float = math.inf
+) -> Callable[[str], float | int]:
+    """An argparse type for a finite number >= low (> low with ``above``) and <= high."""
+    upper = "" if math.isinf(high) else f" and <= {high:g}"
+
+    def parse(text: str) -> float | int:
+        what = f"{'an integer' if integer else 'a number'} {'>' if above else '>='} {low:g}{upper}"
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (above and value == low) or value > high:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return value
+
+    return parse
+
+
+positive_int = number_arg(1, integer=True)
+"""An integer >= 1: weeks, seeds, workers, k."""
+seed_arg = number_arg(0, integer=True)
+"""A seed: an integer >= 0."""
+
+
+def names_arg(choices: tuple[str, ...]) -> Callable[[str], tuple[str, ...]]:
+    """An argparse type for a comma-separated list drawn from ``choices``."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
+        bad = [name for name in names if name not in choices]
+        if not names or bad:
+            raise argparse.ArgumentTypeError(
+                f"expected a comma-separated list of {', '.join(choices)}, got {text!r}"
+            )
+        return names
+
+    return parse
+
+
+def scenario_arg(text: str) -> str:
+    """A built-in scenario name or an existing path; it is loaded and validated later."""
+    if text in list_scenarios() or os.path.exists(text):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"expected a built-in scenario ({', '.join(list_scenarios())}) or the path of a scenario "
+        f"folder, got {text!r}"
+    )
+
+
+def add_scenario_option(parser: argparse.ArgumentParser) -> None:
+    """The ``--scenario NAME_OR_PATH`` option every running command takes."""
+    parser.add_argument(
+        "--scenario",
+        default="atlanta21",
+        type=scenario_arg,
+        metavar="NAME_OR_PATH",
+        help="a built-in scenario or a scenario folder (default atlanta21)",
+    )
+
+
+def add_json_option(parser: argparse.ArgumentParser, what: str = "print machine-readable JSON"):
+    """The ``--json`` flag of the commands that print a report."""
+    parser.add_argument("--json", action="store_true", help=what)
+
+
+# ====================================================================== options from dataclasses
+def field_docs(cls: type) -> dict[str, str]:
+    """Each field's docstring (the string literal after it), from ``cls`` and its bases."""
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        for statement, following in zip(body, body[1:], strict=False):
+            docstring = (
+                isinstance(following, ast.Expr)
+                and isinstance(following.value, ast.Constant)
+                and isinstance(following.value.value, str)
+            )
+            if isinstance(statement, ast.AnnAssign) and docstring:
+                docs[statement.target.id] = " ".join(following.value.value.split())
+    return docs
+
+
+def _help_text(doc: str, default: Any) -> str:
+    text = doc[:1].lower() + doc[1:].rstrip(".")
+    if default is not None and not isinstance(default, bool):
+        shown = ",".join(default) if isinstance(default, tuple) else default
+        text = f"{text} (default {shown})" if text else f"default {shown}"
+    return text.replace("%", "%%")  # argparse formats help with %
+
+
+def add_dataclass_options(
+    parser: argparse.ArgumentParser,
+    cls: type,
+    types: dict[str, Callable[[str], Any]] | None = None,
+) -> None:
+    """One option per field of the dataclass ``cls``: ``--field-name``, documented by the field.
+
+    The option's type follows the annotation (``int``: an integer >= 1; ``float``: a finite
+    number; ``tuple[str, ...]``: a comma-separated list, drawn from ``metadata["choices"]``
+    where the field has them; ``bool``: a flag that flips the default), unless ``types`` names
+    another. A field without a default is a required option. Every other option defaults to
+    None, so `dataclass_values` can tell what was given from what was not.
+    """
+    types = types or {}
+    docs = field_docs(cls)
+    for field in dataclasses.fields(cls):
+        name = field.name
+        annotation = str(field.type)
+        missing = dataclasses.MISSING
+        required = field.default is missing and field.default_factory is missing
+        default = None if required else field.default
+        doc = docs.get(name, "")
+        choices = field.metadata.get("choices")
+        metavar = field.metadata.get("metavar")
+        if annotation == "bool":
+            flag = f"--no-{name}" if default else f"--{name}"
+            parser.add_argument(
+                flag.replace("_", "-"), dest=name, action="store_const", const=not default,
+                default=None, help=_help_text(f"no {doc[:1].lower()}{doc[1:]}" if default else doc, None),
+            )  # fmt: skip
+            continue
+        if annotation.startswith("tuple"):
+            kind = names_arg(tuple(choices)) if choices else _list_arg
+            metavar = metavar or "LIST"
+            choices = None
+        elif annotation.startswith("int"):
+            kind = positive_int
+            metavar = metavar or "N"
+        elif annotation.startswith("float"):
+            kind = number_arg(-math.inf)
+        else:
+            kind = str
+        kind = types.get(name, kind)
+        if choices is None:
+            metavar = metavar or name.upper()
+        parser.add_argument(
+            f"--{name}".replace("_", "-"), dest=name, type=kind, required=required,
+            default=None, choices=choices, metavar=metavar,
+            help=_help_text(doc, default),
+        )  # fmt: skip
+
+
+def dataclass_values(args: argparse.Namespace, cls: type) -> dict[str, Any]:
+    """The options of `add_dataclass_options` that were given on the command line."""
+    values = {f.name: getattr(args, f.name, None) for f in dataclasses.fields(cls)}
+    return {name: value for name, value in values.items() if value is not None}
+
+
+def _list_arg(text: str) -> tuple[str, ...]:
+    parts = tuple(part.strip() for part in text.split(",") if part.strip())
+    if not parts:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    return parts

@@ -1,0 +1,112 @@
+"""``savmarl experiment ...``: exp1, exp2, decentral and fleet-size.
+
+Each command is generated from its experiment's typed ``Args`` dataclass: one option per
+field, documented by the field's docstring, so a field added to an experiment is an option at
+once. Bad values are `SavmarlError`s, which the ``savmarl`` command prints as one line (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import time
+from types import ModuleType
+
+from savmarl.cli.args import (
+    Parser,
+    add_dataclass_options,
+    dataclass_values,
+    number_arg,
+    positive_int,
+    scenario_arg,
+)
+from savmarl.experiments import EXPERIMENTS
+from savmarl.experiments.common import RESUME
+
+
+def _fleets(text: str) -> tuple[str, ...]:
+    """Comma-separated fleet sizes: SAVs ("800") or shares of the scenario's fleet ("40%")."""
+    parts = tuple(part.strip() for part in text.split(",") if part.strip())
+    for part in parts:
+        number = part[:-1] if part.endswith("%") else part
+        try:
+            ok = float(number) > 0 if part.endswith("%") else int(number) >= 1
+        except ValueError:
+            ok = False
+        if not ok:
+            raise argparse.ArgumentTypeError(
+                f"expected fleet sizes such as 600,1000 or 40%,100%,160%, got {text!r}"
+            )
+    if not parts:
+        raise argparse.ArgumentTypeError("expected at least one fleet size")
+    return parts
+
+
+TYPES = {
+    "scenario": scenario_arg,
+    "fleets": _fleets,
+    "target_served": number_arg(0, above=True, high=1),
+    "target_wait": number_arg(0, above=True),
+    "k": positive_int,
+}
+"""Argument types of the fields whose annotation alone does not say enough."""
+
+
+def _module(name: str) -> ModuleType:
+    return importlib.import_module(EXPERIMENTS[name])
+
+
+def _quick_text(quick: dict) -> str:
+    parts = [f"{quick['weeks']} week(s)", f"{quick['seeds']} seed(s)"]
+    if "fleets" in quick:
+        parts.append("fleets " + ",".join(quick["fleets"]))
+    return " x ".join(parts)
+
+
+def add_parser(parent: argparse._SubParsersAction) -> None:
+    """Add ``experiment`` and one command per registered experiment to ``savmarl``."""
+    experiment = parent.add_parser(
+        "experiment",
+        help="run the study's experiments and ours: tables, figures and a report",
+        description="Run an experiment into --out: results.csv, summary.json, PNG figures "
+        "and report.md. Rerunning the same command resumes an interrupted one.",
+    )
+    commands = experiment.add_subparsers(
+        dest="experiment_command", required=True, parser_class=Parser
+    )
+    for name in EXPERIMENTS:
+        module = _module(name)
+        parser = commands.add_parser(
+            name, help=module.HELP, description=(module.DESCRIPTION + RESUME).replace("%", "%%")
+        )
+        add_dataclass_options(parser, module.Args, TYPES)
+        parser.add_argument(
+            "--quick",
+            action="store_true",
+            help=f"small budgets for smoke tests: {_quick_text(module.QUICK)}".replace("%", "%%"),
+        )
+
+
+def build_args(args: argparse.Namespace):  # noqa: ANN201 - one of the experiments' Args
+    """The experiment's typed `Args` from parsed options.
+
+    Explicit options win; ``--quick`` fills the budgets left; the experiment's defaults fill
+    the rest.
+    """
+    module = _module(args.experiment_command)
+    given = dataclass_values(args, module.Args)
+    quick = module.QUICK if args.quick else {}
+    return module.Args(**{**quick, **given})
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one ``savmarl experiment`` command."""
+    options = build_args(args)
+    started = time.perf_counter()
+    report = _module(args.experiment_command).main(options)
+    print(
+        f"savmarl experiment {args.experiment_command}: done in "
+        f"{time.perf_counter() - started:.1f} s; report: {report} (results.csv, summary.json "
+        f"and figures beside it)"
+    )
+    return 0

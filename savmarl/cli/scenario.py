@@ -1,0 +1,166 @@
+"""``savmarl scenario ...``: list, show, validate, import and plot scenarios.
+
+The parsers are added to the ``savmarl`` command by `add_scenario_commands`; `run` executes
+one. Errors are `SavmarlError`s, which the ``savmarl`` command prints as one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from savmarl.cli.args import Parser, add_json_option, number_arg, scenario_arg
+from savmarl.scenario import Scenario, find_polygons, get_builtin, list_scenarios, load_scenario
+from savmarl.scenario.summary import format_summary, scenario_summary
+
+
+def add_parser(parent: argparse._SubParsersAction) -> None:
+    """Add ``scenario`` and its list, show, validate, import and plot to the ``savmarl`` command."""
+    scenario = parent.add_parser(
+        "scenario",
+        help="list, inspect, validate, import and plot scenarios",
+        description="List, inspect, validate, import and plot scenarios.",
+    )
+    commands = scenario.add_subparsers(dest="scenario_command", required=True, parser_class=Parser)
+    commands.add_parser(
+        "list", help="list the built-in scenarios", description="List the built-in scenarios."
+    )
+    show = commands.add_parser(
+        "show",
+        help="summarise a scenario",
+        description="Zones, fleet, demand per day of week, peak hour, parking spaces and fees "
+        "of a built-in scenario or a scenario folder.",
+    )
+    show.add_argument("name", metavar="NAME_OR_PATH", type=scenario_arg)
+    add_json_option(show)
+
+    validate = commands.add_parser(
+        "validate",
+        help="check a scenario folder or file",
+        description="Check a scenario folder (or its scenario.toml) with every check loading "
+        "performs. Prints a one-line summary, or the first problem and exits with status 2.",
+    )
+    validate.add_argument("path", metavar="PATH", type=scenario_arg)
+
+    imp = commands.add_parser(
+        "import",
+        help="build a scenario from trip records",
+        description="Build a scenario from trip records (CSV, CSV.gz or Parquet) and a zone "
+        "table, and write it as a scenario folder. Records that cannot be used are counted by "
+        "reason and reported. Fleet, parking and costs come from the options, a --config TOML "
+        "file, or the defaults in docs/importing.md; options override the file.",
+    )
+    imp.add_argument("--trips", required=True, nargs="+", metavar="FILE", help="trip records")
+    imp.add_argument("--zones", required=True, metavar="FILE", help="zone table (CSV)")
+    imp.add_argument("--out", required=True, metavar="DIR", help="scenario folder to write")
+    imp.add_argument(
+        "--schema", default="tlc", choices=("tlc", "generic"), help="record columns (default tlc)"
+    )
+    imp.add_argument("--strict", action="store_true", help="fail on the first unusable record")
+    imp.add_argument("--config", metavar="FILE", help="TOML file of import options")
+    imp.add_argument("--name", help="scenario name (default: the --out folder's name)")
+    imp.add_argument("--fleet-size", type=number_arg(1, integer=True), help="SAVs")
+    imp.add_argument("--parking-spaces", type=number_arg(0, integer=True), help="spaces per zone")
+    imp.add_argument("--parking-fee", type=number_arg(0), help="$ per vehicle-hour in every zone")
+    imp.add_argument("--energy-cost-per-km", type=number_arg(0), help="$ per km driven")
+    imp.add_argument("--max-wait-min", type=number_arg(0, above=True), help="patience, minutes")
+    imp.add_argument("--vot-median", type=number_arg(0, above=True), help="value of time, $/h")
+    imp.add_argument("--vot-sigma", type=number_arg(0), help="value of time log-space spread")
+    imp.add_argument(
+        "--fallback-speed-kmh", type=number_arg(0, above=True), help="speed where no trip is timed"
+    )
+    imp.add_argument("--detour-factor", type=number_arg(1), help="road / straight-line distance")
+    imp.add_argument("--arrays", default="npz", choices=("npz", "csv"), help="array file form")
+    add_json_option(imp, "print the report as JSON")
+
+    plot = commands.add_parser(
+        "plot",
+        help="draw a map of a scenario's zones",
+        description="Draw the zones (polygons where the scenario has them, otherwise centroids) "
+        "coloured by trips per day, with parking capacity shown as circles, to a PNG file.",
+    )
+    plot.add_argument("name", metavar="NAME_OR_PATH", type=scenario_arg)
+    plot.add_argument("--out", required=True, metavar="FILE", help="PNG file to write")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one ``savmarl scenario`` command."""
+    command = args.scenario_command
+    if command == "list":
+        for name in list_scenarios():
+            scenario = get_builtin(name)
+            print(
+                f"{name:<12} {scenario.n_zones:>3} zones  {scenario.fleet_size:>5} SAVs  "
+                f"{scenario.trips_per_day()[:5].mean():>8,.0f} trips/weekday"
+            )
+        return 0
+    if command == "show":
+        summary = scenario_summary(load_scenario(args.name))
+        print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+        return 0
+    if command == "validate":
+        return _validate(args.path)
+    if command == "import":
+        return _import(args)
+    if command == "plot":
+        from savmarl.scenario.plot import plot_scenario
+
+        out = plot_scenario(args.name, args.out)
+        print(f"wrote {out}")
+        return 0
+    raise AssertionError(command)  # argparse allows only the commands above
+
+
+def _validate(path: str) -> int:
+    scenario = load_scenario(path)
+    polygons = find_polygons(path)
+    print(f"{path}: valid. {_one_line(scenario)}; polygons: {'yes' if polygons else 'none'}")
+    return 0
+
+
+def _one_line(scenario: Scenario) -> str:
+    return (
+        f"{scenario.name}: {scenario.n_zones} zones, {scenario.fleet_size:,} SAVs, "
+        f"{int(scenario.parking_spaces.sum()):,} spaces, "
+        f"{scenario.trips_per_day()[:5].mean():,.0f} trips/weekday"
+    )
+
+
+def _import(args: argparse.Namespace) -> int:
+    from savmarl.scenario.importer import ImportOptions, import_to_folder
+
+    overrides = {
+        "name": args.name,
+        "fleet_size": args.fleet_size,
+        "parking_spaces": args.parking_spaces,
+        "parking_fee_per_hour": args.parking_fee,
+        "energy_cost_per_km": args.energy_cost_per_km,
+        "max_wait_min": args.max_wait_min,
+        "value_of_time_median": args.vot_median,
+        "value_of_time_sigma": args.vot_sigma,
+        "fallback_speed_kmh": args.fallback_speed_kmh,
+        "detour_factor": args.detour_factor,
+    }
+    if args.config:
+        options = ImportOptions.from_config(args.config, **overrides)
+        source = args.config
+    else:
+        options = ImportOptions(**{k: v for k, v in overrides.items() if v is not None})
+        source = "command-line options"
+    scenario, report = import_to_folder(
+        args.trips,
+        args.zones,
+        args.out,
+        schema=args.schema,
+        strict=args.strict,
+        options=options,
+        options_source=source,
+        arrays=args.arrays,
+    )
+    if args.json:
+        print(json.dumps({"out": str(Path(args.out)), "report": report.to_dict()}, indent=2))
+    else:
+        print(report.format())
+        print(f"wrote {args.out}: {_one_line(scenario)}")
+    return 0

@@ -1,0 +1,97 @@
+"""``savmarl simulate``: run a policy on a scenario and print the run's KPIs."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
+from savmarl.envs.planner import action_table
+from savmarl.envs.rollout import run_policy
+from savmarl.policies import PolicyContext, list_policies, make_policy
+from savmarl.scenario import load_scenario
+from savmarl.vocabulary import ACTION_KINDS
+
+WEEKLY_REWARD_HELP = "sum of the study's hourly rewards over each week"
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    """Add ``simulate`` to the ``savmarl`` command."""
+    simulate = commands.add_parser(
+        "simulate",
+        help="run a policy on a scenario and print its KPIs",
+        description="Run a policy on a scenario for some weeks and print the run's KPIs.",
+    )
+    add_scenario_option(simulate)
+    simulate.add_argument("--policy", default="stay", choices=list_policies())
+    simulate.add_argument("--weeks", type=positive_int, default=1, help="weeks to simulate")
+    simulate.add_argument("--seed", type=seed_arg, default=0)
+    simulate.add_argument(
+        "--actions",
+        default="nearest",
+        choices=ACTION_KINDS,
+        help="action space: the k nearest zones, or all zones",
+    )
+    simulate.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
+    simulate.add_argument(
+        "--checkpoint", default=None, help="trained weights (policies dqn, ddqn, reinforce)"
+    )
+    simulate.add_argument("--json", action="store_true", help="print machine-readable JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``savmarl simulate``."""
+    scenario = load_scenario(args.scenario)
+    table = action_table(scenario, args.actions, args.k)
+    policy = make_policy(args.policy, PolicyContext(scenario, table, args.checkpoint))
+    result = run_policy(
+        scenario, policy, weeks=args.weeks, seed=args.seed, actions=args.actions, k=args.k
+    )
+    summary = dataclasses.asdict(result.summary)
+    report = {
+        "scenario": scenario.name,
+        "policy": args.policy,
+        "actions": args.actions,
+        "k": args.k if args.actions == "nearest" else None,
+        "weeks": args.weeks,
+        "seed": args.seed,
+        "generated": summary.pop("requests"),
+        "served": summary.pop("served"),
+        "abandoned": summary.pop("abandoned"),
+        "still_waiting": summary.pop("waiting_at_end"),
+        "weekly_reward": result.weekly_rewards,
+        "illegal_actions": result.illegal_actions,
+        **summary,
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(
+        f"savmarl simulate: {scenario.name}, policy {args.policy}, {args.weeks} week(s), "
+        f"seed {args.seed}"
+    )
+    rows = [
+        ("requests generated", f"{report['generated']:,}"),
+        ("served", f"{report['served']:,} ({report['served_share']:.2%})"),
+        ("abandoned", f"{report['abandoned']:,}"),
+        ("still waiting", f"{report['still_waiting']:,}"),
+        ("mean wait", f"{report['mean_wait_min']:.1f} min"),
+        ("95th-percentile wait", f"{report['p95_wait_min']:.1f} min (hourly, served-weighted)"),
+        ("empty km", f"{report['empty_km']:,.0f} ({report['empty_km_share']:.1%} of km)"),
+        ("occupied km", f"{report['occupied_km']:,.0f}"),
+        ("parked vehicle-hours", f"{report['parked_vehicle_hours']:,.0f}"),
+        ("utilisation", f"{report['utilisation']:.1%}"),
+        ("trips per SAV per day", f"{report['trips_per_vehicle_per_day']:.1f}"),
+        ("relocations", f"{report['relocations']:,}"),
+        ("wait cost", f"${report['wait_cost']:,.0f}"),
+        ("empty-driving cost", f"${report['empty_cost']:,.0f}"),
+        ("parking cost", f"${report['parking_cost']:,.0f}"),
+        ("total cost", f"${report['total_cost']:,.0f}"),
+        ("weekly reward", ", ".join(f"{r:.1f}" for r in report["weekly_reward"])),
+    ]
+    width = max(len(label) for label, _ in rows)
+    for label, value in rows:
+        print(f"  {label:<{width}}  {value}")
+    print(f"  (weekly reward: {WEEKLY_REWARD_HELP})")
+    return 0

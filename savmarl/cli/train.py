@@ -1,0 +1,99 @@
+"""``savmarl train``: train a learner week by week, resumably."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
+from savmarl.io import write_json_atomic
+from savmarl.policies.config import LearnerConfig
+from savmarl.scenario import load_scenario
+from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, REWARDS, SHARING
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
+    """Add ``train`` to the ``savmarl`` command."""
+    train = commands.add_parser(
+        "train",
+        help="train DQN, Double DQN or REINFORCE",
+        description="Train a learner week by week. Outputs go to --out: checkpoint.pt (resumed "
+        "when the same command runs again), weeks.csv and config.json.",
+    )
+    train.add_argument("algorithm", choices=ALGORITHMS)
+    train.add_argument(
+        "--sharing",
+        default="centralised",
+        choices=SHARING,
+        help="one planner network, one network shared by the zones, or one per zone",
+    )
+    add_scenario_option(train)
+    train.add_argument("--actions", default="nearest", choices=ACTION_KINDS)
+    train.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
+    train.add_argument("--reward", default="paper", choices=REWARDS)
+    train.add_argument("--weeks", type=positive_int, default=100, help="training weeks")
+    train.add_argument("--seed", type=seed_arg, default=0)
+    train.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    train.add_argument("--out", required=True, help="run directory")
+    train.add_argument("--quiet", action="store_true", help="no per-week progress lines")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``savmarl train``."""
+    import torch  # only when training: listing the commands needs no torch
+
+    from savmarl.policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
+
+    # seed every library at the entry point; one thread is faster for this small network
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    np.random.seed(args.seed)
+    config = LearnerConfig(
+        algorithm=args.algorithm, sharing=args.sharing, weeks=args.weeks, seed=args.seed,
+        device=args.device,
+    )  # fmt: skip
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    run = {"scenario": scenario.name, "actions": args.actions, "k": args.k, "reward": args.reward}
+    write_json_atomic(out / "config.json", {**run, "learner": config.as_dict()})
+    started = time.perf_counter()
+    checkpoint = out / "checkpoint.pt"
+    # a resumed run's weeks.csv keeps the weeks done before the interruption
+    records = (
+        [WeekRecord(**r) for r in load_checkpoint(checkpoint)["weeks"]]
+        if checkpoint.exists()
+        else []
+    )
+    resumed = len(records)
+
+    def on_week(record) -> None:
+        records.append(record)
+        write_weeks_csv(out / "weeks.csv", records)
+        if args.quiet:
+            return
+        per_week = (time.perf_counter() - started) / (len(records) - resumed)
+        eta = per_week * (config.weeks - record.week - 1)
+        print(
+            f"week {record.week + 1:>4}/{config.weeks}  reward {record.reward:9.2f}  "
+            f"mean wait {record.mean_wait_min:6.1f} min  loss {record.loss:8.4f}  "
+            f"eta {eta:6.0f} s",
+            file=sys.stderr,
+        )
+
+    result = train(
+        scenario, config, actions=args.actions, k=args.k, reward=args.reward,
+        checkpoint=checkpoint, on_week=on_week,
+    )  # fmt: skip
+    write_weeks_csv(out / "weeks.csv", result.weeks)
+    last = result.weeks[-1]
+    print(
+        f"trained {args.algorithm} ({args.sharing}) for {len(result.weeks)} weeks in "
+        f"{time.perf_counter() - started:.1f} s; last week's reward {last.reward:.2f}; "
+        f"checkpoint {out / 'checkpoint.pt'}"
+    )
+    return 0

@@ -1,0 +1,769 @@
+"""Scenario folders: read, save and validate the on-disk scenario format.
+
+A scenario on disk is a folder (documented in ``docs/scenario-format.md``)::
+
+    scenario.toml      manifest: scalar fields, declared units, which array form is used
+    zones.csv          id, name, x_km, y_km, parking_spaces, parking_fee_per_hour, initial_vehicles
+    arrays.npz         travel_time_min, distance_km, demand_per_hour     (arrays = "npz")
+    demand.csv         hour_of_week, origin_id, destination_id, trips_per_hour   (arrays = "csv")
+    travel_time.csv    hour_of_day, origin_id, destination_id, minutes
+    distance.csv       origin_id, destination_id, km
+    zones.geojson      optional zone polygons, used only for plotting
+
+`Scenario` stays the single source of the semantic checks (shapes, signs, the fleet fitting
+its spaces). This module adds the file-level ones: missing or unknown keys and columns,
+declared units, unreadable or truncated files, unknown zone ids, duplicate or missing rows.
+Every problem is raised as one `ScenarioError` whose ``source`` is the file, with the CSV line
+number as its ``row`` where the problem sits on one line.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import shutil
+import tempfile
+import tomllib
+import uuid
+import zipfile
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from savmarl.errors import ConfigError, ScenarioError
+from savmarl.io import current_umask
+from savmarl.scenario import tables
+from savmarl.scenario.geometry import read_polygons
+from savmarl.scenario.model import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario, ValueOfTime
+
+FORMAT = "savmarl.scenario"
+FORMAT_VERSION = 1
+MANIFEST = "scenario.toml"
+ZONES = "zones.csv"
+POLYGONS = "zones.geojson"
+NPZ = "arrays.npz"
+DEMAND_CSV = "demand.csv"
+TRAVEL_TIME_CSV = "travel_time.csv"
+DISTANCE_CSV = "distance.csv"
+CSV_ARRAY_FILES = (DEMAND_CSV, TRAVEL_TIME_CSV, DISTANCE_CSV)
+FORMAT_FILES = frozenset({MANIFEST, ZONES, POLYGONS, NPZ, *CSV_ARRAY_FILES})
+
+UNITS = {"time": "min", "distance": "km", "money": "USD"}
+"""The only units a scenario file may declare: savmarl converts nothing silently."""
+ARRAY_FORMS = ("npz", "csv")
+REQUIRED_KEYS = (
+    "format",
+    "format_version",
+    "name",
+    "arrays",
+    "fleet_size",
+    "energy_cost_per_km",
+    "max_wait_min",
+    "units",
+    "value_of_time",
+)
+OPTIONAL_KEYS = ("description",)
+VALUE_OF_TIME_KEYS = ("distribution", "median", "sigma")
+ZONE_COLUMNS = (
+    "id",
+    "name",
+    "x_km",
+    "y_km",
+    "parking_spaces",
+    "parking_fee_per_hour",
+    "initial_vehicles",
+)
+DEMAND_COLUMNS = ("hour_of_week", "origin_id", "destination_id", "trips_per_hour")
+TRAVEL_TIME_COLUMNS = ("hour_of_day", "origin_id", "destination_id", "minutes")
+DISTANCE_COLUMNS = ("origin_id", "destination_id", "km")
+NPZ_ARRAYS = ("travel_time_min", "distance_km", "demand_per_hour")
+ALL_HOURS = "*"
+# A fixed timestamp for archive members, so that saving the same scenario gives the same bytes.
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "MANIFEST",
+    "POLYGONS",
+    "UNITS",
+    "read_scenario",
+    "save_scenario",
+]
+
+
+# ====================================================================================== loading
+def read_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read and validate the scenario folder at ``path`` (or the folder of a ``scenario.toml``).
+
+    This performs every check `savmarl scenario validate` performs, including those of an
+    optional ``zones.geojson``.
+    """
+    folder, manifest_path = _resolve(Path(path))
+    manifest = _read_manifest(manifest_path)
+    zones = _read_zones(folder / ZONES)
+    if manifest["arrays"] == "npz":
+        for name in CSV_ARRAY_FILES:
+            _forbid(folder / name, manifest_path, "npz")
+        arrays, origins = _read_npz(folder / NPZ)
+    else:
+        _forbid(folder / NPZ, manifest_path, "csv")
+        arrays, origins = _read_csv_arrays(folder, zones)
+    origins.update(zones.origins())
+    scenario = _build(manifest, manifest_path, zones, arrays, origins)
+    if (folder / POLYGONS).exists():
+        read_polygons(folder / POLYGONS, scenario.zone_ids)
+    return scenario
+
+
+def _resolve(path: Path) -> tuple[Path, Path]:
+    if path.is_dir():
+        return path, path / MANIFEST
+    if path.is_file() and path.suffix == ".toml":
+        return path.parent, path
+    raise ScenarioError(
+        "path", str(path), f"a scenario folder or its {MANIFEST} file", source=str(path)
+    )
+
+
+def _forbid(path: Path, manifest_path: Path, form: str) -> None:
+    # A stray file of the other form would be silently ignored; a user editing it would be misled.
+    if path.exists():
+        raise ScenarioError(
+            "arrays",
+            form,
+            f"no {path.name} beside a manifest that says arrays = {form!r} (delete the file, "
+            "or set arrays to the form you use)",
+            source=str(manifest_path),
+        )
+
+
+def _read_manifest(path: Path) -> dict[str, Any]:
+    source = str(path)
+    try:
+        manifest = tomllib.loads(tables.read_text(path, "manifest"))
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError("toml", str(error), "valid TOML", source=source) from None
+    # unknown keys first: a misspelt key is also a missing one, and the typo is the news
+    unknown = sorted(set(manifest) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
+    if unknown:
+        raise ScenarioError(
+            unknown[0],
+            manifest[unknown[0]],
+            "no such key: known keys are " + ", ".join(REQUIRED_KEYS + OPTIONAL_KEYS),
+            source=source,
+        )
+    missing = [key for key in REQUIRED_KEYS if key not in manifest]
+    if missing:
+        raise ScenarioError(
+            missing[0], None, "this key in the manifest (it is missing)", source=source
+        )
+    if manifest["format"] != FORMAT:
+        raise ScenarioError("format", manifest["format"], repr(FORMAT), source=source)
+    version = manifest["format_version"]
+    if isinstance(version, bool) or version != FORMAT_VERSION:
+        raise ScenarioError(
+            "format_version", version, f"{FORMAT_VERSION} (the version this savmarl reads)",
+            source=source,
+        )  # fmt: skip
+    if manifest["arrays"] not in ARRAY_FORMS:
+        raise ScenarioError("arrays", manifest["arrays"], "'npz' or 'csv'", source=source)
+    _check_table(manifest, "units", tuple(UNITS), source)
+    for key, unit in UNITS.items():
+        if manifest["units"][key] != unit:
+            raise ScenarioError(
+                f"units.{key}",
+                manifest["units"][key],
+                f"{unit!r}: savmarl scenarios are in minutes, km and USD, and units must be "
+                "consistent; convert the values rather than the declaration",
+                source=source,
+            )
+    _check_table(manifest, "value_of_time", VALUE_OF_TIME_KEYS, source)
+    return manifest
+
+
+def _check_table(manifest: dict[str, Any], key: str, keys: tuple[str, ...], source: str) -> None:
+    table = manifest[key]
+    if not isinstance(table, dict):
+        raise ScenarioError(key, table, f"a table with keys {', '.join(keys)}", source=source)
+    unknown = sorted(set(table) - set(keys))
+    if unknown:
+        raise ScenarioError(
+            f"{key}.{unknown[0]}",
+            table[unknown[0]],
+            f"no such key: known keys are {', '.join(keys)}",
+            source=source,
+        )
+    missing = [k for k in keys if k not in table]
+    if missing:
+        raise ScenarioError(f"{key}.{missing[0]}", None, "this key (it is missing)", source=source)
+
+
+@dataclass
+class _Zones:
+    """zones.csv, parsed, with each zone's line number for error messages."""
+
+    source: str
+    ids: list[int]
+    names: list[str]
+    centroids: np.ndarray
+    spaces: np.ndarray
+    fees: np.ndarray
+    initial: np.ndarray
+    lines: list[int]
+
+    @property
+    def n(self) -> int:
+        return len(self.ids)
+
+    def index(self) -> dict[int, int]:
+        return {zone_id: i for i, zone_id in enumerate(self.ids)}
+
+    def origins(self) -> dict[str, _Origin]:
+        line = lambda index: self.lines[index[0]]  # noqa: E731
+        zone = lambda column: _Origin(self.source, column, line)  # noqa: E731
+        xy = lambda index: ("x_km", "y_km")[index[1]] if len(index) > 1 else "x_km, y_km"  # noqa: E731
+        return {
+            "zone_ids": zone("id"),
+            "zone_names": zone("name"),
+            "centroids_km": _Origin(self.source, xy, line),
+            "parking_spaces": zone("parking_spaces"),
+            "parking_fee_per_hour": zone("parking_fee_per_hour"),
+            "initial_vehicles": zone("initial_vehicles"),
+        }
+
+
+def _read_zones(path: Path) -> _Zones:
+    source = str(path)
+    ids: list[int] = []
+    names: list[str] = []
+    numbers: list[list[float]] = []
+    lines: list[int] = []
+    seen: dict[int, int] = {}
+    for line, row in tables.csv_rows(path, ZONE_COLUMNS):
+        zone_id = tables.zone_id(row["id"], "id", source, line)
+        if zone_id in seen:
+            raise ScenarioError(
+                "id", zone_id, f"unique zone ids (also on line {seen[zone_id]})",
+                source=source, row=line,
+            )  # fmt: skip
+        seen[zone_id] = line
+        ids.append(zone_id)
+        names.append(row["name"])
+        numbers.append(
+            [
+                tables.number(row["x_km"], "x_km", source, line),
+                tables.number(row["y_km"], "y_km", source, line),
+                tables.count(row["parking_spaces"], "parking_spaces", source, line),
+                tables.number(row["parking_fee_per_hour"], "parking_fee_per_hour", source, line),
+                tables.count(row["initial_vehicles"], "initial_vehicles", source, line),
+            ]
+        )
+        lines.append(line)
+    if not ids:
+        raise ScenarioError("id", "no zones", "at least one zone row", source=source)
+    table = np.array(numbers, dtype=np.float64)
+    return _Zones(source, ids, names, table[:, :2], table[:, 2], table[:, 3], table[:, 4], lines)
+
+
+def _hour(text: str, column: str, limit: int, source: str, line: int) -> int | None:
+    """An hour index in 0..limit-1, or None for ``*`` (every hour)."""
+    text = text.strip()
+    if text == ALL_HOURS:
+        return None
+    try:
+        hour = int(text)
+    except ValueError:
+        hour = -1
+    if not 0 <= hour < limit:
+        what = "hour of week 0..167 (0 = Monday 00:00)" if limit == HOURS_PER_WEEK else "hour 0..23"
+        raise ScenarioError(column, text, f"an integer {what} or '*'", source=source, row=line)
+    return hour
+
+
+def _read_hourly(
+    path: Path, columns: tuple[str, ...], hours: int, index: dict[int, int], default: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """An (hours, n, n) array from a long CSV, and the line each entry came from (0: none).
+
+    A ``*`` row sets a pair for every hour; a row for one hour overrides it.
+    """
+    source = str(path)
+    hour_col, value_col = columns[0], columns[3]
+    n = len(index)
+    values = np.full((hours, n, n), default)
+    lines = np.zeros((hours, n, n), np.int64)
+    every: dict[tuple[int, int], tuple[int, float]] = {}
+    single: list[tuple[int, int, int, float, int]] = []
+    seen: dict[tuple[int | None, int, int], int] = {}
+    for line, row in tables.csv_rows(path, columns):
+        hour = _hour(row[hour_col], hour_col, hours, source, line)
+        o = _known(row["origin_id"], "origin_id", index, source, line)
+        d = _known(row["destination_id"], "destination_id", index, source, line)
+        value = tables.number(row[value_col], value_col, source, line)
+        key = (hour, o, d)
+        if key in seen:
+            raise ScenarioError(
+                value_col,
+                row[value_col],
+                f"one row per hour and zone pair (this pair and hour is also on line {seen[key]})",
+                source=source,
+                row=line,
+            )
+        seen[key] = line
+        if hour is None:
+            every[(o, d)] = (line, value)
+        else:
+            single.append((hour, o, d, value, line))
+    for (o, d), (line, value) in every.items():
+        values[:, o, d] = value
+        lines[:, o, d] = line
+    for hour, o, d, value, line in single:
+        values[hour, o, d] = value
+        lines[hour, o, d] = line
+    return values, lines
+
+
+def _known(text: str, column: str, index: dict[int, int], source: str, line: int) -> int:
+    zone_id = tables.zone_id(text, column, source, line)
+    if zone_id not in index:
+        raise ScenarioError(
+            column, zone_id, f"a zone id listed in {ZONES}", source=source, row=line
+        )
+    return index[zone_id]
+
+
+def _read_csv_arrays(
+    folder: Path, zones: _Zones
+) -> tuple[dict[str, np.ndarray], dict[str, _Origin]]:
+    index = zones.index()
+    ids = zones.ids
+    demand, demand_lines = _read_hourly(
+        folder / DEMAND_CSV, DEMAND_COLUMNS, HOURS_PER_WEEK, index, 0.0
+    )
+    travel, travel_lines = _read_hourly(
+        folder / TRAVEL_TIME_CSV, TRAVEL_TIME_COLUMNS, HOURS_PER_DAY, index, math.nan
+    )
+    missing = np.argwhere(travel_lines == 0)
+    if missing.size:
+        h, i, j = (int(k) for k in missing[0])
+        raise ScenarioError(
+            "minutes",
+            f"no row for hour {h} from zone {ids[i]} to zone {ids[j]}",
+            "a travel time for every hour of day and zone pair, the diagonal included (a '*' "
+            "row covers all 24 hours)",
+            source=str(folder / TRAVEL_TIME_CSV),
+        )
+    distance, distance_lines = _read_distance(folder / DISTANCE_CSV, index, ids)
+    arrays = {"travel_time_min": travel, "distance_km": distance, "demand_per_hour": demand}
+    origins = {
+        "demand_per_hour": _Origin(
+            str(folder / DEMAND_CSV), "trips_per_hour", _lookup(demand_lines)
+        ),
+        "travel_time_min": _Origin(str(folder / TRAVEL_TIME_CSV), "minutes", _lookup(travel_lines)),
+        "distance_km": _Origin(str(folder / DISTANCE_CSV), "km", _lookup(distance_lines)),
+    }
+    return arrays, origins
+
+
+def _read_distance(
+    path: Path, index: dict[int, int], ids: list[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    source = str(path)
+    n = len(index)
+    values = np.full((n, n), math.nan)
+    lines = np.zeros((n, n), np.int64)
+    for line, row in tables.csv_rows(path, DISTANCE_COLUMNS):
+        o = _known(row["origin_id"], "origin_id", index, source, line)
+        d = _known(row["destination_id"], "destination_id", index, source, line)
+        if lines[o, d]:
+            raise ScenarioError(
+                "km", row["km"], f"one row per zone pair (also on line {lines[o, d]})",
+                source=source, row=line,
+            )  # fmt: skip
+        values[o, d] = tables.number(row["km"], "km", source, line)
+        lines[o, d] = line
+    missing = np.argwhere(lines == 0)
+    if missing.size:
+        i, j = (int(k) for k in missing[0])
+        raise ScenarioError(
+            "km",
+            f"no row from zone {ids[i]} to zone {ids[j]}",
+            "a distance for every zone pair, the diagonal included",
+            source=source,
+        )
+    return values, lines
+
+
+def _lookup(lines: np.ndarray) -> Callable[[tuple[int, ...]], int | None]:
+    return lambda index: int(lines[index]) if len(index) == lines.ndim else None
+
+
+# -------------------------------------------------------------------------------------- npz
+def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, _Origin]]:
+    source = str(path)
+    if not path.is_file():
+        raise ScenarioError("file", source, f"the array file {NPZ}", source=source)
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise ScenarioError(
+                "arrays", "a single .npy array", f"an .npz archive of {', '.join(NPZ_ARRAYS)}",
+                source=source,
+            )  # fmt: skip
+        with loaded as archive:
+            names = list(archive.files)
+            for name in names:
+                if name not in NPZ_ARRAYS:
+                    raise ScenarioError(
+                        name, "an unknown array", "only " + ", ".join(NPZ_ARRAYS), source=source
+                    )
+            for name in NPZ_ARRAYS:
+                if name not in names:
+                    raise ScenarioError(name, "a missing array", "this array", source=source)
+                arrays[name] = archive[name]
+    except ScenarioError:
+        raise
+    except Exception as error:
+        # A damaged archive fails inside zipfile, zlib or numpy's format parser with any of a
+        # dozen exception types; to the user they all mean the same thing.
+        raise ScenarioError(
+            "arrays",
+            f"an unreadable archive ({type(error).__name__}: {error})",
+            "an intact .npz file written by numpy or savmarl (is it truncated?)",
+            source=source,
+        ) from None
+    for name, array in arrays.items():
+        if array.dtype.kind not in "fiu":
+            raise ScenarioError(
+                name, f"an array of dtype {array.dtype}", "a real numeric array", source=source
+            )
+        arrays[name] = array.astype(np.float64)
+    origins = {name: _Origin(source, name, lambda index: index) for name in NPZ_ARRAYS}
+    return arrays, origins
+
+
+# -------------------------------------------------------------------------------------- build
+@dataclass(frozen=True)
+class _Origin:
+    """Where a `Scenario` field came from: the file, the name it has there, and a map from an
+    array index to the row to report (a CSV line, or the index itself for npz arrays)."""
+
+    source: str
+    column: Any  # a name, or a function of the index giving one
+    row: Any  # a function of the index tuple
+
+    def relocate(self, error: ScenarioError) -> ScenarioError:
+        index = error.row if isinstance(error.row, tuple) else (error.row,)
+        if error.row is None:
+            row, column = None, self.column if isinstance(self.column, str) else None
+        else:
+            row = self.row(index)
+            column = self.column if isinstance(self.column, str) else self.column(index)
+        field = error.field if column is None or column == error.field else column
+        return ScenarioError(field, error.value, error.expected, source=self.source, row=row)
+
+
+def _build(
+    manifest: dict[str, Any],
+    manifest_path: Path,
+    zones: _Zones,
+    arrays: dict[str, np.ndarray],
+    origins: dict[str, _Origin],
+) -> Scenario:
+    source = str(manifest_path)
+    vot = manifest["value_of_time"]
+    try:
+        value_of_time = ValueOfTime(vot["distribution"], vot["median"], vot["sigma"])
+    except ScenarioError as error:
+        raise ScenarioError(
+            error.field, error.value, error.expected, source=source, row=error.row
+        ) from None
+    try:
+        return Scenario(
+            name=manifest["name"],
+            zone_ids=tuple(zones.ids),
+            zone_names=tuple(zones.names),
+            centroids_km=zones.centroids,
+            travel_time_min=arrays["travel_time_min"],
+            distance_km=arrays["distance_km"],
+            demand_per_hour=arrays["demand_per_hour"],
+            parking_spaces=zones.spaces,
+            parking_fee_per_hour=zones.fees,
+            fleet_size=manifest["fleet_size"],
+            initial_vehicles=zones.initial,
+            value_of_time=value_of_time,
+            energy_cost_per_km=manifest["energy_cost_per_km"],
+            max_wait_min=manifest["max_wait_min"],
+            description=manifest.get("description", ""),
+        )
+    except ScenarioError as error:
+        origin = origins.get(error.field)
+        if origin is None:  # a manifest field: name, fleet_size, costs, description
+            raise ScenarioError(
+                error.field, error.value, error.expected, source=source, row=error.row
+            ) from None
+        raise origin.relocate(error) from None
+
+
+# ====================================================================================== saving
+def save_scenario(
+    scenario: Scenario,
+    path: str | os.PathLike[str],
+    *,
+    arrays: str = "npz",
+    polygons: Mapping[int, Sequence[np.ndarray]] | None = None,
+    extra_files: Mapping[str, str] | None = None,
+) -> Path:
+    """Write ``scenario`` as a scenario folder at ``path``; reading it back gives an equal one.
+
+    ``arrays`` is ``"npz"`` (compact; float arrays that are exactly float32 are stored so) or
+    ``"csv"`` (long CSV files a person can read and edit). ``polygons`` (zone id -> rings in
+    km) are written as ``zones.geojson``; ``extra_files`` (name -> text), such as a SOURCE.md,
+    are written alongside.
+
+    The folder is built beside ``path`` and moved into place, so a failed save leaves nothing
+    half-written. An existing folder is replaced only when it holds nothing but scenario files
+    (and the named extra files).
+    """
+    if arrays not in ARRAY_FORMS:
+        raise ConfigError("arrays", arrays, "'npz' or 'csv'")
+    if not isinstance(scenario, Scenario):
+        raise ConfigError("scenario", scenario, "a Scenario")
+    extra = dict(extra_files or {})
+    for name in extra:
+        if name in FORMAT_FILES or Path(name).name != name or name.startswith("."):
+            raise ConfigError("extra_files", name, "a plain file name that is not a scenario file")
+    target = Path(path)
+    _check_replaceable(target, set(extra))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+    try:
+        os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes it private; the folder is not
+        _write_folder(scenario, tmp, arrays, polygons)
+        for name, text in extra.items():
+            (tmp / name).write_text(text, encoding="utf-8", newline="\n")
+        _swap_in(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return target
+
+
+def _check_replaceable(target: Path, extra: set[str]) -> None:
+    if not target.exists():
+        return
+    if not target.is_dir():
+        raise ConfigError(
+            "path", str(target), "a folder to write the scenario into (a file is there)"
+        )
+    foreign = sorted(p.name for p in target.iterdir() if p.name not in FORMAT_FILES | extra)
+    if foreign:
+        raise ConfigError(
+            "path",
+            str(target),
+            f"an empty or scenario-only folder; it holds {foreign[0]!r}, which saving would delete",
+        )
+
+
+def _swap_in(tmp: Path, target: Path) -> None:
+    if not target.exists():
+        os.replace(tmp, target)
+        return
+    old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex[:8]}")
+    os.replace(target, old)
+    os.replace(tmp, target)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _write_folder(
+    scenario: Scenario,
+    folder: Path,
+    arrays: str,
+    polygons: Mapping[int, Sequence[np.ndarray]] | None,
+) -> None:
+    (folder / MANIFEST).write_text(_manifest_text(scenario, arrays), encoding="utf-8")
+    _write_csv(folder / ZONES, ZONE_COLUMNS, _zone_rows(scenario), quote=True)
+    if arrays == "npz":
+        _write_npz(
+            folder / NPZ,
+            {
+                "travel_time_min": scenario.travel_time_min,
+                "distance_km": scenario.distance_km,
+                "demand_per_hour": scenario.demand_per_hour,
+            },
+        )
+    else:
+        ids = scenario.zone_ids
+        _write_csv(folder / DEMAND_CSV, DEMAND_COLUMNS, _hourly_rows(scenario.demand_per_hour, ids))
+        _write_csv(
+            folder / TRAVEL_TIME_CSV,
+            TRAVEL_TIME_COLUMNS,
+            _hourly_rows(scenario.travel_time_min, ids, keep_zero=True),
+        )
+        _write_csv(
+            folder / DISTANCE_CSV,
+            DISTANCE_COLUMNS,
+            (
+                (ids[i], ids[j], float(scenario.distance_km[i, j]))
+                for i in range(len(ids))
+                for j in range(len(ids))
+            ),
+        )
+    if polygons:
+        (folder / POLYGONS).write_text(_geojson_text(polygons, scenario), encoding="utf-8")
+
+
+def _write_csv(path: Path, columns: tuple[str, ...], rows: Any, *, quote: bool = False) -> None:
+    # Floats are written with repr, which reads back to the identical float. ``quote`` quotes
+    # every string (zone names), so leading spaces and commas in a name survive.
+    quoting = csv.QUOTE_NONNUMERIC if quote else csv.QUOTE_MINIMAL
+    try:
+        with open(path, "w", encoding="utf-8", newline="") as f:
+            writer = csv.writer(f, quoting=quoting, lineterminator="\n")
+            f.write(",".join(columns) + "\n")
+            writer.writerows(rows)
+    except UnicodeEncodeError as error:
+        raise ScenarioError(
+            "zone_names", error.object[error.start : error.end], "text that UTF-8 can encode"
+        ) from None
+
+
+def _zone_rows(scenario: Scenario) -> Iterator[tuple[Any, ...]]:
+    for i, zone_id in enumerate(scenario.zone_ids):
+        yield (
+            zone_id,
+            scenario.zone_names[i],
+            float(scenario.centroids_km[i, 0]),
+            float(scenario.centroids_km[i, 1]),
+            int(scenario.parking_spaces[i]),
+            float(scenario.parking_fee_per_hour[i]),
+            int(scenario.initial_vehicles[i]),
+        )
+
+
+def _hourly_rows(
+    values: np.ndarray, ids: tuple[int, ...], *, keep_zero: bool = False
+) -> Iterator[tuple[Any, ...]]:
+    """``*`` rows for pairs that are the same every hour, then hour rows for the others.
+
+    Demand rows that are 0 are left out (an omitted demand row means 0).
+    """
+    n = len(ids)
+    constant = (values == values[:1]).all(axis=0)
+    for i in range(n):
+        for j in range(n):
+            if constant[i, j] and (keep_zero or values[0, i, j] != 0):
+                yield ALL_HOURS, ids[i], ids[j], float(values[0, i, j])
+    for h in range(values.shape[0]):
+        for i, j in np.argwhere(~constant & ((values[h] != 0) | keep_zero)):
+            yield h, ids[i], ids[j], float(values[h, i, j])
+
+
+def _write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
+    """An npz archive numpy's ``np.load`` reads, with the same bytes for the same arrays."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name in sorted(arrays):
+            array = _compact(np.asarray(arrays[name]))
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+            info.external_attr = 0o644 << 16
+            archive.writestr(
+                info, buffer.getvalue(), compress_type=zipfile.ZIP_DEFLATED, compresslevel=9
+            )
+
+
+def _compact(array: np.ndarray) -> np.ndarray:
+    """The array as float32 where that loses nothing, so a float32-rounded scenario (such as
+    manhattan61) is stored at half the size and still reads back exactly."""
+    if array.dtype == np.float64:
+        narrow = array.astype(np.float32)
+        if np.array_equal(narrow.astype(np.float64), array):
+            return narrow
+    return array
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # repr reads back exactly; inf and nan are TOML too
+    if isinstance(value, str):
+        out = []
+        for char in value:
+            if char in '"\\':
+                out.append("\\" + char)
+            elif char == "\n":
+                out.append("\\n")
+            elif char == "\t":
+                out.append("\\t")
+            elif ord(char) < 0x20 or ord(char) == 0x7F:
+                out.append(f"\\u{ord(char):04x}")
+            else:
+                out.append(char)
+        return '"' + "".join(out) + '"'
+    raise TypeError(f"no TOML form for {value!r}")  # unreachable for a validated Scenario
+
+
+def _manifest_text(scenario: Scenario, arrays: str) -> str:
+    top = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "name": scenario.name,
+        "description": scenario.description,
+        "arrays": arrays,
+        "fleet_size": scenario.fleet_size,
+        "energy_cost_per_km": scenario.energy_cost_per_km,
+        "max_wait_min": scenario.max_wait_min,
+    }
+    vot = scenario.value_of_time
+    tables = {
+        "units": UNITS,
+        "value_of_time": {
+            "distribution": vot.distribution,
+            "median": vot.median,
+            "sigma": vot.sigma,
+        },
+    }
+    lines = [f"{key} = {_toml_value(value)}" for key, value in top.items()]
+    for name, table in tables.items():
+        lines += ["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    try:
+        text = "\n".join(lines) + "\n"
+        text.encode("utf-8")
+    except UnicodeEncodeError as error:
+        raise ScenarioError(
+            "name or description", error.object[error.start : error.end],
+            "text that UTF-8 can encode",
+        ) from None  # fmt: skip
+    return text
+
+
+def _geojson_text(polygons: Mapping[int, Sequence[np.ndarray]], scenario: Scenario) -> str:
+    names = dict(zip(scenario.zone_ids, scenario.zone_names, strict=True))
+    features = []
+    for zone_id in scenario.zone_ids:
+        if zone_id not in polygons:
+            continue
+        rings = [[[float(x), float(y)] for x, y in np.asarray(ring)] for ring in polygons[zone_id]]
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"zone_id": zone_id, "zone_name": names[zone_id]},
+                "geometry": {"type": "MultiPolygon", "coordinates": [[ring] for ring in rings]},
+            }
+        )
+    unknown = sorted(set(polygons) - set(scenario.zone_ids))
+    if unknown:
+        raise ScenarioError("polygons", unknown[0], "zone ids of the scenario")
+    return json.dumps({"type": "FeatureCollection", "features": features}, separators=(",", ":"))

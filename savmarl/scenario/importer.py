@@ -1,0 +1,882 @@
+"""Build a scenario from a city's own trip records and zone table (``savmarl scenario import``).
+
+The records give the demand and the travel times; the zone table gives the zones; fleet,
+parking and costs come from `ImportOptions` (command-line options or a TOML config file),
+with the documented defaults of ``docs/importing.md``.
+
+* **Demand.** Trips per hour of week and zone pair, divided by the number of days of that
+  weekday present in the records: a mean rate for each day of the week.
+* **Travel time.** By hour of day: the mean duration of the trips starting in that hour where
+  there are any, else the pair's distance at ``fallback_speed_kmh``.
+* **Distance.** The mean recorded distance of the pair's trips where there are any, else the
+  straight line between centroids times ``detour_factor`` (inside a zone: half the distance to
+  the nearest other centroid, times the detour factor).
+* **Bad records.** A record that cannot be used is counted under its reason and reported,
+  never dropped silently; ``strict=True`` raises on the first one instead.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import gzip
+import math
+import os
+import tomllib
+import zlib
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from savmarl.errors import ScenarioError
+from savmarl.scenario.folder import save_scenario
+from savmarl.scenario.model import (
+    DAY_NAMES,
+    HOURS_PER_DAY,
+    HOURS_PER_WEEK,
+    Scenario,
+    ValueOfTime,
+    proportional_placement,
+)
+from savmarl.scenario.tables import csv_rows
+
+SCHEMAS = ("tlc", "generic")
+KM_PER_MILE = 1.609344
+EARTH_RADIUS_KM = 6371.0088
+BATCH = 65_536  # records aggregated at a time
+
+# Why a record is set aside, in the order the checks run: a record is counted once, under the
+# first reason that applies.
+REASONS = (
+    "malformed_row",  # a CSV row with the wrong number of fields
+    "duplicate_id",  # its trip_id was seen before (only where the records have a trip_id)
+    "unparsable_time",  # a departure (or TLC drop-off) time that is not a date and time
+    "unknown_zone",  # an origin or destination that is not an integer id of the zone table
+    "negative_duration",  # drop-off before pick-up, or a negative duration_min
+    "zero_duration",  # drop-off at the pick-up time: no travel time can be learnt from it
+    "bad_duration",  # a duration_min that is not a finite number
+    "bad_distance",  # a distance that is not a finite number >= 0
+)
+
+# Column names by role; the first present wins. TLC names are matched case-insensitively,
+# since the published files spell them inconsistently (PULocationID, PUlocationID).
+TLC_COLUMNS = {
+    "departure": ("tpep_pickup_datetime", "lpep_pickup_datetime", "pickup_datetime"),
+    "arrival": ("tpep_dropoff_datetime", "lpep_dropoff_datetime", "dropoff_datetime"),
+    "origin": ("PULocationID",),
+    "destination": ("DOLocationID",),
+    "distance_mi": ("trip_distance", "trip_miles"),
+    "id": ("trip_id",),
+}
+GENERIC_COLUMNS = {
+    "departure": ("departure_time",),
+    "origin": ("origin_zone",),
+    "destination": ("destination_zone",),
+    "duration_min": ("duration_min",),
+    "distance_km": ("distance_km",),
+    "id": ("trip_id",),
+}
+REQUIRED_ROLES = {"tlc": ("departure", "arrival", "origin", "destination"),
+                  "generic": ("departure", "origin", "destination")}  # fmt: skip
+ZONE_TABLE_COLUMNS = (
+    "id",
+    "name",
+    "x_km",
+    "y_km",
+    "lat",
+    "lon",
+    "parking_spaces",
+    "parking_fee_per_hour",
+)
+
+__all__ = [
+    "ImportOptions",
+    "ImportReport",
+    "ZoneTable",
+    "import_to_folder",
+    "import_trips",
+    "read_zone_table",
+]
+
+
+# ====================================================================================== options
+@dataclass(frozen=True)
+class ImportOptions:
+    """Everything an import needs besides the records: fleet, parking, costs and estimates.
+
+    Every field has a documented default (``docs/importing.md``); a TOML config file may set
+    any of them by name, and command-line options override the file.
+    """
+
+    name: str | None = None
+    """Scenario name; default: the output folder's name."""
+    description: str = ""
+    """Free text stored with the scenario."""
+    fleet_size: int | None = None
+    """SAVs; default: ``FLEET_PER_PEAK_VEHICLE_HOUR`` x the peak hour's occupied vehicle-hours."""
+    spaces_per_vehicle: float = 1.5
+    """Default parking: this many spaces per SAV, split over zones by their share of drop-offs."""
+    parking_spaces: int | None = None
+    """Spaces in every zone (overrides ``spaces_per_vehicle``); a zone-table column wins."""
+    parking_fee_per_hour: float = 2.0
+    """$ per vehicle-hour in every zone; a zone-table column wins."""
+    energy_cost_per_km: float = 0.09
+    """$ per km: gas at about $3.30/gal and 23 mpg, as in atlanta21."""
+    max_wait_min: float = 30.0
+    """Patience in minutes: Fagnant & Kockelman's 30-minute limit."""
+    value_of_time: str = "lognormal"
+    """``"lognormal"`` or ``"fixed"``."""
+    value_of_time_median: float = 15.0
+    """Median $/h: US DOT's 50% of hourly household income, about $14-19/h in the US."""
+    value_of_time_sigma: float = 0.5
+    """Log-space spread (0 for a fixed value of time)."""
+    fallback_speed_kmh: float = 18.0
+    """Speed for pairs and hours with no usable duration: a typical urban taxi speed."""
+    detour_factor: float = 1.3
+    """Road / straight-line distance where no trip distance is recorded."""
+    fleet_per_peak_vehicle_hour: float = 1.5
+    """The default fleet's margin over the peak hour's occupied vehicle-hours."""
+
+    @classmethod
+    def from_config(cls, path: str | os.PathLike[str], **overrides: Any) -> ImportOptions:
+        """Options from a TOML file of ``key = value`` lines, then ``overrides`` (not None)."""
+        source = str(path)
+        try:
+            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError) as error:
+            raise ScenarioError(
+                "config", str(error), "a readable TOML file", source=source
+            ) from None
+        except tomllib.TOMLDecodeError as error:
+            raise ScenarioError("config", str(error), "valid TOML", source=source) from None
+        known = {f.name for f in fields(cls)}
+        for key, value in data.items():
+            if key not in known:
+                raise ScenarioError(
+                    key, value, "no such option: known are " + ", ".join(sorted(known)),
+                    source=source,
+                )  # fmt: skip
+        return cls(**{**data, **{k: v for k, v in overrides.items() if v is not None}})
+
+    def check(self, source: str = "import options") -> None:
+        """Reject the estimates' parameters that `Scenario` does not see."""
+        for name in (
+            "fallback_speed_kmh", "detour_factor", "spaces_per_vehicle",
+            "fleet_per_peak_vehicle_hour",
+        ):  # fmt: skip
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ScenarioError(name, value, "a number", source=source)
+            if not (math.isfinite(value) and value > 0):
+                raise ScenarioError(name, value, "a finite number > 0", source=source)
+        if self.detour_factor < 1:
+            raise ScenarioError("detour_factor", self.detour_factor, "a number >= 1", source=source)
+        for name in ("fleet_size", "parking_spaces"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ScenarioError(name, value, "an integer", source=source)
+        if self.name is not None and (not isinstance(self.name, str) or not self.name.strip()):
+            raise ScenarioError("name", self.name, "a non-empty string", source=source)
+
+
+# ====================================================================================== report
+@dataclass(frozen=True)
+class ImportReport:
+    """What an import read, used and set aside, and where its estimates came from."""
+
+    records: int
+    """Records read, bad ones included."""
+    used: int
+    """Records that went into the demand."""
+    bad: dict[str, int]
+    """Records set aside, by reason (every reason listed, zeros included)."""
+    examples: dict[str, list[str]]
+    """Up to three examples per reason: file, row and the offending value."""
+    days_per_weekday: tuple[int, ...]
+    """Days of each weekday (Mon first) present in the used records: the demand's divisors."""
+    first_day: str | None
+    last_day: str | None
+    travel_time_from_trips: int
+    """(hour, origin, destination) cells timed from trip durations."""
+    travel_time_fallback: int
+    """Cells timed as distance at the fallback speed."""
+    distance_from_trips: int
+    """Zone pairs whose distance is the mean recorded distance."""
+    distance_fallback: int
+    """Zone pairs whose distance comes from the centroids."""
+    zero_distance: int
+    """Used records whose recorded distance was 0, left out of the distance estimate only."""
+    fleet_size: int
+    fleet_rule: str
+    """How the fleet size was chosen."""
+
+    @property
+    def bad_total(self) -> int:
+        """Records set aside, all reasons together."""
+        return sum(self.bad.values())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {**asdict(self), "bad_total": self.bad_total}
+
+    def format(self) -> str:
+        """A short text report."""
+        share = self.bad_total / self.records if self.records else 0.0
+        lines = [
+            f"records read: {self.records:,}; used: {self.used:,}; set aside: "
+            f"{self.bad_total:,} ({share:.2%})",
+        ]
+        for reason in REASONS:
+            if self.bad[reason]:
+                lines.append(f"  {reason:<18} {self.bad[reason]:>10,}")
+                lines += [f"      e.g. {example}" for example in self.examples[reason]]
+        days = "  ".join(f"{d} {c}" for d, c in zip(DAY_NAMES, self.days_per_weekday, strict=True))
+        lines.append(f"days per weekday ({self.first_day} to {self.last_day}): {days}")
+        missing = [d for d, c in zip(DAY_NAMES, self.days_per_weekday, strict=True) if c == 0]
+        if missing:
+            lines.append(f"  no records on {', '.join(missing)}: demand on those days is 0")
+        cells = self.travel_time_from_trips + self.travel_time_fallback
+        pairs = self.distance_from_trips + self.distance_fallback
+        lines.append(
+            f"travel times: {self.travel_time_from_trips:,} of {cells:,} hour-pair cells from "
+            f"trip durations, {self.travel_time_fallback:,} at the fallback speed"
+        )
+        lines.append(
+            f"distances: {self.distance_from_trips:,} of {pairs:,} pairs from recorded "
+            f"distances, {self.distance_fallback:,} from centroids"
+            + (f"; {self.zero_distance:,} zero distances not used" if self.zero_distance else "")
+        )
+        lines.append(f"fleet: {self.fleet_size:,} SAVs ({self.fleet_rule})")
+        return "\n".join(lines)
+
+
+# ====================================================================================== zones
+@dataclass(frozen=True)
+class ZoneTable:
+    """A zone table read from CSV: ids, names, centroids in km, optional per-zone parking."""
+
+    source: str
+    ids: tuple[int, ...]
+    names: tuple[str, ...]
+    centroids_km: np.ndarray
+    parking_spaces: np.ndarray | None
+    parking_fee_per_hour: np.ndarray | None
+    lines: tuple[int, ...]
+    projected: bool
+    """True if the centroids were given as lat/lon and projected to km."""
+
+
+def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
+    """Read a zone table: ``id``, ``name``, and ``x_km``/``y_km`` or ``lat``/``lon``.
+
+    Latitude and longitude are projected to km on a plane tangent at the zones' mean position
+    (equirectangular), which is accurate to well under 1% across a city. Optional columns
+    ``parking_spaces`` and ``parking_fee_per_hour`` set those per zone.
+    """
+    path = Path(path)
+    source = str(path)
+    rows = list(csv_rows(path, ZONE_TABLE_COLUMNS, required=("id", "name")))
+    header = rows[0][1] if rows else {}
+    columns = set(header)
+    xy, latlon = {"x_km", "y_km"} <= columns, {"lat", "lon"} <= columns
+    if xy == latlon:
+        raise ScenarioError(
+            "centroid",
+            ", ".join(sorted(columns & {"x_km", "y_km", "lat", "lon"})) or "no centroid columns",
+            "either x_km and y_km, or lat and lon",
+            source=source,
+        )
+    ids: list[int] = []
+    names: list[str] = []
+    points: list[tuple[float, float]] = []
+    lines: list[int] = []
+    seen: dict[int, int] = {}
+    for line, row in rows:
+        zone_id = _int(row["id"])
+        if zone_id is None or zone_id < 0:
+            raise ScenarioError("id", row["id"], "an integer zone id >= 0", source=source, row=line)
+        if zone_id in seen:
+            raise ScenarioError(
+                "id", zone_id, f"unique zone ids (also on line {seen[zone_id]})",
+                source=source, row=line,
+            )  # fmt: skip
+        seen[zone_id] = line
+        a, b = ("x_km", "y_km") if xy else ("lat", "lon")
+        first, second = _float(row[a]), _float(row[b])
+        for column, value in ((a, first), (b, second)):
+            if value is None or not math.isfinite(value):
+                raise ScenarioError(column, row[column], "a number", source=source, row=line)
+        if latlon and not (-90 <= first <= 90 and -180 <= second <= 180):
+            raise ScenarioError(
+                "lat, lon", f"{row['lat']}, {row['lon']}", "degrees within -90..90, -180..180",
+                source=source, row=line,
+            )  # fmt: skip
+        ids.append(zone_id)
+        names.append(row["name"])
+        points.append((first, second))
+        lines.append(line)
+    if not ids:
+        raise ScenarioError("id", "no zones", "at least one zone row", source=source)
+    coords = np.array(points, dtype=np.float64)
+    if latlon:
+        lat0, lon0 = np.radians(coords.mean(axis=0))
+        lat, lon = np.radians(coords[:, 0]), np.radians(coords[:, 1])
+        coords = EARTH_RADIUS_KM * np.stack([(lon - lon0) * math.cos(lat0), lat - lat0], axis=1)
+    optional = {}
+    for column in ("parking_spaces", "parking_fee_per_hour"):
+        if column in columns:
+            values = []
+            for line, row in rows:
+                value = _float(row[column])
+                if value is None:
+                    raise ScenarioError(column, row[column], "a number", source=source, row=line)
+                values.append(value)
+            optional[column] = np.array(values)
+    return ZoneTable(
+        source=source,
+        ids=tuple(ids),
+        names=tuple(names),
+        centroids_km=coords,
+        parking_spaces=optional.get("parking_spaces"),
+        parking_fee_per_hour=optional.get("parking_fee_per_hour"),
+        lines=tuple(lines),
+        projected=latlon,
+    )
+
+
+# ====================================================================================== records
+def _int(value: Any) -> int | None:
+    """An integer id from a CSV string or a Parquet value; None if it is not one."""
+    if type(value) is str:  # the common case first: int() takes "12" and " 12 "
+        try:
+            return int(value)
+        except ValueError:
+            pass
+    if isinstance(value, bool) or value is None:
+        return None
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return int(value) if math.isfinite(value) and value == int(value) else None
+    try:
+        text = str(value).strip()
+        number = float(text)
+    except ValueError:
+        return None
+    return int(number) if math.isfinite(number) and number == int(number) else None
+
+
+def _float(value: Any) -> float | None:
+    if type(value) is str:
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    if isinstance(value, bool) or value is None:
+        return None
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return float(value)
+    try:
+        return float(str(value).strip())
+    except ValueError:
+        return None
+
+
+_TIME_FORMATS = ("%m/%d/%Y %I:%M:%S %p", "%m/%d/%Y %H:%M:%S", "%m/%d/%Y %H:%M")
+
+
+def _time(value: Any) -> dt.datetime | None:
+    """A clock time: ISO 8601 (``2018-01-01 00:21:05``) or NYC Open Data's
+    ``01/01/2018 12:21:05 AM``. An offset, if given, is kept, not converted."""
+    if isinstance(value, dt.datetime):
+        return value
+    if not isinstance(value, str):
+        return None
+    text = value.strip()
+    if len(text) <= 10:  # a date without a time of day has no hour
+        return None
+    try:
+        return dt.datetime.fromisoformat(text)
+    except ValueError:
+        pass
+    for fmt in _TIME_FORMATS:
+        try:
+            return dt.datetime.strptime(text, fmt)
+        except ValueError:
+            continue
+    return None
+
+
+@dataclass
+class _Tally:
+    """The running sums of an import."""
+
+    n: int
+    counts: np.ndarray = field(init=False)
+    duration_sum: np.ndarray = field(init=False)
+    duration_n: np.ndarray = field(init=False)
+    distance_sum: np.ndarray = field(init=False)
+    distance_n: np.ndarray = field(init=False)
+    days: list[set[dt.date]] = field(default_factory=lambda: [set() for _ in range(7)])
+    records: int = 0
+    used: int = 0
+    zero_distance: int = 0
+    bad: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REASONS, 0))
+    examples: dict[str, list[str]] = field(default_factory=lambda: {r: [] for r in REASONS})
+
+    def __post_init__(self) -> None:
+        n = self.n
+        self.counts = np.zeros((HOURS_PER_WEEK, n, n))
+        self.duration_sum = np.zeros((HOURS_PER_DAY, n, n))
+        self.duration_n = np.zeros((HOURS_PER_DAY, n, n))
+        self.distance_sum = np.zeros((n, n))
+        self.distance_n = np.zeros((n, n))
+
+
+class _Batch:
+    """Used records waiting to be added to the tally with numpy."""
+
+    def __init__(self) -> None:
+        self.hour_of_week: list[int] = []
+        self.origin: list[int] = []
+        self.destination: list[int] = []
+        self.duration: list[float] = []  # nan: none
+        self.distance: list[float] = []  # nan: none
+
+    def flush(self, tally: _Tally) -> None:
+        if not self.origin:
+            return
+        how = np.array(self.hour_of_week)
+        o, d = np.array(self.origin), np.array(self.destination)
+        np.add.at(tally.counts, (how, o, d), 1.0)
+        duration, distance = np.array(self.duration), np.array(self.distance)
+        timed = ~np.isnan(duration)
+        hod = how % HOURS_PER_DAY
+        np.add.at(tally.duration_sum, (hod[timed], o[timed], d[timed]), duration[timed])
+        np.add.at(tally.duration_n, (hod[timed], o[timed], d[timed]), 1.0)
+        known = ~np.isnan(distance)
+        np.add.at(tally.distance_sum, (o[known], d[known]), distance[known])
+        np.add.at(tally.distance_n, (o[known], d[known]), 1.0)
+        self.__init__()
+
+
+def _columns(header: Sequence[str], schema: str, source: str) -> dict[str, str]:
+    """Role -> the file's column name, for the roles present."""
+    table = TLC_COLUMNS if schema == "tlc" else GENERIC_COLUMNS
+    lower = {name.lower(): name for name in header}
+    found = {}
+    for role, names in table.items():
+        for name in names:
+            if name.lower() in lower:
+                found[role] = lower[name.lower()]
+                break
+    for role in REQUIRED_ROLES[schema]:
+        if role not in found:
+            raise ScenarioError(
+                table[role][0],
+                "a missing column",
+                f"a column {' or '.join(table[role])} in the {schema} schema (see "
+                "docs/importing.md; --schema picks the other one)",
+                source=source,
+            )
+    return found
+
+
+@dataclass(frozen=True)
+class _Malformed:
+    """A CSV row with the wrong number of fields."""
+
+    fields: int
+    columns: int
+
+
+def _csv_records(path: Path) -> Iterator[tuple[list[str], Iterator[tuple[int, Any]]]]:
+    """The header, then (line, row) pairs; a row is a dict, or `_Malformed`."""
+    source = str(path)
+    try:
+        handle = gzip.open(path, "rt", encoding="utf-8-sig", newline="") if path.suffix == ".gz" \
+            else open(path, encoding="utf-8-sig", newline="")  # fmt: skip
+    except OSError as error:
+        raise ScenarioError("file", str(error), "a readable file", source=source) from None
+    with handle:
+        reader = csv.reader(handle)
+        try:
+            header = next(reader, None)
+            if header is None:
+                raise ScenarioError("header", "an empty file", "a header row", source=source)
+            header = [h.strip() for h in header]
+
+            def rows() -> Iterator[tuple[int, Any]]:
+                try:
+                    for fields_ in reader:
+                        if not fields_:
+                            continue
+                        if len(fields_) != len(header):
+                            yield reader.line_num, _Malformed(len(fields_), len(header))
+                        else:
+                            yield reader.line_num, dict(zip(header, fields_, strict=True))
+                except (csv.Error, UnicodeDecodeError, EOFError, OSError, zlib.error) as error:
+                    raise ScenarioError(
+                        "file", str(error), "readable CSV", source=source, row=reader.line_num
+                    ) from None
+
+            yield header, rows()
+        except (csv.Error, UnicodeDecodeError, EOFError, OSError, zlib.error) as error:
+            raise ScenarioError("file", str(error), "readable CSV", source=source) from None
+
+
+def _parquet_records(path: Path) -> Iterator[tuple[list[str], Iterator[tuple[int, Any]]]]:
+    source = str(path)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ScenarioError(
+            "trips", source, "the optional pyarrow package to read Parquet: "
+            "pip install 'savmarl[parquet]'", source=source,
+        ) from None  # fmt: skip
+    try:
+        parquet = pq.ParquetFile(path)
+        header = list(parquet.schema_arrow.names)
+    except (OSError, pa.ArrowException) as error:
+        raise ScenarioError("file", str(error), "a readable Parquet file", source=source) from None
+
+    def rows() -> Iterator[tuple[int, Any]]:
+        row = 0
+        try:
+            for batch in parquet.iter_batches(batch_size=BATCH):
+                columns = {}
+                for name, column in zip(batch.schema.names, batch.columns, strict=True):
+                    if pa.types.is_timestamp(column.type):
+                        # nanosecond stamps need pandas to become Python objects; microseconds not
+                        column = column.cast(pa.timestamp("us", column.type.tz), safe=False)
+                    columns[name] = column.to_pylist()
+                for k in range(batch.num_rows):
+                    row += 1
+                    yield row, {name: values[k] for name, values in columns.items()}
+        except (OSError, pa.ArrowException) as error:
+            raise ScenarioError(
+                "file", str(error), "a readable Parquet file", source=source, row=row
+            ) from None
+
+    yield header, rows()
+
+
+def _is_parquet(path: Path) -> bool:
+    if path.suffix.lower() in (".parquet", ".pq"):
+        return True
+    try:
+        with open(path, "rb") as f:
+            return f.read(4) == b"PAR1"
+    except OSError:
+        return False
+
+
+def _read_records(
+    path: Path, schema: str, index: dict[int, int], tally: _Tally, ids: set, strict: bool
+) -> None:
+    source = str(path)
+    if not path.is_file():
+        raise ScenarioError("file", source, "a trip-record file", source=source)
+    opened = _parquet_records(path) if _is_parquet(path) else _csv_records(path)
+    for header, rows in opened:
+        columns = _columns(header, schema, source)
+        batch = _Batch()
+        for row_number, row in rows:
+            tally.records += 1
+            outcome = _record(row, columns, schema, index, ids)
+            if isinstance(outcome[0], str):  # (reason, column, value): set aside
+                reason, column, value = outcome
+                if strict:
+                    raise ScenarioError(
+                        column, value, f"a usable record (set aside as {reason}; --strict)",
+                        source=source, row=row_number,
+                    )  # fmt: skip
+                tally.bad[reason] += 1
+                if len(tally.examples[reason]) < 3:
+                    tally.examples[reason].append(
+                        f"{path.name} row {row_number}: {column} = {value!r}"
+                    )
+                continue
+            when, o, d, duration, distance = outcome
+            if distance == 0:
+                tally.zero_distance += 1
+                distance = math.nan
+            tally.used += 1
+            tally.days[when.weekday()].add(when.date())
+            batch.hour_of_week.append(when.weekday() * HOURS_PER_DAY + when.hour)
+            batch.origin.append(o)
+            batch.destination.append(d)
+            batch.duration.append(duration)
+            batch.distance.append(distance)
+            if len(batch.origin) >= BATCH:
+                batch.flush(tally)
+        batch.flush(tally)
+
+
+def _record(
+    row: Any, columns: dict[str, str], schema: str, index: dict[int, int], ids: set
+) -> tuple[Any, ...]:
+    """(time, origin, destination, minutes or nan, km or nan), or (reason, column, value)."""
+    if isinstance(row, _Malformed):
+        return "malformed_row", "row", f"{row.fields} fields for {row.columns} columns"
+    if "id" in columns:
+        trip_id = row[columns["id"]]
+        if trip_id is not None and str(trip_id).strip() != "":
+            key = str(trip_id).strip()
+            if key in ids:
+                return "duplicate_id", columns["id"], trip_id
+            ids.add(key)
+    departure = _time(row[columns["departure"]])
+    if departure is None:
+        return "unparsable_time", columns["departure"], row[columns["departure"]]
+    arrival = None
+    if schema == "tlc":
+        arrival = _time(row[columns["arrival"]])
+        if arrival is None:
+            return "unparsable_time", columns["arrival"], row[columns["arrival"]]
+    zones = []
+    for role in ("origin", "destination"):
+        zone_id = _int(row[columns[role]])
+        if zone_id is None or zone_id not in index:
+            return "unknown_zone", columns[role], row[columns[role]]
+        zones.append(index[zone_id])
+    duration = math.nan
+    if arrival is not None:
+        try:
+            duration = (arrival - departure).total_seconds() / 60.0
+        except TypeError:  # one time with an offset, one without
+            return "unparsable_time", columns["arrival"], row[columns["arrival"]]
+    elif "duration_min" in columns and _present(row[columns["duration_min"]]):
+        value = _float(row[columns["duration_min"]])
+        if value is None or not math.isfinite(value):
+            return "bad_duration", columns["duration_min"], row[columns["duration_min"]]
+        duration = value
+    if duration < 0:
+        column = columns.get("arrival", columns.get("duration_min"))
+        return "negative_duration", column, row[column]
+    if duration == 0:
+        column = columns.get("arrival", columns.get("duration_min"))
+        return "zero_duration", column, row[column]
+    distance = math.nan
+    for role, scale in (("distance_mi", KM_PER_MILE), ("distance_km", 1.0)):
+        if role in columns and _present(row[columns[role]]):
+            value = _float(row[columns[role]])
+            if value is None or not math.isfinite(value) or value < 0:
+                return "bad_distance", columns[role], row[columns[role]]
+            distance = value * scale
+    return departure, zones[0], zones[1], duration, distance
+
+
+def _present(value: Any) -> bool:
+    return value is not None and not (isinstance(value, str) and not value.strip())
+
+
+# ====================================================================================== build
+def import_trips(
+    trips: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    zones: str | os.PathLike[str],
+    *,
+    schema: str = "tlc",
+    strict: bool = False,
+    options: ImportOptions | None = None,
+    options_source: str = "import options",
+) -> tuple[Scenario, ImportReport]:
+    """Build a scenario from trip records (CSV, CSV.gz or Parquet files) and a zone table.
+
+    Returns the scenario and the report of what was used and set aside. Raises
+    `ScenarioError` for an unusable file or option, and, with ``strict``, for the first bad
+    record.
+    """
+    if schema not in SCHEMAS:
+        raise ScenarioError("schema", schema, "'tlc' or 'generic'", source=options_source)
+    options = options or ImportOptions()
+    options.check(options_source)
+    paths = [Path(trips)] if isinstance(trips, (str, os.PathLike)) else [Path(p) for p in trips]
+    if not paths:
+        raise ScenarioError("trips", "no files", "at least one trip-record file")
+    table = read_zone_table(zones)
+    n = len(table.ids)
+    index = {zone_id: i for i, zone_id in enumerate(table.ids)}
+    tally = _Tally(n)
+    seen_ids: set = set()
+    for path in paths:
+        _read_records(path, schema, index, tally, seen_ids, strict)
+    if tally.used == 0:
+        raise ScenarioError(
+            "trips", f"{tally.records} records, none usable", "at least one usable record",
+            source=str(paths[0]),
+        )  # fmt: skip
+
+    days = np.array([len(d) for d in tally.days], dtype=np.float64)
+    divisor = np.repeat(np.maximum(days, 1.0), HOURS_PER_DAY)[:, None, None]
+    demand = tally.counts / divisor  # a weekday with no days has no counts either
+
+    distance, from_trips = _distance(tally, table, options.detour_factor)
+    timed = tally.duration_n > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_duration = tally.duration_sum / tally.duration_n
+    fallback = np.broadcast_to(distance / options.fallback_speed_kmh * 60.0, timed.shape)
+    travel_time = np.where(timed, mean_duration, fallback)
+
+    fleet, rule = _fleet(options, demand, travel_time)
+    spaces = _spaces(options, table, demand, fleet)
+    fees = (
+        table.parking_fee_per_hour
+        if table.parking_fee_per_hour is not None
+        else np.full(n, float(options.parking_fee_per_hour))
+    )
+    name = options.name or "imported"
+    try:
+        value_of_time = ValueOfTime(
+            options.value_of_time, options.value_of_time_median, options.value_of_time_sigma
+        )
+        initial = proportional_placement(fleet, demand.sum(axis=(0, 2)), spaces)
+        scenario = Scenario(
+            name=name,
+            zone_ids=table.ids,
+            zone_names=table.names,
+            centroids_km=table.centroids_km,
+            travel_time_min=travel_time,
+            distance_km=distance,
+            demand_per_hour=demand,
+            parking_spaces=spaces,
+            parking_fee_per_hour=fees,
+            fleet_size=fleet,
+            initial_vehicles=initial,
+            value_of_time=value_of_time,
+            energy_cost_per_km=options.energy_cost_per_km,
+            max_wait_min=options.max_wait_min,
+            description=options.description,
+        )
+    except ScenarioError as error:
+        raise _relocate(error, table, options_source) from None
+    first, last = _day_range(tally)
+    report = ImportReport(
+        records=tally.records,
+        used=tally.used,
+        bad=dict(tally.bad),
+        examples={k: list(v) for k, v in tally.examples.items()},
+        days_per_weekday=tuple(int(d) for d in days),
+        first_day=first,
+        last_day=last,
+        travel_time_from_trips=int(timed.sum()),
+        travel_time_fallback=int((~timed).sum()),
+        distance_from_trips=int(from_trips.sum()),
+        distance_fallback=int((~from_trips).sum()),
+        zero_distance=tally.zero_distance,
+        fleet_size=fleet,
+        fleet_rule=rule,
+    )
+    return scenario, report
+
+
+def _relocate(error: ScenarioError, table: ZoneTable, options_source: str) -> ScenarioError:
+    """Point an error at the zone table's line where the zone is to blame."""
+    zone_fields = {"zone_ids": "id", "zone_names": "name", "centroids_km": "x_km, y_km",
+                   "parking_spaces": "parking_spaces",
+                   "parking_fee_per_hour": "parking_fee_per_hour"}  # fmt: skip
+    if error.field in zone_fields:
+        from_table = error.field != "parking_spaces" or table.parking_spaces is not None
+        from_table &= (
+            error.field != "parking_fee_per_hour" or table.parking_fee_per_hour is not None
+        )
+        if from_table:
+            row = error.row[0] if isinstance(error.row, tuple) else error.row
+            line = table.lines[row] if isinstance(row, int) else None
+            return ScenarioError(
+                zone_fields[error.field], error.value, error.expected, source=table.source,
+                row=line,
+            )  # fmt: skip
+    return ScenarioError(error.field, error.value, error.expected, source=options_source)
+
+
+def _distance(tally: _Tally, table: ZoneTable, detour: float) -> tuple[np.ndarray, np.ndarray]:
+    centroids = table.centroids_km
+    n = len(centroids)
+    straight = np.linalg.norm(centroids[:, None, :] - centroids[None, :, :], axis=-1)
+    if n > 1:
+        others = straight + np.diag(np.full(n, np.inf))
+        np.fill_diagonal(straight, 0.5 * others.min(axis=1))
+    else:
+        straight[0, 0] = 1.0  # one zone: no neighbour to size it by
+    from_trips = tally.distance_n > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        recorded = tally.distance_sum / tally.distance_n
+    distance = np.where(from_trips, recorded, detour * straight)
+    zero = np.argwhere(distance <= 0)
+    if zero.size:
+        i, j = (int(k) for k in zero[0])
+        raise ScenarioError(
+            "x_km, y_km",
+            f"zones {table.ids[i]} and {table.ids[j]} at the same centroid",
+            "distinct centroids, so that the distance between zones without recorded trip "
+            "distances can be estimated",
+            source=table.source,
+            row=table.lines[i],
+        )
+    return distance, from_trips
+
+
+def _fleet(options: ImportOptions, demand: np.ndarray, travel_time: np.ndarray) -> tuple[int, str]:
+    if options.fleet_size is not None:
+        return options.fleet_size, "as set"
+    hour_of_day = np.arange(HOURS_PER_WEEK) % HOURS_PER_DAY
+    busy = (demand * travel_time[hour_of_day]).sum(axis=(1, 2)) / 60.0
+    fleet = max(1, math.ceil(options.fleet_per_peak_vehicle_hour * busy.max()))
+    return fleet, (
+        f"default: {options.fleet_per_peak_vehicle_hour:g} x the peak hour's "
+        f"{busy.max():,.0f} occupied vehicle-hours"
+    )
+
+
+def _spaces(options: ImportOptions, table: ZoneTable, demand: np.ndarray, fleet: int) -> np.ndarray:
+    n = len(table.ids)
+    if table.parking_spaces is not None:
+        return table.parking_spaces
+    if options.parking_spaces is not None:
+        return np.full(n, options.parking_spaces)
+    total = max(fleet, math.ceil(options.spaces_per_vehicle * fleet))
+    drop_offs = demand.sum(axis=(0, 1))
+    return proportional_placement(total, drop_offs, np.full(n, total))
+
+
+def _day_range(tally: _Tally) -> tuple[str | None, str | None]:
+    dates = set().union(*tally.days)
+    if not dates:
+        return None, None
+    return min(dates).isoformat(), max(dates).isoformat()
+
+
+def import_to_folder(
+    trips: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    zones: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    schema: str = "tlc",
+    strict: bool = False,
+    options: ImportOptions | None = None,
+    options_source: str = "import options",
+    arrays: str = "npz",
+) -> tuple[Scenario, ImportReport]:
+    """`import_trips`, then write the scenario folder ``out`` (named after it by default)."""
+    options = options or ImportOptions()
+    if options.name is None:
+        options = ImportOptions(**{**asdict(options), "name": Path(out).resolve().name})
+    if not options.description:
+        files = [Path(trips)] if isinstance(trips, (str, os.PathLike)) else map(Path, trips)
+        options = ImportOptions(
+            **{
+                **asdict(options),
+                "description": f"Imported by savmarl from {', '.join(p.name for p in files)} "
+                f"({schema} schema) and {Path(zones).name}.",
+            }
+        )
+    scenario, report = import_trips(
+        trips, zones, schema=schema, strict=strict, options=options, options_source=options_source
+    )
+    save_scenario(scenario, out, arrays=arrays)
+    return scenario, report

@@ -1,0 +1,148 @@
+"""``savmarl scenario validate | import | show | plot``, run as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from savmarl.cli import main
+
+TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
+
+
+def savmarl(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "savmarl.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def one_error_line(result: subprocess.CompletedProcess) -> str:
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    return lines[0]
+
+
+# Each subprocess pays the command's start-up (a few seconds), so the checks that need a real
+# process run in one each, and the rest call `main` in this process.
+def test_validate_accepts_the_example_and_rejects_a_broken_copy(tmp_path, capsys):
+    assert main(["scenario", "validate", str(TINY3)]) == 0
+    out = capsys.readouterr().out
+    assert "valid" in out and "tiny3: 3 zones, 6 SAVs" in out
+    broken = Path(shutil.copytree(TINY3, tmp_path / "broken"))
+    (broken / "demand.csv").write_text(
+        (broken / "demand.csv").read_text().replace("*, 1, 3, 0.25", "*, 1, 42, 0.25")
+    )
+    line = one_error_line(savmarl("scenario", "validate", broken))
+    assert str(broken / "demand.csv") in line
+    assert "field 'destination_id' at row 9: got 42" in line
+
+
+def test_import_then_show_the_result(tmp_path, capsys):
+    zones = tmp_path / "zones.csv"
+    zones.write_text("id,name,lat,lon\n10,Harbour,40.70,-74.01\n11,Hill,40.72,-73.99\n")
+    trips = tmp_path / "trips.csv"
+    trips.write_text(
+        "departure_time,origin_zone,destination_zone,duration_min\n"
+        + "".join(f"2024-05-0{d} 0{h}:30:00,10,11,12\n" for d in (6, 7) for h in range(10))
+        + "2024-05-06 09:00:00,10,99,12\n"
+    )
+    out = tmp_path / "city"
+    result = savmarl(
+        "scenario", "import", "--trips", trips, "--zones", zones, "--out", out,
+        "--schema", "generic", "--fleet-size", "4", "--parking-fee", "1.5",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "unknown_zone" in result.stdout and "Mon 1  Tue 1" in result.stdout
+    assert (out / "scenario.toml").is_file()
+    shown = savmarl("scenario", "show", out, "--json")
+    summary = json.loads(shown.stdout)
+    assert summary["fleet_size"] == 4 and summary["zones"] == 2
+    assert summary["trips_per_day"]["Mon"] == pytest.approx(10)
+    assert summary["parking_fee_per_hour"] == {"min": 1.5, "max": 1.5}
+    code = main(
+        ["scenario", "import", "--trips", str(trips), "--zones", str(zones), "--out",
+         str(tmp_path / "s"), "--schema", "generic", "--strict"]
+    )  # fmt: skip
+    assert code == 2
+    line = capsys.readouterr().err.strip()
+    assert "row 22" in line and "unknown_zone" in line and "\n" not in line
+    assert not (tmp_path / "s").exists()
+
+
+def test_plot_writes_a_png(tmp_path):
+    out = tmp_path / "map.png"
+    result = savmarl("scenario", "plot", "manhattan61", "--out", out)
+    assert result.returncode == 0, result.stderr
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
+    width, height = struct.unpack(">II", data[16:24])
+    assert width > 400 and height > 400
+    assert len(data) > 20_000
+    from matplotlib.image import imread
+
+    pixels = imread(out)
+    assert pixels.shape[:2] == (height, width) and pixels.std() > 0.05  # not a blank image
+
+
+def test_show_and_simulate_take_a_path(capsys):
+    assert main(["scenario", "show", str(TINY3)]) == 0
+    assert "tiny3: 3 zones" in capsys.readouterr().out
+    assert main(["simulate", "--scenario", str(TINY3), "--k", "2", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["scenario"] == "tiny3" and report["generated"] > 300
+
+
+def test_plot_without_polygons_and_the_list(tmp_path, capsys):
+    assert main(["scenario", "plot", str(TINY3), "--out", str(tmp_path / "t.png")]) == 0
+    assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["scenario", "list"]) == 0
+    listed = capsys.readouterr().out
+    assert "manhattan61" in listed and "atlanta21" in listed
+
+
+@pytest.mark.parametrize("command", ["validate", "import", "plot", "show"])
+def test_new_commands_have_help(command, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["scenario", command, "--help"])
+    assert exit_.value.code == 0
+    assert f"usage: savmarl scenario {command}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["scenario", "show", "paris"], "NAME_OR_PATH"),
+        (["scenario", "validate", "no/such/folder"], "PATH"),
+        (["bench", "--scenario", "paris"], "--scenario"),
+        (["scenario", "import", "--trips", "t.csv", "--zones", "z.csv"], "--out"),
+        ("scenario import --trips t --zones z --out o --fleet-size 0".split(), "--fleet-size"),
+        (["scenario", "plot", "atlanta21"], "--out"),
+    ],
+)
+def test_bad_arguments_give_one_line(args, needle, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    assert exit_.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]
+
+
+def test_import_errors_are_one_line_in_process(tmp_path, capsys):
+    code = main(
+        ["scenario", "import", "--trips", str(tmp_path / "none.csv"), "--zones",
+         str(TINY3 / "zones.csv"), "--out", str(tmp_path / "o")]
+    )  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "zones.csv" in err[0]  # tiny3's zones.csv is no import zone table

@@ -1,0 +1,126 @@
+"""The built-in atlanta21 scenario keeps to its documented brief."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from savmarl.errors import ScenarioError
+from savmarl.scenario import BUILTIN_SCENARIOS, get_builtin, list_scenarios
+from savmarl.scenario.builtins.atlanta21 import build_atlanta21
+
+CORE = 0
+INNER = slice(1, 7)
+OUTER = slice(7, 21)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return get_builtin("atlanta21")
+
+
+def weekday_hours(scenario) -> np.ndarray:
+    """Expected trips in each hour of Monday (24,)."""
+    return scenario.trips_per_hour_of_week()[:24]
+
+
+def test_layout_has_21_zones_core_inner_outer(scenario):
+    assert scenario.n_zones == 21
+    assert scenario.zone_ids == tuple(range(21))
+    assert len(set(scenario.zone_names)) == 21
+    radius = np.linalg.norm(scenario.centroids_km, axis=1)
+    assert radius[CORE] == 0
+    assert np.all((radius[INNER] > 3) & (radius[INNER] < 6))
+    assert np.all((radius[OUTER] > 9) & (radius[OUTER] < 14))
+
+
+def test_distances_and_travel_times_are_plausible(scenario):
+    d = scenario.distance_km
+    assert np.allclose(d, d.T)
+    assert np.all(np.diag(d) < d.min(axis=1, initial=np.inf, where=~np.eye(21, dtype=bool)))
+    tt = scenario.travel_time_min
+    assert tt.shape == (24, 21, 21)
+    # Peak legs are slower than night legs everywhere.
+    assert np.all(tt[8] > tt[3]) and np.all(tt[17] > tt[3])
+    # Implied speeds (less 2 min access) stay within city-street to freeway speeds.
+    speed = 60 * d / (tt - 2.0)
+    assert speed.min() >= 15 and speed.max() <= 80
+
+
+def test_weekday_trips_are_30000(scenario):
+    per_day = scenario.trips_per_day()
+    assert np.allclose(per_day[:5], 30_000, rtol=0.01)
+    assert per_day[:5].mean() == pytest.approx(30_000, rel=1e-9)
+
+
+def test_fleet_is_1000_and_starts_parked(scenario):
+    assert scenario.fleet_size == 1000
+    assert scenario.initial_vehicles.sum() == 1000
+    assert np.all(scenario.initial_vehicles <= scenario.parking_spaces)
+
+
+def test_core_parking_is_scarcest_and_dearest(scenario):
+    fee, spaces = scenario.parking_fee_per_hour, scenario.parking_spaces
+    assert fee[CORE] == fee.max() and np.all(fee[CORE] > fee[1:])
+    assert spaces[CORE] == spaces.min() and np.all(spaces[CORE] < spaces[1:])
+    assert np.all(fee[INNER].min() > fee[OUTER].max())
+
+
+def test_weekday_has_morning_and_evening_peaks(scenario):
+    hourly = weekday_hours(scenario)
+    midday, night = hourly[12], hourly[3]
+    for peak_hour in (7, 8, 17):
+        assert hourly[peak_hour] > 1.3 * midday
+        assert hourly[peak_hour] > 10 * night
+    assert hourly[12] > hourly[3]
+
+
+def test_weekend_is_lighter_and_shaped_differently(scenario):
+    per_day = scenario.trips_per_day()
+    assert np.all(per_day[5:] < per_day[:5].min())
+    assert 0.7 <= per_day[5] / per_day[0] <= 0.8
+    hours = scenario.trips_per_hour_of_week()
+    weekday_shape = hours[:24] / hours[:24].sum()
+    saturday_shape = hours[120:144] / hours[120:144].sum()
+    assert not np.allclose(weekday_shape, saturday_shape, atol=0.01)
+    # Later and midday-centred: the weekend peak falls between 11:00 and 16:00, and the
+    # weekend's morning-peak hour carries a smaller share than a weekday's.
+    assert 11 <= int(saturday_shape.argmax()) <= 15
+    assert saturday_shape[7] < weekday_shape[7]
+    assert saturday_shape.max() < weekday_shape.max()
+
+
+def test_commute_asymmetry(scenario):
+    demand = scenario.demand_per_hour  # Monday is hours 0-23
+    into_core = demand[:, 1:, CORE].sum(axis=1)
+    out_of_core = demand[:, CORE, 1:].sum(axis=1)
+    assert into_core[8] > 1.5 * out_of_core[8]
+    assert out_of_core[17] > 1.5 * into_core[17]
+    # Suburbs send more to the core in the morning than they get back from it.
+    assert demand[8, OUTER, CORE].sum() > demand[8, CORE, OUTER].sum()
+    assert demand[17, CORE, OUTER].sum() > demand[17, OUTER, CORE].sum()
+
+
+def test_some_intra_zone_trips(scenario):
+    daily = scenario.demand_per_hour[:24].sum(axis=0)
+    share = np.trace(daily) / daily.sum()
+    assert 0.01 < share < 0.35
+
+
+def test_building_is_deterministic(scenario):
+    assert build_atlanta21() == build_atlanta21()
+    assert build_atlanta21() == scenario
+    assert get_builtin("atlanta21") is scenario  # cached
+
+
+def test_registry():
+    assert list_scenarios() == ["atlanta21", "manhattan61"]
+    assert "atlanta21" in BUILTIN_SCENARIOS
+    with pytest.raises(TypeError):
+        BUILTIN_SCENARIOS["x"] = build_atlanta21  # type: ignore[index]
+
+
+@pytest.mark.parametrize("name", ["atlanta-21", "Atlanta21", "", 21])
+def test_unknown_name_raises_scenario_error(name):
+    with pytest.raises(ScenarioError, match="one of: atlanta21"):
+        get_builtin(name)

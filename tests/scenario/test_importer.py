@@ -1,0 +1,241 @@
+"""Importing trip records: demand averaged over the days present, travel times from durations
+with a documented fallback, and every unusable record counted by reason."""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from savmarl.errors import ScenarioError
+from savmarl.scenario import load_scenario
+from savmarl.scenario.importer import (
+    KM_PER_MILE,
+    REASONS,
+    ImportOptions,
+    import_to_folder,
+    import_trips,
+    read_zone_table,
+)
+
+ZONES = "id,name,x_km,y_km\n1,North,0,2\n2,Centre,0,0\n3,South,0,-2\n"
+TLC_HEADER = (
+    "VendorID,tpep_pickup_datetime,tpep_dropoff_datetime,passenger_count,trip_distance,"
+    "PULocationID,DOLocationID"
+)
+GOOD_TLC = [
+    # 2018-01-01 and 2018-01-08 are Mondays: three 08:00 trips North -> Centre over two Mondays
+    "1,2018-01-01 08:10:00,2018-01-01 08:22:00,1,1.5,1,2",
+    "1,2018-01-01 08:40:00,2018-01-01 08:50:00,1,1.5,1,2",
+    "2,2018-01-08 08:05:00,2018-01-08 08:19:00,1,2.0,1,2",
+    "2,2018-01-02 17:30:00,2018-01-02 17:45:00,1,1.2,2,3",  # Tuesday
+    "2,2018-01-06 23:59:00,2018-01-07 00:09:00,1,,2,1",  # Saturday, no distance
+]
+BAD_TLC = {
+    # one record per reason, on a Wednesday, so no bad record adds a Wednesday to the divisors
+    "unknown_zone": "1,2018-01-03 09:00:00,2018-01-03 09:10:00,1,1.0,264,2",
+    "negative_duration": "1,2018-01-03 09:00:00,2018-01-03 08:50:00,1,1.0,1,2",
+    "unparsable_time": "1,03/01/2018 9 o'clock,2018-01-03 08:50:00,1,1.0,1,2",
+    "zero_duration": "1,2018-01-03 09:00:00,2018-01-03 09:00:00,1,1.0,1,2",
+    "bad_distance": "1,2018-01-03 09:00:00,2018-01-03 09:10:00,1,-1,1,2",
+    "malformed_row": "1,2018-01-03 09:00:00",
+}
+
+
+@pytest.fixture
+def files(tmp_path: Path) -> dict[str, Path]:
+    zones = tmp_path / "zones.csv"
+    zones.write_text(ZONES)
+    good = tmp_path / "good.csv"
+    good.write_text("\n".join([TLC_HEADER, *GOOD_TLC]) + "\n")
+    mixed = tmp_path / "trips.csv"
+    mixed.write_text("\n".join([TLC_HEADER, *GOOD_TLC, *BAD_TLC.values()]) + "\n")
+    return {"zones": zones, "good": good, "mixed": mixed}
+
+
+def test_tlc_demand_is_averaged_over_the_days_of_each_weekday(files):
+    scenario, report = import_trips(files["mixed"], files["zones"])
+    assert report.days_per_weekday == (2, 1, 0, 0, 0, 1, 0)
+    d = scenario.demand_per_hour
+    assert d[8, 0, 1] == pytest.approx(3 / 2)  # three Monday-08:00 trips over two Mondays
+    assert d[24 + 17, 1, 2] == pytest.approx(1.0)  # one Tuesday
+    assert d[5 * 24 + 23, 1, 0] == pytest.approx(1.0)  # the Saturday trip starts at 23:59
+    assert d.sum() == pytest.approx(3 / 2 + 1 + 1)
+    assert scenario.trips_per_day()[2] == 0  # the Wednesday records were all bad
+    assert report.first_day == "2018-01-01" and report.last_day == "2018-01-08"
+
+
+def test_travel_time_from_durations_then_the_fallback_speed(files):
+    scenario, report = import_trips(files["good"], files["zones"])
+    tt, km = scenario.travel_time_min, scenario.distance_km
+    assert tt[8, 0, 1] == pytest.approx((12 + 10 + 14) / 3)
+    assert tt[17, 1, 2] == pytest.approx(15.0)
+    assert tt[23, 1, 0] == pytest.approx(10.0)
+    assert km[0, 1] == pytest.approx((1.5 + 1.5 + 2.0) / 3 * KM_PER_MILE)
+    assert km[1, 2] == pytest.approx(1.2 * KM_PER_MILE)
+    assert km[1, 0] == pytest.approx(1.3 * 2.0)  # no distance recorded: 1.3 x straight line
+    assert km[0, 2] == pytest.approx(1.3 * 4.0)
+    assert km[1, 1] == pytest.approx(1.3 * 0.5 * 2.0)  # half the way to the nearest centroid
+    assert tt[9, 0, 1] == pytest.approx(km[0, 1] / 18.0 * 60)  # no 09:00 trip: 18 km/h
+    assert tt[3, 0, 2] == pytest.approx(km[0, 2] / 18.0 * 60)
+    assert report.travel_time_from_trips == 3 and report.travel_time_fallback == 24 * 9 - 3
+    assert report.distance_from_trips == 2 and report.distance_fallback == 7
+
+
+def test_every_bad_record_is_counted_by_reason(files):
+    _, report = import_trips(files["mixed"], files["zones"])
+    assert report.records == len(GOOD_TLC) + len(BAD_TLC)
+    assert report.used == len(GOOD_TLC)
+    assert report.bad == {reason: int(reason in BAD_TLC) for reason in REASONS}
+    assert report.bad_total == len(BAD_TLC)
+    assert "trips.csv row 7: PULocationID = '264'" in report.examples["unknown_zone"][0]
+    text = report.format()
+    for reason in BAD_TLC:
+        assert reason in text
+    assert "no records on Wed, Thu, Fri, Sun" in text
+
+
+@pytest.mark.parametrize("reason", sorted(BAD_TLC))
+def test_strict_fails_on_any_bad_record(tmp_path, files, reason):
+    path = tmp_path / f"{reason}.csv"
+    path.write_text("\n".join([TLC_HEADER, *GOOD_TLC, BAD_TLC[reason]]) + "\n")
+    import_trips(path, files["zones"])  # not strict: imported, the record set aside
+    with pytest.raises(ScenarioError, match=reason) as caught:
+        import_trips(path, files["zones"], strict=True)
+    assert caught.value.source == str(path)
+    assert caught.value.row == len(GOOD_TLC) + 2  # the line of the bad record
+
+
+def test_generic_schema_with_durations_ids_and_distances(tmp_path, files):
+    trips = tmp_path / "generic.csv"
+    trips.write_text(
+        "trip_id,departure_time,origin_zone,destination_zone,duration_min,distance_km\n"
+        "a,2024-03-04T07:15:00,1,3,20,5.5\n"  # Monday
+        "b,2024-03-04T07:45:00,1,3,10,\n"
+        "c,2024-03-11T07:30:00,3,1,,4.5\n"  # Monday, no duration
+        "a,2024-03-12T07:30:00,3,1,5,4.5\n"  # duplicate id
+        "d,2024-03-13T07:30:00,3,1,-5,4.5\n"
+        "e,2024-03-13T07:30:00,3,1,soon,4.5\n"
+        "f,2024-03-13,3,1,5,4.5\n"  # a date without a time of day
+        "g,2024-03-13T07:30:00,3,x,5,4.5\n"
+    )
+    scenario, report = import_trips(trips, files["zones"], schema="generic")
+    assert report.bad["duplicate_id"] == 1 and report.bad["negative_duration"] == 1
+    assert report.bad["bad_duration"] == 1 and report.bad["unparsable_time"] == 1
+    assert report.bad["unknown_zone"] == 1 and report.used == 3
+    assert report.days_per_weekday == (2, 0, 0, 0, 0, 0, 0)
+    assert scenario.demand_per_hour[7, 0, 2] == pytest.approx(1.0)  # 2 trips, 2 Mondays
+    assert scenario.travel_time_min[7, 0, 2] == pytest.approx(15.0)
+    assert scenario.distance_km[0, 2] == pytest.approx(5.5)
+    assert scenario.distance_km[2, 0] == pytest.approx(4.5)
+    assert scenario.travel_time_min[7, 2, 0] == pytest.approx(4.5 / 18 * 60)
+
+
+def test_parquet_gives_the_same_scenario_as_csv(tmp_path, files):
+    pa = pytest.importorskip("pyarrow")
+    pq = pytest.importorskip("pyarrow.parquet")
+
+    def stamp(text: str) -> dt.datetime:
+        return dt.datetime.fromisoformat(text)
+
+    rows = [line.split(",") for line in GOOD_TLC]
+    table = pa.table(
+        {
+            "tpep_pickup_datetime": pa.array([stamp(r[1]) for r in rows], pa.timestamp("ns")),
+            "tpep_dropoff_datetime": pa.array([stamp(r[2]) for r in rows], pa.timestamp("us")),
+            "trip_distance": [float(r[4]) if r[4] else None for r in rows],
+            "PULocationID": [int(r[5]) for r in rows],
+            "DOLocationID": [int(r[6]) for r in rows],
+        }
+    )
+    path = tmp_path / "trips.parquet"
+    pq.write_table(table, path)
+    from_parquet, report = import_trips(path, files["zones"])
+    from_csv, _ = import_trips(files["good"], files["zones"])
+    assert report.used == len(GOOD_TLC)
+    assert from_parquet == from_csv
+
+
+def test_options_config_and_defaults(tmp_path, files):
+    config = tmp_path / "city.toml"
+    config.write_text(
+        'fleet_size = 7\nparking_fee_per_hour = 3.5\nparking_spaces = 5\nname = "x"\n'
+    )
+    options = ImportOptions.from_config(config, fleet_size=9)  # an option beats the file
+    scenario, report = import_trips(files["good"], files["zones"], options=options)
+    assert scenario.fleet_size == 9 and report.fleet_rule == "as set"
+    assert scenario.parking_spaces.tolist() == [5, 5, 5]
+    assert scenario.parking_fee_per_hour.tolist() == [3.5, 3.5, 3.5]
+    assert scenario.name == "x"
+    default, report = import_trips(files["good"], files["zones"])
+    hour_of_day = np.arange(168) % 24
+    busy = (default.demand_per_hour * default.travel_time_min[hour_of_day]).sum(axis=(1, 2)) / 60
+    assert default.fleet_size == max(1, math.ceil(1.5 * busy.max()))
+    assert default.parking_spaces.sum() >= default.fleet_size
+    assert default.max_wait_min == 30.0
+    (tmp_path / "typo.toml").write_text("fleet_sise = 7\n")
+    with pytest.raises(ScenarioError, match="fleet_sise") as caught:
+        ImportOptions.from_config(tmp_path / "typo.toml")
+    assert caught.value.source == str(tmp_path / "typo.toml")
+
+
+def test_fleet_larger_than_the_spaces_names_the_option(files):
+    options = ImportOptions(fleet_size=100, parking_spaces=2)
+    with pytest.raises(ScenarioError, match="fleet_size") as caught:
+        import_trips(files["good"], files["zones"], options=options, options_source="city.toml")
+    assert caught.value.source == "city.toml"
+
+
+def test_zone_table_in_lat_lon_and_its_errors(tmp_path):
+    path = tmp_path / "zones.csv"
+    path.write_text(
+        "id,name,lat,lon,parking_fee_per_hour\n1,A,40.75,-73.99,4\n2,B,40.76,-73.99,1\n"
+    )
+    table = read_zone_table(path)
+    assert table.projected
+    gap = np.linalg.norm(table.centroids_km[1] - table.centroids_km[0])
+    assert gap == pytest.approx(6371.0088 * math.radians(0.01), rel=1e-9)  # 1.112 km
+    assert table.parking_fee_per_hour.tolist() == [4.0, 1.0]
+    bad = {
+        "id,name,lat\n1,A,40\n": "centroid",
+        "id,name,x_km,y_km,lat,lon\n1,A,0,0,40,-73\n": "centroid",
+        "id,name,x_km,y_km\n1,A,0,0\n1,B,1,1\n": "id",
+        "id,name,x_km,y_km\n1,A,0,north\n": "y_km",
+        "id,name,lat,lon\n1,A,95,-73\n": "lat, lon",
+        "id,name,x_km,y_km,borough\n1,A,0,0,M\n": "borough",
+        "id,x_km,y_km\n1,0,0\n": "name",
+    }
+    for text, field in bad.items():
+        path.write_text(text)
+        with pytest.raises(ScenarioError) as caught:
+            read_zone_table(path)
+        assert caught.value.field == field and caught.value.source == str(path), text
+
+
+def test_coincident_centroids_fail_loudly(tmp_path, files):
+    zones = tmp_path / "same.csv"
+    zones.write_text("id,name,x_km,y_km\n1,North,0,0\n2,Centre,0,0\n3,South,0,-2\n")
+    with pytest.raises(ScenarioError, match="same centroid"):
+        import_trips(files["good"], zones)
+
+
+def test_missing_column_and_no_usable_record(tmp_path, files):
+    trips = tmp_path / "trips.csv"
+    trips.write_text("pickup,PULocationID,DOLocationID\n2018-01-01 08:00:00,1,2\n")
+    with pytest.raises(ScenarioError, match="tpep_pickup_datetime") as caught:
+        import_trips(trips, files["zones"])
+    assert caught.value.source == str(trips)
+    trips.write_text(TLC_HEADER + "\n" + BAD_TLC["unknown_zone"] + "\n")
+    with pytest.raises(ScenarioError, match="none usable"):
+        import_trips(trips, files["zones"])
+
+
+def test_import_writes_a_loadable_scenario_folder(tmp_path, files):
+    out = tmp_path / "springfield"
+    scenario, _ = import_to_folder(files["mixed"], files["zones"], out, arrays="csv")
+    assert scenario.name == "springfield"
+    assert "trips.csv" in scenario.description
+    assert load_scenario(out) == scenario

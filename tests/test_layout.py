@@ -1,0 +1,163 @@
+"""The package layout: one installed name, and layers that import only downwards.
+
+The layers, from the bottom up (README, "Layout"):
+
+0. foundation: ``savmarl.errors``, ``io``, ``validation``, ``vocabulary``;
+1. core: ``savmarl.sim`` and ``savmarl.scenario`` (numpy, numba, scipy; no RL library);
+2. envs: ``savmarl.envs`` and ``savmarl.fleet_v0`` (gymnasium, pettingzoo; no torch);
+3. ``savmarl.policies`` (torch only here and above);
+4. ``savmarl.experiments``;
+5. ``savmarl.cli``, the ``savmarl`` command.
+
+Every import counts, including those inside functions: a lazy import upwards is still a cycle.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCES = {"savmarl": ROOT / "savmarl", "savmarl.policies": ROOT / "policies",
+           "savmarl.experiments": ROOT / "experiments"}  # fmt: skip
+LAYERS = (
+    ("foundation", ("savmarl.errors", "savmarl.io", "savmarl.validation", "savmarl.vocabulary")),
+    ("core", ("savmarl", "savmarl.sim", "savmarl.scenario")),
+    ("envs", ("savmarl.envs", "savmarl.fleet_v0")),
+    ("policies", ("savmarl.policies",)),
+    ("experiments", ("savmarl.experiments",)),
+    ("cli", ("savmarl.cli", "savmarl.__main__")),
+)
+FORBIDDEN_BELOW = {
+    "core": ("gymnasium", "pettingzoo", "supersuit", "torch"),
+    "envs": ("torch",),
+}
+"""Third-party packages a layer and every layer under it must not import."""
+
+
+def module_files() -> dict[str, Path]:
+    """Every savmarl module, by its installed name."""
+    modules = {}
+    for package, folder in SOURCES.items():
+        for path in folder.rglob("*.py"):
+            if package == "savmarl" and path.relative_to(folder).parts[0] in (
+                "policies",
+                "experiments",
+            ):
+                continue
+            parts = list(path.relative_to(folder).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            modules[".".join([package, *parts])] = path
+    return modules
+
+
+def layer_of(module: str) -> int:
+    """The layer of a savmarl module: the longest matching prefix wins."""
+    best, length = None, -1
+    for index, (_, prefixes) in enumerate(LAYERS):
+        for prefix in prefixes:
+            matches = module == prefix or module.startswith(prefix + ".")
+            if matches and len(prefix) > length:
+                best, length = index, len(prefix)
+    assert best is not None, f"{module} belongs to no layer: add it to LAYERS"
+    return best
+
+
+def imports_of(path: Path, module: str) -> list[tuple[str, int]]:
+    """(imported module, line) for every import statement in the file, lazy ones included."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [(alias.name, node.lineno) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")
+                anchor = anchor[: len(anchor) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            found.append((base, node.lineno))
+            # ``from savmarl import fleet_v0`` imports the module savmarl.fleet_v0
+            found += [(f"{base}.{alias.name}", node.lineno) for alias in node.names]
+    return found
+
+
+def test_every_module_belongs_to_a_layer():
+    for module in module_files():
+        layer_of(module)
+
+
+def test_no_module_imports_from_a_layer_above_its_own():
+    modules = module_files()
+    upward = []
+    for module, path in modules.items():
+        own = layer_of(module)
+        for imported, line in imports_of(path, module):
+            if imported not in modules:
+                continue  # a name inside a module, or a third-party package
+            if layer_of(imported) > own:
+                upward.append(
+                    f"{path.relative_to(ROOT)}:{line}: {LAYERS[own][0]} module {module} imports "
+                    f"{imported} ({LAYERS[layer_of(imported)][0]})"
+                )
+    assert not upward, "\n".join(upward)
+
+
+@pytest.mark.parametrize("layer", sorted(FORBIDDEN_BELOW))
+def test_lower_layers_import_no_rl_library(layer):
+    modules = module_files()
+    top = next(i for i, (name, _) in enumerate(LAYERS) if name == layer)
+    forbidden = FORBIDDEN_BELOW[layer]
+    bad = [
+        f"{path.relative_to(ROOT)}:{line}: {imported}"
+        for module, path in modules.items()
+        if layer_of(module) <= top
+        for imported, line in imports_of(path, module)
+        if imported.split(".")[0] in forbidden
+    ]
+    assert not bad, "\n".join(bad)
+
+
+BARE = re.compile(r"^(policies|experiments)(\.\w+)*(:\w+)?$")
+"""A bare top-level name, or an import path in a string ("policies.lp:LPPolicy")."""
+
+
+def bare_imports(path: Path) -> list[str]:
+    """The imports of ``policies`` or ``experiments`` without ``savmarl.`` in one file."""
+    where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            # import paths in strings: registries, monkeypatch targets, entry points
+            names = [node.value] if "." in node.value or ":" in node.value else []
+        found += [f"{where}:{node.lineno}: {n}" for n in names if BARE.match(n)]
+    return found
+
+
+def test_no_bare_policies_or_experiments_import():
+    """Everything uses the installed names savmarl.policies and savmarl.experiments."""
+    folders = ("savmarl", "policies", "experiments", "tests", "examples")
+    bare = [hit for folder in folders for path in ROOT.glob(f"{folder}/**/*.py")
+            for hit in bare_imports(path)]  # fmt: skip
+    assert not bare, "\n".join(bare)
+
+
+def test_the_checks_see_an_upward_import(tmp_path):
+    """The layer check reads the import graph: a planted upward import is found."""
+    planted = tmp_path / "core.py"
+    planted.write_text("def f():\n    from savmarl.policies import make_policy\n")
+    imported = [name for name, _ in imports_of(planted, "savmarl.sim.core")]
+    assert "savmarl.policies" in imported
+    assert layer_of("savmarl.sim.core") < layer_of("savmarl.policies")
+    planted.write_text('import policies\nTARGET = "experiments.runs:execute"\n')
+    assert len(bare_imports(planted)) == 2
