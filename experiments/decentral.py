@@ -39,6 +39,7 @@ from savmarl.experiments.report import (
 from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 
+from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.validation import check_choice
@@ -97,8 +98,7 @@ def build_arms(args: Args) -> list[Arm]:
                 "train",
                 algorithm,
                 sharing=sharing,
-                actions=args.actions,
-                k=args.k,
+                env=EnvConfig(actions=args.actions, k=args.k),
                 seed=seed,
                 weeks=args.weeks,
                 scenario=args.scenario,

@@ -39,6 +39,7 @@ from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.policies import fixed_policies
 
+from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.validation import check_choice
@@ -84,16 +85,17 @@ class Args(ExperimentArgs):
 
 def build_arms(args: Args) -> list[Arm]:
     """The reference first, then the learners, then the other baselines; all seeds of each."""
+    env = EnvConfig(k=args.k)
 
     def baseline(policy: str, seed: int) -> Arm:
         spec = RunSpec(
-            "baseline", policy, k=args.k, seed=seed, weeks=args.weeks, scenario=args.scenario
+            "baseline", policy, env=env, seed=seed, weeks=args.weeks, scenario=args.scenario
         )
         return Arm(NAMES.get(policy, policy), spec)
 
     def learner(algorithm: str, seed: int) -> Arm:
         spec = RunSpec(
-            "train", algorithm, k=args.k, seed=seed, weeks=args.weeks, scenario=args.scenario
+            "train", algorithm, env=env, seed=seed, weeks=args.weeks, scenario=args.scenario
         )
         return Arm(NAMES[algorithm], spec)
 

@@ -29,6 +29,7 @@ from savmarl.experiments.runs import Arm, RunSpec, file_sha256
 from savmarl.experiments.stats import estimate
 from savmarl.policies import POLICIES, list_policies, trained_policies
 
+from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.scenario import Scenario, load_scenario
@@ -124,8 +125,7 @@ def build_arms(args: Args, scenario: Scenario) -> list[Arm]:
             RunSpec(
                 "baseline",
                 args.policy,
-                actions=args.actions,
-                k=args.k,
+                env=EnvConfig(actions=args.actions, k=args.k),
                 seed=seed,
                 weeks=args.weeks,
                 scenario=args.scenario,

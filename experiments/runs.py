@@ -23,15 +23,23 @@ import hashlib
 import json
 import os
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from savmarl.policies import POLICIES, PolicyContext, make_policy
 
+from savmarl.envs.core import EnvConfig
+from savmarl.envs.parallel import FleetPlannerParallelEnv
+from savmarl.envs.planner import action_table
+from savmarl.envs.rollout import play_episode
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import write_json_atomic
-from savmarl.scenario import HOURS_PER_WEEK
+from savmarl.scenario import HOURS_PER_WEEK, load_scenario
+from savmarl.sim import summarize
+from savmarl.validation import check_choice, check_integer
+from savmarl.vocabulary import ALGORITHMS, SHARING
 
 KINDS = ("train", "baseline")
 DONE = "done.json"
@@ -53,10 +61,9 @@ class RunSpec:
     sharing: str = "centralised"
     """How a learner shares its network: centralised, shared or independent. Baselines always
     decide as the centralised planner."""
-    actions: str = "nearest"
-    """``"nearest"`` (the k nearest zones) or ``"all"``."""
-    k: int = 4
-    """Zones per nearest action; set to 0 for ``actions="all"``, which ignores it."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The env options. A run plays whole weeks with the mask in the info, so it leaves
+    ``episode_hours``, ``mask_mode`` and ``render_mode`` at their defaults."""
     seed: int = 0
     weeks: int = 100
     scenario: str = "atlanta21"
@@ -69,29 +76,26 @@ class RunSpec:
     """The checkpoint file's digest: the run id follows the weights, not the path."""
 
     def __post_init__(self) -> None:
-        from savmarl.policies import POLICIES
-        from savmarl.policies.config import ALGORITHMS
-        from savmarl.policies.networks import SHARING
-
-        if self.kind not in KINDS:
-            raise ConfigError("kind", self.kind, f"one of {KINDS}")
+        check_choice("kind", self.kind, KINDS)
         if self.kind == "train" and self.method not in ALGORITHMS:
             raise ConfigError("method", self.method, f"a learner, one of {ALGORITHMS}")
         if self.kind == "baseline" and self.method not in POLICIES:
             raise ConfigError("method", self.method, f"a policy, one of {tuple(POLICIES)}")
-        if self.sharing not in SHARING:
-            raise ConfigError("sharing", self.sharing, f"one of {SHARING}")
+        check_choice("sharing", self.sharing, SHARING)
         if self.kind == "baseline" and self.sharing != "centralised":
             raise ConfigError("sharing", self.sharing, "'centralised' for a baseline run")
-        if self.actions not in ("nearest", "all"):
-            raise ConfigError("actions", self.actions, "'nearest' or 'all'")
-        if self.actions == "all":
-            object.__setattr__(self, "k", 0)  # k means nothing here; keep the id unique
-        _integer("k", self.k, 1 if self.actions == "nearest" else 0)
-        _integer("seed", self.seed, 0)
-        _integer("weeks", self.weeks, 1)
+        if not isinstance(self.env, EnvConfig):
+            raise ConfigError("env", self.env, "an EnvConfig")
+        for name in ("episode_hours", "mask_mode", "render_mode"):
+            if name in self.env.changed():
+                value = getattr(self.env, name)
+                raise ConfigError(f"env.{name}", value, "its default: a run sets it itself")
+        if self.env.actions == "all":  # k means nothing here; keep the id unique
+            object.__setattr__(self, "env", self.env.replace(k=EnvConfig().k))
+        check_integer("seed", self.seed, 0)
+        check_integer("weeks", self.weeks, 1)
         if self.fleet_size is not None:
-            _integer("fleet_size", self.fleet_size, 1)
+            check_integer("fleet_size", self.fleet_size, 1)
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ConfigError("scenario", self.scenario, "a built-in name or a path")
 
@@ -110,9 +114,27 @@ class RunSpec:
         parts.append(f"seed{self.seed}")
         return "-".join([*parts, digest])
 
+    @property
+    def actions(self) -> str:
+        """The action space: ``"nearest"`` or ``"all"``."""
+        return self.env.actions
+
+    @property
+    def k(self) -> int:
+        """Zones per nearest action; 0 for ``actions="all"``, which ignores it."""
+        return self.env.k if self.env.actions == "nearest" else 0
+
     def as_dict(self) -> dict[str, Any]:
-        """A JSON-ready copy of the fields."""
-        return dataclasses.asdict(self)
+        """A JSON-ready copy of the fields, the env's options flattened among them.
+
+        ``actions`` and ``k`` are always there; the env's other options only where they differ
+        from their defaults, so adding an env option (with a default) changes no run id.
+        """
+        extra = {n: v for n, v in self.env.changed().items() if n not in ("actions", "k")}
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        fields.pop("env")
+        head = {name: fields.pop(name) for name in ("kind", "method", "sharing")}
+        return {**head, "actions": self.actions, "k": self.k, **extra, **fields}
 
 
 @dataclass(frozen=True)
@@ -194,8 +216,6 @@ def _locked(folder: Path) -> Iterator[None]:
 def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None) -> None:
     from savmarl.policies.training import write_weeks_csv
 
-    from savmarl.scenario import load_scenario
-
     write_json_atomic(folder / SPEC, {"run_id": spec.run_id, **spec.as_dict()})
     scenario = load_scenario(spec.scenario)
     if spec.fleet_size is not None:
@@ -236,39 +256,20 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
             on_week(record)
 
     result = train(
-        scenario,
-        config,
-        actions=spec.actions,
-        k=max(spec.k, 1),
-        checkpoint=folder / CHECKPOINT,
-        on_week=after_week,
+        scenario, config, env=spec.env, checkpoint=folder / CHECKPOINT, on_week=after_week
     )
     return result.weeks
 
 
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
     """Simulate the policy for each week on the training weeks' env seeds."""
-    from savmarl.policies import PolicyContext, make_policy
     from savmarl.policies.training import WeekRecord, week_seed, write_weeks_csv
 
-    from savmarl.envs.core import EnvConfig
-    from savmarl.envs.parallel import FleetPlannerParallelEnv
-    from savmarl.envs.planner import action_table
-    from savmarl.envs.rollout import play_episode
-    from savmarl.sim import summarize
-
-    k = max(spec.k, 1)
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
-    table = action_table(scenario, spec.actions, k)
-    config = EnvConfig(
-        scenario=scenario,
-        actions=spec.actions,
-        k=k,
-        mask_mode="info",
-        episode_hours=HOURS_PER_WEEK,
-    )
-    env = FleetPlannerParallelEnv(config)
+    table = action_table(scenario, spec.env.actions, spec.env.k)
+    config = spec.env.replace(mask_mode="info", episode_hours=HOURS_PER_WEEK)
+    env = FleetPlannerParallelEnv(scenario, config)
     for week in range(len(records), spec.weeks):
         # a fresh policy every week: each week depends on its seeds only, so resuming is exact
         policy = make_policy(spec.method, PolicyContext(scenario, table, spec.checkpoint))
@@ -306,8 +307,3 @@ def read_done(spec: RunSpec, run_dir: str | os.PathLike) -> dict[str, Any]:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SavmarlError(f"run {spec.run_id}: not complete (no {path})") from None
-
-
-def _integer(name: str, value: Any, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(name, value, f"an integer >= {low}")

@@ -105,16 +105,15 @@ class _PlannerView:
 
 
 def make_env(
-    scenario: Scenario, config: LearnerConfig, actions: str, k: int, reward: str
+    scenario: Scenario, config: LearnerConfig, env: EnvConfig | None = None
 ) -> FleetParallelEnv | FleetPlannerParallelEnv:
-    """The planner env for the centralised learner, the zones-as-agents env otherwise."""
-    env_config = EnvConfig(
-        scenario=scenario, actions=actions, k=k, reward=reward, mask_mode="info",
-        episode_hours=config.episode_hours,
-    )  # fmt: skip
-    if config.sharing == "centralised":
-        return FleetPlannerParallelEnv(env_config)
-    return FleetParallelEnv(env_config)
+    """The planner env for the centralised learner, the zones-as-agents env otherwise.
+
+    The learner decides the episode length and reads the mask from the info.
+    """
+    env_config = EnvConfig.build(env, mask_mode="info", episode_hours=config.episode_hours)
+    view = FleetPlannerParallelEnv if config.sharing == "centralised" else FleetParallelEnv
+    return view(scenario, env_config)
 
 
 def make_learner(n_zones: int, n_actions: int, config: LearnerConfig):
@@ -134,22 +133,21 @@ def train(
     scenario: Scenario,
     config: LearnerConfig,
     *,
-    actions: str = "nearest",
-    k: int = 4,
-    reward: str = "paper",
+    env: EnvConfig | None = None,
     checkpoint: str | os.PathLike | None = None,
     on_week: Callable[[WeekRecord], None] | None = None,
 ) -> TrainResult:
-    """Train for ``config.weeks`` weeks; resume from ``checkpoint`` if it exists.
+    """Train for ``config.weeks`` weeks on the env ``env``; resume from ``checkpoint`` if it
+    exists.
 
     The checkpoint is rewritten atomically after every week, so an interrupted run resumes
     from its last completed week and ends with exactly the numbers of an uninterrupted one.
     """
-    env = make_env(scenario, config, actions, k, reward)
-    view = _PlannerView(env)
-    n_zones, n_actions = env.core.n_zones, env.core.n_actions
+    fleet_env = make_env(scenario, config, env)
+    view = _PlannerView(fleet_env)
+    n_zones, n_actions = fleet_env.core.n_zones, fleet_env.core.n_actions
     learner = make_learner(n_zones, n_actions, config)
-    meta = {"scenario": scenario.name, "actions": actions, "k": k, "reward": reward}
+    meta = {"scenario": scenario.name, **env_meta(fleet_env.config)}
     records: list[WeekRecord] = []
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
@@ -221,6 +219,12 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     return saved
 
 
+def env_meta(config: EnvConfig) -> dict[str, Any]:
+    """The env options a checkpoint records: those that change what is learnt."""
+    options = config.as_dict()
+    return {name: options[name] for name in ("actions", "k", "reward", "start_hour")}
+
+
 def _check_compatible(
     path: Path, saved: dict[str, Any], config: LearnerConfig, meta: dict[str, Any]
 ) -> None:
@@ -232,6 +236,9 @@ def _check_compatible(
             raise ConfigError(
                 f"{key} (resuming {path})", new.get(key), f"{old.get(key)!r}, as when it was made"
             )
+    defaults = EnvConfig().as_dict()
     for key, value in meta.items():
-        if saved.get(key) != value:
-            raise ConfigError(f"{key} (resuming {path})", value, f"{saved.get(key)!r}")
+        # an option a checkpoint does not record had its default when it was made
+        before = saved.get(key, defaults.get(key))
+        if before != value:
+            raise ConfigError(f"{key} (resuming {path})", value, f"{before!r}")

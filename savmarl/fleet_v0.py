@@ -7,37 +7,32 @@ observations, infos = env.reset(seed=0)
 
 from __future__ import annotations
 
+from typing import Any
+
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from savmarl.envs.core import EnvConfig, resolve_scenario
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
-from savmarl.errors import ConfigError
-from savmarl.scenario import HOURS_PER_WEEK, Scenario
+from savmarl.scenario import Scenario
+from savmarl.validation import check_flag
 
 
 def parallel_env(
     scenario: str | Scenario = "atlanta21",
-    actions: str = "nearest",
-    k: int = 4,
     centralised: bool = False,
-    reward: str = "paper",
-    mask_mode: str = "dict",
-    render_mode: str | None = None,
-    episode_hours: int = HOURS_PER_WEEK,
-    start_hour: int = 0,
+    config: EnvConfig | None = None,
+    **options: Any,
 ) -> FleetParallelEnv | FleetPlannerParallelEnv:
     """The parallel env: zones as agents, or with ``centralised=True`` the study's one planner.
 
+    ``options`` are the fields of `EnvConfig` (``actions``, ``k``, ``reward``, ``mask_mode``,
+    ``episode_hours``, ``start_hour``, ``render_mode``), set over ``config`` if one is given.
     See `FleetParallelEnv` and `FleetPlannerParallelEnv` for spaces, rewards and infos.
     """
-    if not isinstance(centralised, bool):
-        raise ConfigError("centralised", centralised, "True or False")
-    config = EnvConfig(
-        scenario=resolve_scenario(scenario), actions=actions, k=k, reward=reward,
-        mask_mode=mask_mode, episode_hours=episode_hours, start_hour=start_hour,
-        render_mode=render_mode,
-    )  # fmt: skip
-    return FleetPlannerParallelEnv(config) if centralised else FleetParallelEnv(config)
+    check_flag("centralised", centralised)
+    env_config = EnvConfig.build(config, **options)
+    view = FleetPlannerParallelEnv if centralised else FleetParallelEnv
+    return view(resolve_scenario(scenario), env_config)
 
 
 def env(**kwargs):

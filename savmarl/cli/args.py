@@ -111,7 +111,7 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-def _help_text(doc: str, default: Any) -> str:
+def _help_text(doc: str, default: Any = None) -> str:
     text = doc[:1].lower() + doc[1:].rstrip(".")
     if default is not None and not isinstance(default, bool):
         shown = ",".join(default) if isinstance(default, tuple) else default
@@ -147,7 +147,7 @@ def add_dataclass_options(
             flag = f"--no-{name}" if default else f"--{name}"
             parser.add_argument(
                 flag.replace("_", "-"), dest=name, action="store_const", const=not default,
-                default=None, help=_help_text(f"no {doc[:1].lower()}{doc[1:]}" if default else doc, None),
+                default=None, help=_help_text(f"no {doc[:1].lower()}{doc[1:]}" if default else doc),
             )  # fmt: skip
             continue
         if annotation.startswith("tuple"):

@@ -7,6 +7,7 @@ import dataclasses
 import json
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
+from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, list_policies, make_policy
@@ -43,11 +44,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``savmarl simulate``."""
     scenario = load_scenario(args.scenario)
-    table = action_table(scenario, args.actions, args.k)
+    env = EnvConfig(actions=args.actions, k=args.k)
+    table = action_table(scenario, env.actions, env.k)
     policy = make_policy(args.policy, PolicyContext(scenario, table, args.checkpoint))
-    result = run_policy(
-        scenario, policy, weeks=args.weeks, seed=args.seed, actions=args.actions, k=args.k
-    )
+    result = run_policy(scenario, policy, weeks=args.weeks, seed=args.seed, config=env)
     summary = dataclasses.asdict(result.summary)
     report = {
         "scenario": scenario.name,

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
+from savmarl.envs.core import EnvConfig
 from savmarl.io import write_json_atomic
 from savmarl.policies.config import LearnerConfig
 from savmarl.scenario import load_scenario
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         )
 
     result = train(
-        scenario, config, actions=args.actions, k=args.k, reward=args.reward,
+        scenario, config, env=EnvConfig(actions=args.actions, k=args.k, reward=args.reward),
         checkpoint=checkpoint, on_week=on_week,
     )  # fmt: skip
     write_weeks_csv(out / "weeks.csv", result.weeks)

@@ -6,6 +6,7 @@ which the same observations, masks and rewards are handed out.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,6 +21,7 @@ from savmarl.envs.planner import (
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
 from savmarl.sim import HourMetrics, Simulator
+from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import ACTION_KINDS, MASK_MODES, RENDER_MODES, REWARDS
 
 METRICS_KEY = "metrics"
@@ -37,11 +39,15 @@ def resolve_scenario(scenario: str | Scenario) -> Scenario:
     raise ConfigError("scenario", scenario, "a built-in scenario name or a Scenario")
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True)
 class EnvConfig:
-    """The options of every savmarl env, validated on construction."""
+    """The options of every savmarl env, validated on construction.
 
-    scenario: Scenario
+    This is the one place an env option is defined: the factories (`savmarl.fleet_v0`, the
+    Gymnasium env), `run_policy`, training and the experiments' `RunSpec` all take an
+    ``EnvConfig``, or its fields as keyword arguments. ``docs/envs.md`` documents each field.
+    """
+
     actions: str = "nearest"
     """``"nearest"`` (the zone's k nearest zones, itself first) or ``"all"`` (any zone)."""
     k: int = 4
@@ -55,35 +61,60 @@ class EnvConfig:
     start_hour: int = 0
     """Hour of week of the first step (0 = Monday 00:00)."""
     render_mode: str | None = None
+    """``None``, ``"rgb_array"`` or ``"human"``."""
 
     def __post_init__(self) -> None:
-        if self.actions not in ACTION_KINDS:
-            raise ConfigError("actions", self.actions, f"one of {ACTION_KINDS}")
-        if self.reward not in REWARDS:
-            raise ConfigError("reward", self.reward, f"one of {REWARDS}")
-        if self.mask_mode not in MASK_MODES:
-            raise ConfigError("mask_mode", self.mask_mode, f"one of {MASK_MODES}")
+        check_choice("actions", self.actions, ACTION_KINDS)
+        check_integer("k", self.k, 1)
+        check_choice("reward", self.reward, REWARDS)
+        check_choice("mask_mode", self.mask_mode, MASK_MODES)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
             raise ConfigError("render_mode", self.render_mode, f"None or one of {RENDER_MODES}")
-        for name, low, high in (("episode_hours", 1, None), ("start_hour", 0, HOURS_PER_WEEK - 1)):
-            value = getattr(self, name)
-            bad_type = isinstance(value, bool) or not isinstance(value, (int, np.integer))
-            if bad_type or value < low or (high is not None and value > high):
-                expected = (
-                    f"an integer >= {low}" if high is None else f"an integer in {low}..{high}"
-                )
-                raise ConfigError(name, value, expected)
-        action_table(self.scenario, self.actions, self.k)  # validates k
+        check_integer("episode_hours", self.episode_hours, 1)
+        check_integer("start_hour", self.start_hour, 0, HOURS_PER_WEEK - 1)
+
+    @classmethod
+    def build(cls, config: EnvConfig | None = None, **options: Any) -> EnvConfig:
+        """``config`` (default: all defaults) with ``options`` set; unknown options are errors."""
+        unknown = sorted(set(options) - set(cls.fields()))
+        if unknown:
+            name = unknown[0]
+            raise ConfigError(name, options[name], f"an env option, one of {cls.fields()}")
+        return dataclasses.replace(config or cls(), **options)
+
+    @classmethod
+    def fields(cls) -> tuple[str, ...]:
+        """The option names."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def replace(self, **changes: Any) -> EnvConfig:
+        """A copy with some options changed, validated again."""
+        return self.build(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The options as a JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+    def changed(self) -> dict[str, Any]:
+        """The options that differ from their defaults."""
+        default = EnvConfig()
+        return {k: v for k, v in self.as_dict().items() if getattr(default, k) != v}
+
+    def check(self, scenario: Scenario) -> None:
+        """Check the options that depend on the scenario (``k`` against its zones)."""
+        action_table(scenario, self.actions, self.k)
 
 
 class FleetCore:
     """One simulation seen as the study's hourly decision problem."""
 
-    def __init__(self, config: EnvConfig) -> None:
+    def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
+        if not isinstance(config, EnvConfig):
+            raise ConfigError("config", config, "an EnvConfig")
         self.config = config
-        self.scenario = config.scenario
-        self.table = action_table(config.scenario, config.actions, config.k)
-        self.sim = Simulator(config.scenario, start_hour=config.start_hour)
+        self.scenario = scenario
+        self.table = action_table(scenario, config.actions, config.k)
+        self.sim = Simulator(scenario, start_hour=config.start_hour)
         self.episode_hours = config.episode_hours
         self.last_metrics: HourMetrics | None = None
         self._mask: np.ndarray | None = None

@@ -9,17 +9,19 @@ import numpy as np
 from gymnasium import spaces
 
 from savmarl.envs.core import EnvConfig, FleetCore, resolve_scenario
-from savmarl.scenario import HOURS_PER_WEEK, Scenario
+from savmarl.errors import ConfigError
+from savmarl.scenario import Scenario
 
 
 class FleetPlannerEnv(gym.Env):
     """One planner decides every zone's relocation destination each hour.
 
     The Gymnasium form of `savmarl.envs.parallel.FleetPlannerParallelEnv`: same core, same
-    dynamics, reward and info. Observation ``Box(0, 1, (3n,), float32)``; action
-    ``MultiDiscrete([A] * n)``; ``info["action_mask"]`` holds one (A,) int8 mask per zone, the
-    tuple ``action_space.sample(mask=...)`` takes; the hour's
-    metrics are ``info["metrics"]``. Episodes end by truncation after ``episode_hours`` steps.
+    dynamics, reward and info. Takes a scenario, and an `EnvConfig` or its fields as keyword
+    arguments (``mask_mode`` is always ``"info"``). Observation ``Box(0, 1, (3n,), float32)``;
+    action ``MultiDiscrete([A] * n)``; ``info["action_mask"]`` holds one (A,) int8 mask per
+    zone, the tuple ``action_space.sample(mask=...)`` takes; the hour's metrics are
+    ``info["metrics"]``. Episodes end by truncation after ``episode_hours`` steps.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
@@ -27,21 +29,16 @@ class FleetPlannerEnv(gym.Env):
     def __init__(
         self,
         scenario: str | Scenario = "atlanta21",
-        actions: str = "nearest",
-        k: int = 4,
-        reward: str = "paper",
-        episode_hours: int = HOURS_PER_WEEK,
-        start_hour: int = 0,
-        render_mode: str | None = None,
+        config: EnvConfig | None = None,
+        **options: Any,
     ) -> None:
-        config = EnvConfig(
-            scenario=resolve_scenario(scenario), actions=actions, k=k, reward=reward,
-            mask_mode="info", episode_hours=episode_hours, start_hour=start_hour,
-            render_mode=render_mode,
-        )  # fmt: skip
+        # the observation is a Box, so the mask can only travel in the info
+        if options.get("mask_mode", "info") != "info":
+            raise ConfigError("mask_mode", options["mask_mode"], "'info' (the mask is in the info)")
+        config = EnvConfig.build(config, **{**options, "mask_mode": "info"})
         self.config = config
-        self.core = FleetCore(config)
-        self.render_mode = render_mode
+        self.core = FleetCore(resolve_scenario(scenario), config)
+        self.render_mode = config.render_mode
         n, width = self.core.n_zones, self.core.n_actions
         self.observation_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
         self.action_space = spaces.MultiDiscrete([width] * n)

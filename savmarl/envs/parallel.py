@@ -10,6 +10,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from savmarl.envs.core import EnvConfig, FleetCore
+from savmarl.scenario import Scenario
 
 
 def _as_action(value: Any, n_actions: int) -> int:
@@ -32,9 +33,9 @@ class _FleetEnvBase(ParallelEnv):
         "is_parallelizable": True,
     }
 
-    def __init__(self, config: EnvConfig) -> None:
+    def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
         self.config = config
-        self.core = FleetCore(config)
+        self.core = FleetCore(scenario, config)
         self.render_mode = config.render_mode
         self.max_cycles = config.episode_hours
         self.agents: list[str] = []
@@ -143,8 +144,8 @@ class FleetParallelEnv(_FleetEnvBase):
     * v0: initial release.
     """
 
-    def __init__(self, config: EnvConfig) -> None:
-        super().__init__(config)
+    def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
+        super().__init__(scenario, config)
         n, width = self.core.n_zones, self.core.n_actions
         self.possible_agents = [f"zone_{i}" for i in range(n)]
         self.agent_index = {agent: i for i, agent in enumerate(self.possible_agents)}
@@ -196,8 +197,8 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
     * Action: ``MultiDiscrete([A] * n)``, one action index per zone.
     """
 
-    def __init__(self, config: EnvConfig) -> None:
-        super().__init__(config)
+    def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
+        super().__init__(scenario, config)
         n, width = self.core.n_zones, self.core.n_actions
         self.possible_agents = ["planner"]
         observation = spaces.Box(0.0, 1.0, (3 * n,), np.float32)

@@ -10,9 +10,9 @@ import numpy as np
 
 from savmarl.envs.core import METRICS_KEY, EnvConfig
 from savmarl.envs.parallel import FleetPlannerParallelEnv
-from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario
 from savmarl.sim import EpisodeSummary, HourMetrics, summarize
+from savmarl.validation import check_integer
 
 
 class PlannerPolicy(Protocol):
@@ -78,19 +78,21 @@ def run_policy(
     *,
     weeks: int = 1,
     seed: int | None = 0,
-    actions: str = "nearest",
-    k: int = 4,
-    start_hour: int = 0,
+    config: EnvConfig | None = None,
+    **options: Any,
 ) -> RunResult:
-    """Simulate ``weeks`` weeks continuously under ``policy`` and summarise them."""
-    if isinstance(weeks, bool) or not isinstance(weeks, int) or weeks < 1:
-        raise ConfigError("weeks", weeks, "an integer >= 1")
-    config = EnvConfig(
-        scenario=scenario, actions=actions, k=k, mask_mode="info",
-        episode_hours=weeks * HOURS_PER_WEEK, start_hour=start_hour,
-    )  # fmt: skip
+    """Simulate ``weeks`` weeks continuously under ``policy`` and summarise them.
+
+    The env is the planner view of ``config`` with ``options`` (fields of `EnvConfig`) set;
+    the run decides its own ``episode_hours`` (``weeks`` weeks) and ``mask_mode`` (the info).
+    """
+    check_integer("weeks", weeks, 1)
+    env_config = EnvConfig.build(
+        config, **{**options, "mask_mode": "info", "episode_hours": weeks * HOURS_PER_WEEK}
+    )
     env_seed, policy_seed = run_seeds(seed)
-    episode = play_episode(FleetPlannerParallelEnv(config), policy, env_seed, policy_seed)
+    env = FleetPlannerParallelEnv(scenario, env_config)
+    episode = play_episode(env, policy, env_seed, policy_seed)
     hours = episode.hours
     weekly = [
         sum(h.paper_reward for h in hours[w * HOURS_PER_WEEK : (w + 1) * HOURS_PER_WEEK])

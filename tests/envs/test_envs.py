@@ -16,7 +16,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import savmarl.envs
 from savmarl import ConfigError, fleet_v0
-from savmarl.envs import METRICS_KEY
+from savmarl.envs import METRICS_KEY, EnvConfig
 from savmarl.envs.planner import nearest_zones
 from savmarl.scenario import get_builtin
 from tests.cities import line_city
@@ -172,6 +172,7 @@ def test_actions_for_unknown_agents_are_an_error():
         ("start_hour", 168),
         ("centralised", "yes"),
         ("scenario", "paris"),
+        ("episode_days", 7),  # not an env option
     ],
 )
 def test_bad_options_raise_one_clear_error(option, value):
@@ -179,6 +180,23 @@ def test_bad_options_raise_one_clear_error(option, value):
         fleet_v0.parallel_env(**{option: value})
     assert isinstance(error.value, (ConfigError, savmarl.ScenarioError))
     assert repr(value) in str(error.value) or str(value) in str(error.value)
+
+
+def test_env_config_is_the_one_place_options_are_defined():
+    """Every factory takes an EnvConfig, or its fields as keywords, with the same result."""
+    config = EnvConfig(actions="all", reward="total_cost", episode_hours=5, start_hour=8)
+    by_config = fleet_v0.parallel_env(config=config)
+    by_keywords = fleet_v0.parallel_env(**config.as_dict())
+    assert by_config.config == by_keywords.config == config
+    assert fleet_v0.parallel_env(config=config, k=3).config == config.replace(k=3)
+    planner = gymnasium.make("savmarl/FleetPlanner-v0", config=config).unwrapped
+    assert planner.config == config.replace(mask_mode="info")
+    assert EnvConfig().changed() == {} and config.changed()["reward"] == "total_cost"
+
+
+def test_the_gymnasium_planner_refuses_a_dict_mask():
+    with pytest.raises(ConfigError, match="mask_mode"):
+        gymnasium.make("savmarl/FleetPlanner-v0", mask_mode="dict")
 
 
 def _random_actions(env, observations, infos, rng):

@@ -21,6 +21,7 @@ from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.training import week_seed
 
 from savmarl.cli import main
+from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -116,8 +117,19 @@ def test_run_ids_are_stable_and_unique():
     assert spec.run_id.startswith("dqn-centralised-nearest4-seed3-")
     assert spec.run_id != RunSpec("train", "dqn", seed=4, weeks=10).run_id
     assert spec.run_id != RunSpec("train", "ddqn", seed=3, weeks=10).run_id
-    assert RunSpec("baseline", "stay", actions="all", k=7).k == 0  # all zones ignore k
+    assert (
+        RunSpec("baseline", "stay", env=EnvConfig(actions="all", k=7)).k == 0
+    )  # all zones ignore k
     assert RunSpec("baseline", "lp", fleet_size=500).run_id.startswith("lp-nearest4-fleet500-")
+
+
+def test_run_ids_follow_the_env_options_that_differ_from_their_defaults():
+    """An env option at its default is left out of the id, so new options keep old ids."""
+    plain = RunSpec("train", "dqn", seed=1)
+    assert RunSpec("train", "dqn", seed=1, env=EnvConfig(reward="paper")).run_id == plain.run_id
+    changed = RunSpec("train", "dqn", seed=1, env=EnvConfig(reward="total_cost"))
+    assert changed.run_id != plain.run_id
+    assert changed.as_dict()["reward"] == "total_cost" and "reward" not in plain.as_dict()
 
 
 @pytest.mark.parametrize(
@@ -130,6 +142,8 @@ def test_run_ids_are_stable_and_unique():
         {"kind": "train", "method": "dqn", "weeks": 0},
         {"kind": "train", "method": "dqn", "seed": -1},
         {"kind": "baseline", "method": "stay", "fleet_size": 0},
+        {"kind": "baseline", "method": "stay", "env": {"actions": "all"}},
+        {"kind": "baseline", "method": "stay", "env": EnvConfig(episode_hours=24)},
     ],
 )
 def test_bad_run_specs_are_refused(fields):

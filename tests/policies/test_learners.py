@@ -29,6 +29,7 @@ from savmarl.policies.replay import ReplayBuffer
 from savmarl.policies.training import load_checkpoint, train
 
 from savmarl import ConfigError, Scenario, ValueOfTime
+from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
 
@@ -48,6 +49,9 @@ def test_dqn_and_double_dqn_targets_by_hand():
     # a masked action is never the target's choice: zone 0 may only take action 0
     mask = torch.tensor([[[1, 0], [1, 1]]], dtype=torch.int8)
     assert dqn_targets(rewards, next_online, next_target, mask, 0.5, False).tolist() == [[1.5, 2.5]]
+
+
+ALL_ZONES = EnvConfig(actions="all")
 
 
 def test_discounted_returns_by_hand():
@@ -139,7 +143,7 @@ def test_cuda_without_a_gpu_is_a_clear_error():
         pytest.skip("a GPU is present")
     with pytest.raises(ConfigError, match="no CUDA device"):
         config = LearnerConfig(device="cuda", weeks=1, episode_hours=2)
-        train(one_way_city(), config, actions="all")
+        train(one_way_city(), config, env=ALL_ZONES)
 
 
 # ---------------------------------------------------------------- the one-way city
@@ -210,7 +214,7 @@ def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, t
         **LEARNING_BUDGET[algorithm],
     )  # fmt: skip
     checkpoint = tmp_path / "checkpoint.pt"
-    train(scenario, config, actions="all", checkpoint=checkpoint)
+    train(scenario, config, env=ALL_ZONES, checkpoint=checkpoint)
     learned = evaluate(make_policy(algorithm, PolicyContext(scenario, table, checkpoint)), scenario)
     # "clearly": at least 80% of the way from random to optimal
     assert learned >= random + 0.8 * (optimal - random), (learned, stay, random, optimal)
@@ -220,14 +224,14 @@ def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, t
 def test_a_non_finite_reward_stops_training_naming_the_step():
     scenario = one_way_city(vot=1e308)  # a wait costs more than a float can hold
     with pytest.raises(TrainingError, match=r"the reward is -inf at training step \d+"):
-        train(scenario, LearnerConfig(weeks=1, episode_hours=24, learning_starts=1), actions="all")
+        train(scenario, LearnerConfig(weeks=1, episode_hours=24, learning_starts=1), env=ALL_ZONES)
 
 
 # ---------------------------------------------------------------- checkpoints
 def test_a_trained_policy_needs_a_matching_checkpoint(tmp_path):
     scenario = one_way_city()
     checkpoint = tmp_path / "dqn.pt"
-    train(scenario, LearnerConfig(weeks=1, episode_hours=4), actions="all", checkpoint=checkpoint)
+    train(scenario, LearnerConfig(weeks=1, episode_hours=4), env=ALL_ZONES, checkpoint=checkpoint)
     table = action_table(scenario, "all")
     with pytest.raises(ConfigError, match="checkpoint path"):
         make_policy("dqn", PolicyContext(scenario, table))
