@@ -15,7 +15,8 @@ from pathlib import Path
 
 from savmarl.experiments.runs import RunSpec, execute, is_done
 
-from savmarl.errors import ConfigError, SavmarlError
+from savmarl.errors import SavmarlError
+from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
 
 # Rough seconds per simulated week of atlanta21 on one core, to start the longest runs first
@@ -56,10 +57,8 @@ def run_specs(
     ``workers`` spawned processes otherwise. ``backend="ray"`` runs on the Ray cluster at
     ``address``, or on a local Ray instance with ``workers`` CPUs. Progress bars go to stderr.
     """
-    if backend not in BACKENDS:
-        raise ConfigError("backend", backend, f"one of {BACKENDS}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError("workers", workers, "an integer >= 1")
+    check_choice("backend", backend, BACKENDS)
+    check_integer("workers", workers, 1)
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     unique = list(dict.fromkeys(specs))  # experiments may name one run twice

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK
+from savmarl.validation import check_choice, check_flag, check_integer, check_number
 from savmarl.vocabulary import ALGORITHMS, SHARING
 
 
@@ -55,30 +55,27 @@ class LearnerConfig:
     """Subtract a per-hour moving-average baseline from the returns (lower variance)."""
 
     def __post_init__(self) -> None:
-        if self.algorithm not in ALGORITHMS:
-            raise ConfigError("algorithm", self.algorithm, f"one of {ALGORITHMS}")
-        if self.sharing not in SHARING:
-            raise ConfigError("sharing", self.sharing, f"one of {SHARING}")
+        check_choice("algorithm", self.algorithm, ALGORITHMS)
+        check_choice("sharing", self.sharing, SHARING)
         if self.device not in ("cpu", "cuda") and not str(self.device).startswith("cuda:"):
             raise ConfigError("device", self.device, "'cpu' or 'cuda'")
         for name in ("weeks", "episode_hours", "buffer_size", "batch_size", "train_every",
                      "target_update_every"):  # fmt: skip
-            _integer(name, getattr(self, name), low=1)
-        _integer("seed", self.seed, low=0)
-        _integer("learning_starts", self.learning_starts, low=0)
+            check_integer(name, getattr(self, name), 1)
+        check_integer("seed", self.seed, 0)
+        check_integer("learning_starts", self.learning_starts, 0)
         if not isinstance(self.hidden, tuple) or not self.hidden:
             raise ConfigError("hidden", self.hidden, "a non-empty tuple of layer sizes")
         for size in self.hidden:
-            _integer("hidden", size, low=1)
-        _number("gamma", self.gamma, 0.0, 1.0)
-        _number("learning_rate", self.learning_rate, 0.0, math.inf, open_low=True)
-        _number("reward_scale", self.reward_scale, 0.0, math.inf, open_low=True)
-        _number("epsilon_start", self.epsilon_start, 0.0, 1.0)
-        _number("epsilon_end", self.epsilon_end, 0.0, 1.0)
-        _number("epsilon_fraction", self.epsilon_fraction, 0.0, 1.0)
-        _number("max_grad_norm", self.max_grad_norm, 0.0, math.inf, open_low=True)
-        if not isinstance(self.baseline, bool):
-            raise ConfigError("baseline", self.baseline, "True or False")
+            check_integer("hidden", size, 1)
+        check_number("gamma", self.gamma, 0.0, 1.0)
+        check_number("learning_rate", self.learning_rate, 0.0, open_low=True)
+        check_number("reward_scale", self.reward_scale, 0.0, open_low=True)
+        check_number("epsilon_start", self.epsilon_start, 0.0, 1.0)
+        check_number("epsilon_end", self.epsilon_end, 0.0, 1.0)
+        check_number("epsilon_fraction", self.epsilon_fraction, 0.0, 1.0)
+        check_number("max_grad_norm", self.max_grad_norm, 0.0, open_low=True)
+        check_flag("baseline", self.baseline)
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy."""
@@ -97,16 +94,3 @@ class LearnerConfig:
         if "hidden" in values and isinstance(values["hidden"], list):
             values["hidden"] = tuple(values["hidden"])
         return cls(**values)
-
-
-def _integer(name: str, value: Any, *, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(name, value, f"an integer >= {low}")
-
-
-def _number(name: str, value: Any, low: float, high: float, *, open_low: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(name, value, "a finite number")
-    if value < low or value > high or (open_low and value == low):
-        bracket = "(" if open_low else "["
-        raise ConfigError(name, value, f"a number in {bracket}{low}, {high}]")

@@ -53,6 +53,7 @@ from savmarl.policies.base import Policy, PolicyContext
 
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
+from savmarl.validation import check_number
 
 RULES = ("deficit", "literal")
 WEIGHTINGS = ("gap", "uniform")
@@ -102,8 +103,7 @@ class ImbalancePolicy(Policy):
         if weighting not in WEIGHTINGS:
             raise ConfigError("weighting", weighting, f"one of {WEIGHTINGS}")
         # at 0 a balanced zone would be both a sender and a destination
-        if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or threshold <= 0:
-            raise ConfigError("threshold", threshold, "a number > 0")
+        check_number("threshold", threshold, 0, open_low=True)
         self.rule = rule
         self.threshold = float(threshold)
         self.weighting = weighting

@@ -11,15 +11,15 @@ from pettingzoo import ParallelEnv
 
 from savmarl.envs.core import EnvConfig, FleetCore
 from savmarl.scenario import Scenario
+from savmarl.validation import is_integer
 
 
 def _as_action(value: Any, n_actions: int) -> int:
     """An action index, or -1 (applied as "stay") for anything that is not a valid index."""
     if isinstance(value, np.ndarray) and value.shape == ():
         value = value.item()
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        if 0 <= value < n_actions:
-            return int(value)
+    if is_integer(value) and 0 <= value < n_actions:
+        return int(value)
     return -1
 
 

@@ -20,14 +20,14 @@ import numpy as np
 from savmarl.errors import ConfigError
 from savmarl.scenario import Scenario
 from savmarl.sim.simulator import Simulator
+from savmarl.validation import check_integer
 from savmarl.vocabulary import ACTION_KINDS
 
 
 def nearest_zones(scenario: Scenario, k: int) -> np.ndarray:
     """(n, k) the k nearest zones of each zone by mean travel time, the zone itself first."""
     n = scenario.n_zones
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= n:
-        raise ConfigError("k", k, f"an integer in 1..{n} (the number of zones)")
+    check_integer("k", k, 1, n, expected=f"an integer in 1..{n} (the number of zones)")
     mean_tt = scenario.travel_time_min.mean(axis=0).copy()
     np.fill_diagonal(mean_tt, -np.inf)  # the zone itself comes first, whatever its inner time
     return np.argsort(mean_tt, axis=1, kind="stable")[:, :k].astype(np.int64)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ScenarioError
+from savmarl.validation import check_integer, is_integer, is_number
 
 HOURS_PER_DAY = 24
 HOURS_PER_WEEK = 168
@@ -64,7 +65,7 @@ class ValueOfTime:
 
 
 def _check_scalar(name: str, value: Any, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_number(value):
         raise ScenarioError(name, value, "a number")
     value = float(value)
     if not math.isfinite(value):
@@ -167,7 +168,7 @@ class Scenario:
         if n < 1:
             raise ScenarioError("zone_ids", zone_ids, "at least one zone")
         for i, zone_id in enumerate(zone_ids):
-            if isinstance(zone_id, bool) or not isinstance(zone_id, (int, np.integer)):
+            if not is_integer(zone_id):
                 raise ScenarioError("zone_ids", zone_id, "an integer", row=i)
             if zone_id < 0:
                 raise ScenarioError("zone_ids", int(zone_id), "an integer >= 0", row=i)
@@ -278,7 +279,7 @@ class Scenario:
 
     def with_fleet(self, fleet_size: int) -> Scenario:
         """A copy with another fleet, placed in proportion to parking spaces."""
-        if isinstance(fleet_size, bool) or not isinstance(fleet_size, (int, np.integer)):
+        if not is_integer(fleet_size):
             raise ScenarioError("fleet_size", fleet_size, "an integer")
         spaces = self.parking_spaces
         if not 1 <= fleet_size <= int(spaces.sum()):
@@ -318,8 +319,7 @@ def proportional_placement(total: int, weights: np.ndarray, capacity: np.ndarray
     """
     weights = np.asarray(weights, dtype=np.float64)
     capacity = np.asarray(capacity, dtype=np.int64)
-    if isinstance(total, bool) or not isinstance(total, (int, np.integer)) or total < 0:
-        raise ScenarioError("fleet_size", total, "an integer >= 0")
+    check_integer("fleet_size", total, 0, error=ScenarioError)
     if weights.shape != capacity.shape or not np.all(np.isfinite(weights) & (weights >= 0)):
         raise ScenarioError("weights", weights, f"{len(capacity)} finite numbers >= 0")
     if total > capacity.sum():

@@ -24,6 +24,7 @@ from savmarl.sim.state import (
     initial_state,
     with_queue_capacity,
 )
+from savmarl.validation import check_integer
 
 
 def _p95(values: np.ndarray) -> float:
@@ -55,10 +56,8 @@ class Simulator:
     """
 
     def __init__(self, scenario: Scenario, *, start_hour: int = 0) -> None:
-        if isinstance(start_hour, bool) or not isinstance(start_hour, (int, np.integer)):
-            raise ConfigError("start_hour", start_hour, "an integer hour of week in 0..167")
-        if not 0 <= start_hour < HOURS_PER_WEEK:
-            raise ConfigError("start_hour", start_hour, "an integer hour of week in 0..167")
+        hours = f"an integer hour of week in 0..{HOURS_PER_WEEK - 1}"
+        check_integer("start_hour", start_hour, 0, HOURS_PER_WEEK - 1, expected=hours)
         self.scenario = scenario
         self.start_hour = int(start_hour)
         tt = np.ascontiguousarray(scenario.travel_time_min)
