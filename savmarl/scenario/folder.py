@@ -248,12 +248,7 @@ def _read_zones(path: Path) -> _Zones:
     seen: dict[int, int] = {}
     for line, row in tables.csv_rows(path, ZONE_COLUMNS):
         zone_id = tables.zone_id(row["id"], "id", source, line)
-        if zone_id in seen:
-            raise ScenarioError(
-                "id", zone_id, f"unique zone ids (also on line {seen[zone_id]})",
-                source=source, row=line,
-            )  # fmt: skip
-        seen[zone_id] = line
+        tables.check_new_zone_id(zone_id, seen, source, line)
         ids.append(zone_id)
         names.append(row["name"])
         numbers.append(

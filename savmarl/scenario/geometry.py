@@ -12,6 +12,7 @@ import numpy as np
 
 from savmarl.errors import ScenarioError, short
 from savmarl.scenario.tables import read_text
+from savmarl.validation import is_integer
 
 ZonePolygons = dict[int, list[np.ndarray]]
 """Zone id -> exterior rings, each an (k, 2) array of x, y in km."""
@@ -42,7 +43,7 @@ def read_polygons(path: str | os.PathLike[str], zone_ids: Sequence[int]) -> Zone
         zone_id = _get(properties, "zone_id")
         if isinstance(zone_id, str) and zone_id.isdigit():
             zone_id = int(zone_id)
-        if isinstance(zone_id, bool) or not isinstance(zone_id, int) or zone_id not in known:
+        if not is_integer(zone_id) or zone_id not in known:
             raise ScenarioError(
                 "properties.zone_id", zone_id, "a zone id listed in zones.csv", source=source, row=k
             )

@@ -41,7 +41,7 @@ from savmarl.scenario.model import (
     ValueOfTime,
     proportional_placement,
 )
-from savmarl.scenario.tables import csv_rows
+from savmarl.scenario.tables import check_new_zone_id, csv_rows
 
 SCHEMAS = ("tlc", "generic")
 KM_PER_MILE = 1.609344
@@ -298,12 +298,7 @@ def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
         zone_id = _int(row["id"])
         if zone_id is None or zone_id < 0:
             raise ScenarioError("id", row["id"], "an integer zone id >= 0", source=source, row=line)
-        if zone_id in seen:
-            raise ScenarioError(
-                "id", zone_id, f"unique zone ids (also on line {seen[zone_id]})",
-                source=source, row=line,
-            )  # fmt: skip
-        seen[zone_id] = line
+        check_new_zone_id(zone_id, seen, source, line)
         a, b = ("x_km", "y_km") if xy else ("lat", "lon")
         first, second = _float(row[a]), _float(row[b])
         for column, value in ((a, first), (b, second)):

@@ -133,6 +133,16 @@ def count(text: str, column: str, source: str, line: int) -> float:
     return value
 
 
+def check_new_zone_id(zone_id: int, seen: dict[int, int], source: str, line: int) -> None:
+    """A zone id seen for the first time in a table; ``seen`` maps ids to their lines."""
+    if zone_id in seen:
+        raise ScenarioError(
+            "id", zone_id, f"unique zone ids (also on line {seen[zone_id]})",
+            source=source, row=line,
+        )  # fmt: skip
+    seen[zone_id] = line
+
+
 def zone_id(text: str, column: str, source: str, line: int) -> int:
     """An integer zone-id cell."""
     try:
