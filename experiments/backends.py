@@ -13,9 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from savmarl.experiments.runs import RunSpec, execute, is_done
-
 from savmarl.errors import SavmarlError
+from savmarl.experiments.runs import RunSpec, execute, is_done
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
 

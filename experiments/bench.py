@@ -9,9 +9,9 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from savmarl.policies import PolicyContext, make_policy
 
 from savmarl.envs.planner import action_mask, action_table, planner_observation, to_destinations
+from savmarl.policies import PolicyContext, make_policy
 from savmarl.scenario import HOURS_PER_WEEK, Scenario
 from savmarl.sim import Simulator
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from savmarl.envs.core import EnvConfig
+from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
     BEST_SEEDS,
     NAMES,
@@ -37,11 +39,8 @@ from savmarl.experiments.report import (
 )
 from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
-from savmarl.policies import fixed_policies
-
-from savmarl.envs.core import EnvConfig
-from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.policies import fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ALGORITHMS
 

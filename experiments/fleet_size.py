@@ -16,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from savmarl.envs.core import EnvConfig
+from savmarl.errors import ConfigError
 from savmarl.experiments.common import NAMES, ExperimentArgs, action_name, prepare, run_arms
 from savmarl.experiments.report import (
     Results,
@@ -27,11 +29,8 @@ from savmarl.experiments.report import (
 )
 from savmarl.experiments.runs import Arm, RunSpec, file_sha256
 from savmarl.experiments.stats import estimate
-from savmarl.policies import POLICIES, list_policies, trained_policies
-
-from savmarl.envs.core import EnvConfig
-from savmarl.errors import ConfigError
 from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.policies import POLICIES, list_policies, trained_policies
 from savmarl.scenario import Scenario, load_scenario
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ACTION_KINDS

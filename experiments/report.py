@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from savmarl.experiments.runs import WEEKS, Arm, read_done, read_weeks_csv
-from savmarl.experiments.stats import Estimate, best_of, estimate
 
 from savmarl.errors import SavmarlError
+from savmarl.experiments.runs import WEEKS, Arm, read_done, read_weeks_csv
+from savmarl.experiments.stats import Estimate, best_of, estimate
 from savmarl.io import write_bytes_atomic, write_csv_atomic
 from savmarl.scenario import HOURS_PER_WEEK
 

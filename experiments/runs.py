@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from savmarl.policies import POLICIES, PolicyContext, make_policy
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetPlannerParallelEnv
@@ -36,6 +35,7 @@ from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import write_json_atomic
+from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.scenario import HOURS_PER_WEEK, load_scenario
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer

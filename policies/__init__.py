@@ -12,9 +12,8 @@ import importlib
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from savmarl.policies.base import Policy, PolicyContext
-
 from savmarl.errors import ConfigError
+from savmarl.policies.base import Policy, PolicyContext
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,9 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from savmarl.policies.base import Policy, PolicyContext
 
 from savmarl.envs.planner import stay_actions
+from savmarl.policies.base import Policy, PolicyContext
 
 
 class StayPolicy(Policy):

@@ -49,10 +49,10 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from savmarl.policies.base import Policy, PolicyContext
 
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
+from savmarl.policies.base import Policy, PolicyContext
 from savmarl.validation import check_number
 
 RULES = ("deficit", "literal")

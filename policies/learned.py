@@ -6,11 +6,11 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+
+from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.training import load_checkpoint, make_learner
-
-from savmarl.errors import ConfigError
 
 
 class LearnedPolicy(Policy):

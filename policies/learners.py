@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+
+from savmarl.errors import SavmarlError
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.networks import ZoneNetwork, masked
 from savmarl.policies.replay import ReplayBuffer
-
-from savmarl.errors import SavmarlError
 
 
 class TrainingError(SavmarlError, RuntimeError):

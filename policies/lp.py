@@ -53,11 +53,11 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from savmarl.policies.base import Policy, PolicyContext
 
 from savmarl.envs.core import METRICS_KEY, ZONES_KEY
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
+from savmarl.policies.base import Policy, PolicyContext
 from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK
 
 CONVERSIONS = ("largest", "sample")

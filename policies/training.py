@@ -11,13 +11,13 @@ from typing import Any
 
 import numpy as np
 import torch
-from savmarl.policies.config import LearnerConfig
-from savmarl.policies.learners import DQNLearner, ReinforceLearner, check_finite
 
 from savmarl.envs.core import METRICS_KEY, EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import atomic_output, write_csv_atomic
+from savmarl.policies.config import LearnerConfig
+from savmarl.policies.learners import DQNLearner, ReinforceLearner, check_finite
 from savmarl.scenario import Scenario
 from savmarl.sim import EpisodeSummary, HourMetrics, summarize
 
@@ -112,6 +112,10 @@ def make_env(
     The learner decides the episode length and reads the mask from the info.
     """
     env_config = EnvConfig.build(env, mask_mode="info", episode_hours=config.episode_hours)
+    if env_config.decision != "destination":
+        raise ConfigError(
+            "decision", env_config.decision, "'destination': the learners pick one choice a zone"
+        )
     view = FleetPlannerParallelEnv if config.sharing == "centralised" else FleetParallelEnv
     return view(scenario, env_config)
 

@@ -9,6 +9,11 @@ from __future__ import annotations
 ACTION_KINDS = ("nearest", "all")
 """A zone's choices: its ``k`` nearest zones (itself first), or every zone."""
 
+DECISIONS = ("destination", "distribution", "rebalance")
+"""What a zone's action is: one destination for its freed vehicles, a probability vector over
+destinations, or (for the planner) a desired share of the idle fleet, turned into moves by a
+min-cost flow."""
+
 REWARDS = ("paper", "total_cost")
 """``"paper"``: the study's hourly reward (a sum of three means); ``"total_cost"``: minus the
 hour's dollars (waiting, empty driving and parking)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 from savmarl.cli import bench, experiment, scenario, simulate, train
@@ -39,6 +40,11 @@ def build_parser() -> Parser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``savmarl`` console command."""
     args = build_parser().parse_args(argv)
+
+    def one_line(message, category, filename, lineno, file=None, line=None) -> None:
+        print(f"savmarl {args.command}: note: {message}", file=sys.stderr)
+
+    warnings.showwarning = one_line  # a warning is one line too, with no source echoed
     try:
         return COMMANDS[args.command].run(args)
     except SavmarlError as error:

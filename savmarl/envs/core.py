@@ -11,7 +11,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
+from savmarl.envs.decisions import RebalanceFlow, desired_counts, to_routing
 from savmarl.envs.planner import (
     action_mask,
     action_table,
@@ -21,8 +23,8 @@ from savmarl.envs.planner import (
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
 from savmarl.sim import HourMetrics, Simulator
-from savmarl.validation import check_choice, check_integer
-from savmarl.vocabulary import ACTION_KINDS, MASK_MODES, RENDER_MODES, REWARDS
+from savmarl.validation import check_choice, check_flag, check_integer, is_integer
+from savmarl.vocabulary import ACTION_KINDS, DECISIONS, MASK_MODES, RENDER_MODES, REWARDS
 
 METRICS_KEY = "metrics"
 """``info[METRICS_KEY]`` holds the hour's `HourMetrics.as_dict()`."""
@@ -52,6 +54,14 @@ class EnvConfig:
     """``"nearest"`` (the zone's k nearest zones, itself first) or ``"all"`` (any zone)."""
     k: int = 4
     """Choices per zone for ``actions="nearest"``."""
+    decision: str = "destination"
+    """What a zone's action is (`savmarl.envs.decisions`): ``"destination"`` (one of its A
+    choices for its freed vehicles), ``"distribution"`` (weights over its A choices, drawn from
+    by each freed vehicle) or ``"rebalance"`` (a desired share of the idle fleet, moved there
+    by a min-cost flow)."""
+    move_parked: bool = False
+    """With ``decision="destination"``: parked vehicles also leave for their zone's choice at
+    the hour's start, as the study's text reads. Off, parked vehicles stay."""
     reward: str = "paper"
     """``"paper"`` (the study's hourly reward) or ``"total_cost"`` (minus the hour's dollars)."""
     mask_mode: str = "dict"
@@ -66,6 +76,10 @@ class EnvConfig:
     def __post_init__(self) -> None:
         check_choice("actions", self.actions, ACTION_KINDS)
         check_integer("k", self.k, 1)
+        check_choice("decision", self.decision, DECISIONS)
+        check_flag("move_parked", self.move_parked)
+        if self.move_parked and self.decision != "destination":
+            raise ConfigError("move_parked", True, "False unless decision='destination'")
         check_choice("reward", self.reward, REWARDS)
         check_choice("mask_mode", self.mask_mode, MASK_MODES)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
@@ -105,6 +119,15 @@ class EnvConfig:
         action_table(scenario, self.actions, self.k)
 
 
+def _as_index(value: Any, n_actions: int) -> int:
+    """An action index, or -1 (applied as "stay") for anything that is not a valid index."""
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value.item()
+    if is_integer(value) and 0 <= value < n_actions:
+        return int(value)
+    return -1
+
+
 class FleetCore:
     """One simulation seen as the study's hourly decision problem."""
 
@@ -119,6 +142,19 @@ class FleetCore:
         self.last_metrics: HourMetrics | None = None
         self._mask: np.ndarray | None = None
         self._renderer = None
+        # parked vehicles move only under the study's reading or through rebalancing
+        self._parked_move = config.move_parked or config.decision == "rebalance"
+        self._flow = (
+            RebalanceFlow(self.table, scenario.distance_km)
+            if config.decision == "rebalance"
+            else None
+        )
+
+    @property
+    def mask_key(self) -> str:
+        """Where the mask is handed out: ``"action_mask"`` for the discrete ``"destination"``,
+        whose spaces sample with it; ``"choice_mask"`` for the Box decisions, which do not."""
+        return "action_mask" if self.config.decision == "destination" else "choice_mask"
 
     @property
     def n_zones(self) -> int:
@@ -130,12 +166,52 @@ class FleetCore:
         """Choices per zone."""
         return self.table.shape[1]
 
+    def zone_action_space(self) -> spaces.Space:
+        """One zone's action: an index, weights over its choices, or a desired share."""
+        width = self.n_actions
+        if self.config.decision == "destination":
+            return spaces.Discrete(width)
+        if self.config.decision == "distribution":
+            return spaces.Box(0.0, 1.0, (width,), np.float32)
+        return spaces.Box(0.0, 1.0, (1,), np.float32)
+
+    def planner_action_space(self) -> spaces.Space:
+        """The one planner's action: every zone's, stacked."""
+        n, width = self.n_zones, self.n_actions
+        if self.config.decision == "destination":
+            return spaces.MultiDiscrete([width] * n)
+        if self.config.decision == "distribution":
+            return spaces.Box(0.0, 1.0, (n, width), np.float32)
+        return spaces.Box(0.0, 1.0, (n,), np.float32)
+
+    def no_action(self) -> np.ndarray:
+        """The joint action that stands for a missing or malformed one (counted as illegal)."""
+        n, width = self.n_zones, self.n_actions
+        if self.config.decision == "destination":
+            return np.full(n, -1, np.int64)
+        if self.config.decision == "distribution":
+            return np.full((n, width), np.nan)
+        return np.full(n, np.nan)
+
+    def zone_action(self, value: Any) -> Any:
+        """One zone's action as the joint action holds it; malformed: the missing value."""
+        if self.config.decision == "destination":
+            return _as_index(value, self.n_actions)
+        width = self.n_actions if self.config.decision == "distribution" else 1
+        try:
+            array = np.asarray(value, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            array = np.empty(0)
+        if array.shape != (width,):
+            array = np.full(width, np.nan)
+        return array if width > 1 else array[0]
+
     def reset(self, rng: np.random.Generator, episode_hours: int) -> None:
         """Start an episode drawing from ``rng`` (the env's ``np_random``)."""
         self.sim.reset(rng=rng)
         self.episode_hours = episode_hours
         self.last_metrics = None
-        self._mask = action_mask(self.sim, self.table)
+        self._mask = action_mask(self.sim, self.table, self._parked_move)
 
     def global_observation(self) -> np.ndarray:
         """The study's (3n,) state: demand share, fleet share, free-parking share per zone."""
@@ -146,21 +222,36 @@ class FleetCore:
         return self._mask
 
     def step(self, actions: np.ndarray) -> tuple[float, dict[str, Any], bool]:
-        """Simulate one hour under per-zone action indices (-1 or any invalid value: stay).
+        """Simulate one hour under the zones' joint action (see `savmarl.envs.decisions`).
 
+        ``"destination"``: (n,) action indices (-1 or any invalid value: stay);
+        ``"distribution"``: (n, A) weights; ``"rebalance"``: (n,) desired shares.
         Returns the reward, the info shared by every agent and whether the episode is over.
         """
-        destinations, illegal = to_destinations(self.table, actions, self._mask)
-        metrics = self.sim.step(destinations)
+        sim = self.sim
+        decision = self.config.decision
+        if decision == "destination":
+            destinations, illegal = to_destinations(self.table, actions, self._mask)
+            moves = sim.parked_moves(destinations) if self.config.move_parked else None
+            metrics = sim.step(destinations, rebalance=moves)
+        elif decision == "distribution":
+            route, illegal = to_routing(self.table, actions, self._mask)
+            metrics = sim.step(route)
+        else:
+            idle = sim.parked_per_zone()
+            desired, illegal = desired_counts(actions, idle)
+            moves = self._flow.solve(idle, desired)
+            metrics = sim.step(np.arange(self.n_zones), rebalance=moves)
         self.last_metrics = metrics
-        self._mask = action_mask(self.sim, self.table)
+        self._mask = action_mask(sim, self.table, self._parked_move)
         info = {**self.reset_info(), METRICS_KEY: metrics.as_dict(), "illegal_actions": illegal}
         return metrics.reward(self.config.reward), info, self.sim.hour >= self.episode_hours
 
     def reset_info(self) -> dict[str, Any]:
         """The info every step carries, also given at reset: per-zone counts, no metrics yet.
 
-        ``info["zones"]`` maps ``parked``, ``movable`` (what the coming decision could move),
+        ``info["zones"]`` maps ``parked``, ``movable`` (what the coming decision could move:
+        vehicles due to drop off, and parked ones where the decision moves them),
         ``waiting`` (clients by origin), ``vehicles`` (busy or not) and ``free_parking`` to
         (n,) integer arrays.
         """
@@ -169,7 +260,7 @@ class FleetCore:
             "illegal_actions": 0,
             ZONES_KEY: {
                 "parked": sim.parked_per_zone(),
-                "movable": sim.movable_vehicles(),
+                "movable": sim.movable_vehicles(parked=self._parked_move),
                 "waiting": sim.waiting_per_zone(),
                 "vehicles": sim.vehicles_per_zone(),
                 "free_parking": sim.free_parking(),
@@ -177,14 +268,18 @@ class FleetCore:
         }
 
     def planner_actions(self, action: Any) -> np.ndarray:
-        """A planner's joint action as per-zone indices; anything invalid becomes -1 (stay)."""
+        """A planner's joint action as the core takes it; malformed: `no_action` (illegal)."""
         n, width = self.n_zones, self.n_actions
         try:
             array = np.asarray(action)
         except (TypeError, ValueError):
             array = np.empty(0)
+        if self.config.decision != "destination":
+            shape = (n, width) if self.config.decision == "distribution" else (n,)
+            number = array.shape == shape and np.issubdtype(array.dtype, np.number)
+            return array.astype(np.float64) if number else self.no_action()
         if array.shape != (n,) or not np.issubdtype(array.dtype, np.integer):
-            return np.full(n, -1, np.int64)
+            return self.no_action()
         return np.where((array >= 0) & (array < width), array, -1).astype(np.int64)
 
     def render(self) -> np.ndarray | None:

@@ -39,9 +39,9 @@ class FleetPlannerEnv(gym.Env):
         self.config = config
         self.core = FleetCore(resolve_scenario(scenario), config)
         self.render_mode = config.render_mode
-        n, width = self.core.n_zones, self.core.n_actions
+        n = self.core.n_zones
         self.observation_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
-        self.action_space = spaces.MultiDiscrete([width] * n)
+        self.action_space = self.core.planner_action_space()
 
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
@@ -49,12 +49,12 @@ class FleetPlannerEnv(gym.Env):
         super().reset(seed=seed)
         self.core.reset(self.np_random, self.config.episode_hours)
         info = self.core.reset_info()
-        info["action_mask"] = tuple(self.core.mask().copy())
+        info[self.core.mask_key] = tuple(self.core.mask().copy())
         return self.core.global_observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         reward, info, done = self.core.step(self.core.planner_actions(action))
-        info["action_mask"] = tuple(self.core.mask().copy())
+        info[self.core.mask_key] = tuple(self.core.mask().copy())
         return self.core.global_observation(), float(reward), False, bool(done), info
 
     def render(self) -> np.ndarray | None:

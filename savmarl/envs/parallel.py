@@ -11,16 +11,6 @@ from pettingzoo import ParallelEnv
 
 from savmarl.envs.core import EnvConfig, FleetCore
 from savmarl.scenario import Scenario
-from savmarl.validation import is_integer
-
-
-def _as_action(value: Any, n_actions: int) -> int:
-    """An action index, or -1 (applied as "stay") for anything that is not a valid index."""
-    if isinstance(value, np.ndarray) and value.shape == ():
-        value = value.item()
-    if is_integer(value) and 0 <= value < n_actions:
-        return int(value)
-    return -1
 
 
 class _FleetEnvBase(ParallelEnv):
@@ -115,11 +105,15 @@ class FleetParallelEnv(_FleetEnvBase):
     mask is ``info["action_mask"]``.
 
     ## Action Space
-    ``Discrete(A)``: the index of a destination. ``actions="all"``: A = n and action j is zone
-    j. ``actions="nearest"``: A = k and action j is the zone's j-th nearest zone by travel time,
-    the zone itself first. A zone with no vehicle the hour's decision could move may only stay.
-    An illegal or missing action is applied as "stay" and counted in
-    ``info["illegal_actions"]``; an action keyed by a non-agent raises ``ValueError``.
+    By ``decision`` (docs/envs.md): ``"destination"``: ``Discrete(A)``, the index of the
+    destination of the zone's freed vehicles; ``"distribution"``: ``Box(0, 1, (A,))``, weights
+    over the zone's choices from which each freed vehicle draws; ``"rebalance"``:
+    ``Box(0, 1, (1,))``, the zone's desired share of the idle fleet. ``actions="all"``: A = n
+    and choice j is zone j. ``actions="nearest"``: A = k and choice j is the zone's j-th
+    nearest zone by travel time, the zone itself first. A zone with no vehicle the hour's
+    decision could move may only stay. An illegal or missing action is applied as "stay" (no
+    change, for a share) and counted in ``info["illegal_actions"]``; an action keyed by a
+    non-agent raises ``ValueError``.
 
     ## Rewards
     The same for every agent: ``reward="paper"`` gives the study's hourly reward,
@@ -152,18 +146,20 @@ class FleetParallelEnv(_FleetEnvBase):
         observation = spaces.Box(0.0, 1.0, (4 * n,), np.float32)
         if config.mask_mode == "dict":
             observation = spaces.Dict(
-                {"observation": observation, "action_mask": spaces.Box(0, 1, (width,), np.int8)}
+                {
+                    "observation": observation,
+                    self.core.mask_key: spaces.Box(0, 1, (width,), np.int8),
+                }
             )
         self._observation_spaces = dict.fromkeys(self.possible_agents, observation)
-        self._action_spaces = {agent: spaces.Discrete(width) for agent in self.possible_agents}
+        self._action_spaces = dict.fromkeys(self.possible_agents, self.core.zone_action_space())
         self.state_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
         self._identity = np.eye(n, dtype=np.float32)
 
     def _joint_actions(self, actions: dict[str, Any]) -> np.ndarray:
-        width = self.core.n_actions
-        joint = np.full(self.core.n_zones, -1, np.int64)
+        joint = self.core.no_action()
         for agent, value in actions.items():
-            joint[self.agent_index[agent]] = _as_action(value, width)
+            joint[self.agent_index[agent]] = self.core.zone_action(value)
         return joint
 
     def _observations(self, infos: dict[str, dict]) -> dict[str, Any]:
@@ -176,10 +172,10 @@ class FleetParallelEnv(_FleetEnvBase):
         for agent in self.agents:
             i = self.agent_index[agent]
             if self.config.mask_mode == "dict":
-                observations[agent] = {"observation": rows[i], "action_mask": mask[i].copy()}
+                observations[agent] = {"observation": rows[i], self.core.mask_key: mask[i].copy()}
             else:
                 observations[agent] = rows[i]
-                infos[agent]["action_mask"] = mask[i].copy()
+                infos[agent][self.core.mask_key] = mask[i].copy()
         return observations
 
 
@@ -194,7 +190,8 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
       masks in the tuple form that ``MultiDiscrete.sample(mask=...)`` takes; with
       ``mask_mode="info"``, ``info["action_mask"]`` is the same tuple
       (``np.stack`` makes it an (n, A) array).
-    * Action: ``MultiDiscrete([A] * n)``, one action index per zone.
+    * Action: every zone's, stacked: ``MultiDiscrete([A] * n)`` for ``"destination"``,
+      ``Box(0, 1, (n, A))`` for ``"distribution"``, ``Box(0, 1, (n,))`` for ``"rebalance"``.
     """
 
     def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
@@ -204,9 +201,9 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
         observation = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
         if config.mask_mode == "dict":
             masks = spaces.Tuple([spaces.Box(0, 1, (width,), np.int8)] * n)
-            observation = spaces.Dict({"observation": observation, "action_mask": masks})
+            observation = spaces.Dict({"observation": observation, self.core.mask_key: masks})
         self._observation_spaces = {"planner": observation}
-        self._action_spaces = {"planner": spaces.MultiDiscrete([width] * n)}
+        self._action_spaces = {"planner": self.core.planner_action_space()}
         self.state_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
 
     def _joint_actions(self, actions: dict[str, Any]) -> np.ndarray:
@@ -218,6 +215,7 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
         observation = self.core.global_observation()
         mask = self.core.mask()
         if self.config.mask_mode == "dict":
-            return {"planner": {"observation": observation, "action_mask": tuple(mask.copy())}}
-        infos["planner"]["action_mask"] = tuple(mask.copy())
+            key = self.core.mask_key
+            return {"planner": {"observation": observation, key: tuple(mask.copy())}}
+        infos["planner"][self.core.mask_key] = tuple(mask.copy())
         return {"planner": observation}

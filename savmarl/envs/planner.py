@@ -9,8 +9,9 @@ kept free of gymnasium, pettingzoo and torch so every adapter shares one definit
 * **Actions**: an action table maps each zone's action index to a destination zone.
   ``"all"``: action j is zone j. ``"nearest"``: the zone's k nearest zones by travel time
   (averaged over the day), the zone itself first.
-* **Mask**: a zone with no vehicle the decision could move (none parked there, none due to
-  drop a client there within the hour) may only stay.
+* **Mask**: a zone with no vehicle the decision could move (none due to drop a client there
+  within the hour and, where the decision moves parked vehicles, none parked there) may only
+  stay.
 """
 
 from __future__ import annotations
@@ -50,11 +51,16 @@ def stay_actions(table: np.ndarray) -> np.ndarray:
     return stay.astype(np.int64)
 
 
-def action_mask(sim: Simulator, table: np.ndarray) -> np.ndarray:
-    """(n, A) int8: 1 where the action is allowed this hour."""
+def action_mask(sim: Simulator, table: np.ndarray, parked: bool = True) -> np.ndarray:
+    """(n, A) int8: 1 where the action is allowed this hour.
+
+    A zone may name another zone only if the decision could move one of its vehicles: one due
+    to drop a client there within the hour or, where the decision moves parked vehicles
+    (``parked``), one parked there.
+    """
     n, width = table.shape
     mask = np.zeros((n, width), np.int8)
-    movable = sim.movable_vehicles() > 0
+    movable = sim.movable_vehicles(parked=parked) > 0
     mask[movable] = 1
     mask[np.arange(n), stay_actions(table)] = 1
     return mask

@@ -58,7 +58,7 @@ def play_episode(
     illegal = 0
     while env.agents:
         info = infos["planner"]
-        action = policy.act(observations["planner"], np.stack(info["action_mask"]), info)
+        action = policy.act(observations["planner"], np.stack(info[env.core.mask_key]), info)
         observations, rewards, _, _, infos = env.step({"planner": action})
         reward += rewards["planner"]
         illegal += infos["planner"]["illegal_actions"]

@@ -28,6 +28,7 @@ import shutil
 import tempfile
 import tomllib
 import uuid
+import warnings
 import zipfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -68,7 +69,9 @@ REQUIRED_KEYS = (
     "units",
     "value_of_time",
 )
-OPTIONAL_KEYS = ("description",)
+OPTIONAL_KEYS = ("description", "max_pickup_min")
+DEFAULT_MAX_PICKUP_MIN = math.inf
+"""The pick-up radius of a scenario file that predates the field: any distance, as before."""
 VALUE_OF_TIME_KEYS = ("distribution", "median", "sigma")
 ZONE_COLUMNS = (
     "id",
@@ -84,6 +87,7 @@ TRAVEL_TIME_COLUMNS = ("hour_of_day", "origin_id", "destination_id", "minutes")
 DISTANCE_COLUMNS = ("origin_id", "destination_id", "km")
 NPZ_ARRAYS = ("travel_time_min", "distance_km", "demand_per_hour")
 ALL_HOURS = "*"
+_SAID_DEFAULT: set[str] = set()
 # A fixed timestamp for archive members, so that saving the same scenario gives the same bytes.
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
@@ -119,6 +123,13 @@ def read_scenario(path: str | os.PathLike[str]) -> Scenario:
     scenario = _build(manifest, manifest_path, zones, arrays, origins)
     if (folder / POLYGONS).exists():
         read_polygons(folder / POLYGONS, scenario.zone_ids)
+    if "max_pickup_min" not in manifest and str(manifest_path) not in _SAID_DEFAULT:
+        _SAID_DEFAULT.add(str(manifest_path))  # once per file, however often it is read
+        warnings.warn(
+            f"{manifest_path}: no max_pickup_min (a file older than the pick-up radius); "
+            f"using the default, {DEFAULT_MAX_PICKUP_MIN} minutes: any distance",
+            stacklevel=3,
+        )
     return scenario
 
 
@@ -497,6 +508,7 @@ def _build(
             value_of_time=value_of_time,
             energy_cost_per_km=manifest["energy_cost_per_km"],
             max_wait_min=manifest["max_wait_min"],
+            max_pickup_min=manifest.get("max_pickup_min", DEFAULT_MAX_PICKUP_MIN),
             description=manifest.get("description", ""),
         )
     except ScenarioError as error:
@@ -720,6 +732,7 @@ def _manifest_text(scenario: Scenario, arrays: str) -> str:
         "fleet_size": scenario.fleet_size,
         "energy_cost_per_km": scenario.energy_cost_per_km,
         "max_wait_min": scenario.max_wait_min,
+        "max_pickup_min": scenario.max_pickup_min,
     }
     vot = scenario.value_of_time
     tables = {

@@ -153,6 +153,10 @@ class Scenario:
     """Gas or energy cost in $ per km driven."""
     max_wait_min: float = 1440.0
     """Patience: a client still unassigned after this many minutes gives up."""
+    max_pickup_min: float = math.inf
+    """Pick-up radius: a client is assigned only to a vehicle that reaches them within this many
+    minutes; the others wait in their zone's queue. ``inf`` (the default, and the reading of a
+    scenario file without the field) is any distance."""
     description: str = ""
     """Free text: where the scenario comes from and what it assumes."""
 
@@ -237,6 +241,10 @@ class Scenario:
             raise ScenarioError("value_of_time", self.value_of_time, "a ValueOfTime")
         set_("energy_cost_per_km", _check_scalar("energy_cost_per_km", self.energy_cost_per_km))
         set_("max_wait_min", _check_scalar("max_wait_min", self.max_wait_min, positive=True))
+        radius = self.max_pickup_min
+        if not is_number(radius) or math.isnan(radius) or radius <= 0:
+            raise ScenarioError("max_pickup_min", radius, "a number of minutes > 0, or inf")
+        set_("max_pickup_min", float(radius))
         if not isinstance(self.description, str):
             raise ScenarioError("description", self.description, "a string")
 

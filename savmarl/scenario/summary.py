@@ -62,6 +62,7 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
         },
         "energy_cost_per_km": scenario.energy_cost_per_km,
         "max_wait_min": scenario.max_wait_min,
+        "max_pickup_min": scenario.max_pickup_min,
         "zone_table": zones,
     }
 
@@ -80,7 +81,8 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"mean trip: {summary['mean_trip_min']:.1f} min, {summary['mean_trip_km']:.1f} km",
         f"value of time: {vot['distribution']}, median ${vot['median']:.2f}/h "
         f"(mean ${vot['mean']:.2f}/h); energy ${summary['energy_cost_per_km']:.3f}/km; "
-        f"patience {summary['max_wait_min']:.0f} min",
+        f"patience {summary['max_wait_min']:.0f} min; pick-up radius "
+        f"{summary['max_pickup_min']:.0f} min",
         "",
         f"{'idx':>3} {'id':>5}  {'name':<22} {'x km':>7} {'y km':>7} {'spaces':>6} "
         f"{'$/h':>6} {'SAVs':>5} {'trips/day':>9}",

@@ -8,16 +8,21 @@ the same time resolve by the order in which the legs were planned.
 Rules (see docs/simulator.md for the full model):
 
 * A new request takes the available vehicle (parked, cruising or relocating) with the
-  smallest time to reach its origin. A parked vehicle in zone z needs ``tt[z, o]``; a moving idle
-  vehicle first finishes its leg to zone z, then needs ``tt[z, o]``. Ties go to the zone nearer
-  in the hour's travel times, then to a parked vehicle, then to the vehicle listed first.
-* With no vehicle available the client joins a first-come-first-served queue; the next vehicle
-  to become free serves its head. A queued client gives up after ``max_wait`` minutes unassigned;
-  an assigned client always waits for the vehicle.
-* A vehicle that drops a client in zone z with nobody queued drives empty to the hour's
-  decision for z. At the start of each hour, vehicles parked in a zone whose decision names
-  another zone also leave for it. At its destination a vehicle parks if a space is free, else
-  it reserves a space in the nearest zone (by travel time) with one and cruises there.
+  smallest time to reach its origin, if that time is within the pick-up radius
+  ``max_pickup``. A parked vehicle in zone z needs ``tt[z, o]``; a moving idle vehicle first
+  finishes its leg to zone z, then needs ``tt[z, o]``. Ties go to the zone nearer in the hour's
+  travel times, then to a parked vehicle, then to the vehicle listed first.
+* With no vehicle in reach the client joins the queue of their origin zone. A vehicle that
+  becomes free in zone z (a drop-off, or an idle leg's end) serves the oldest queued client
+  whose origin it reaches within the radius; at each hour's start, after the hour's
+  rebalancing, parked vehicles do the same, zone by zone. A queued client gives up after
+  ``max_wait`` minutes unassigned; an assigned client always waits for the vehicle.
+* A vehicle that drops a client in zone z with nobody in reach queued drives empty to the
+  zone the hour's routing gives: ``route_dest[z]``, or, where that is -1, a zone drawn from
+  ``route_cdf[z]`` with the hour's next uniform draw. At the start of each hour
+  ``rebalance[i, j]`` vehicles parked in zone i leave for zone j. At its destination a vehicle
+  parks if a space is free, else it reserves a space in the nearest zone (by travel time) with
+  one and cruises there.
 * Travel time of a leg is that of the hour of day in which the leg is planned.
 """
 
@@ -37,6 +42,7 @@ from savmarl.sim.state import (
     CLIENT_STAMP,
     CLIENT_VOT,
     CRUISING,
+    DRAWS,
     EMPTY_STAMP,
     HEAP_SEQ,
     HEAP_SIZE,
@@ -55,17 +61,24 @@ from savmarl.sim.state import (
     LIST_POS,
     N_MOVING,
     N_PARKED,
+    N_QUEUE_INT,
     NEXT_SEQ,
     PARKED,
     PARKED_STAMP,
     Q_ACCOUNTED_UNTIL,
+    Q_ALIVE,
     Q_DESTINATION,
+    Q_NEXT,
     Q_ORIGIN,
     Q_REQUEST_TIME,
     Q_STAMP,
     Q_VOT,
+    QUEUE_ALIVE,
     QUEUE_HEAD,
     QUEUE_LEN,
+    QZ_HEAD,
+    QZ_LEN,
+    QZ_TAIL,
     RELOCATING,
     RESERVED,
     STATE,
@@ -282,9 +295,107 @@ def _assign(s, v, request_time, vot, origin, destination, accounted_until, stamp
     vf[v, CLIENT_PICKUP_TIME] = pickup_time
 
 
+# ---------------------------------------------------------------- the queue
+@_jit
+def _enqueue(s, t, vot, o, d):
+    """Append a client to the ring and to the queue of their origin zone."""
+    qf, qi, zi = s.queue_float, s.queue_int, s.zone_int
+    j = (s.counters[QUEUE_HEAD] + s.counters[QUEUE_LEN]) % len(qf)
+    qf[j, Q_REQUEST_TIME] = t
+    qf[j, Q_VOT] = vot
+    qf[j, Q_ACCOUNTED_UNTIL] = t
+    qi[j, Q_ORIGIN] = o
+    qi[j, Q_DESTINATION] = d
+    qi[j, Q_STAMP] = -1
+    qi[j, Q_NEXT] = -1
+    qi[j, Q_ALIVE] = 1
+    s.counters[QUEUE_LEN] += 1
+    s.counters[QUEUE_ALIVE] += 1
+    if zi[o, QZ_LEN] == 0:
+        zi[o, QZ_HEAD] = j
+    else:
+        qi[zi[o, QZ_TAIL], Q_NEXT] = j
+    zi[o, QZ_TAIL] = j
+    zi[o, QZ_LEN] += 1
+
+
+@_jit
+def _dequeue(s, o):
+    """Take the oldest queued client of zone o; returns their row (valid until the hour ends)."""
+    qi, zi = s.queue_int, s.zone_int
+    j = zi[o, QZ_HEAD]
+    zi[o, QZ_HEAD] = qi[j, Q_NEXT]
+    zi[o, QZ_LEN] -= 1
+    qi[j, Q_ALIVE] = 0
+    s.counters[QUEUE_ALIVE] -= 1
+    # the ring's head is always a queued client: step over the ones served out of turn
+    capacity = len(qi)
+    while s.counters[QUEUE_LEN] > 0 and qi[s.counters[QUEUE_HEAD], Q_ALIVE] == 0:
+        s.counters[QUEUE_HEAD] = (s.counters[QUEUE_HEAD] + 1) % capacity
+        s.counters[QUEUE_LEN] -= 1
+    return j
+
+
+@_jit
+def _oldest_in_reach(s, z, hd, tt, order_from, max_pickup):
+    """The origin zone of the oldest queued client a vehicle free in zone z reaches, or -1."""
+    if s.counters[QUEUE_ALIVE] == 0:
+        return -1
+    qi, zi = s.queue_int, s.zone_int
+    head = s.counters[QUEUE_HEAD]
+    if max_pickup == _INF:
+        return qi[head, Q_ORIGIN]  # every client is in reach: the oldest of all
+    capacity = len(qi)
+    best = -1
+    best_age = capacity
+    for k in range(len(zi)):
+        o = order_from[hd, z, k]
+        if tt[hd, z, o] > max_pickup:
+            break  # every later zone is at least this far
+        if zi[o, QZ_LEN] > 0:
+            age = (zi[o, QZ_HEAD] - head) % capacity  # rows since the ring's head: arrival order
+            if age < best_age:
+                best_age = age
+                best = o
+    return best
+
+
+@_jit
+def _serve_queued(s, v, z, o, t, hd, hour, tt, dist, out):
+    """Vehicle v, free in zone z, picks up the oldest queued client of zone o."""
+    qf, qi = s.queue_float, s.queue_int
+    j = _dequeue(s, o)
+    stamp = _book_wait(qf[j, Q_ACCOUNTED_UNTIL], t, qf[j, Q_VOT], qi[j, Q_STAMP], hour, out)
+    duration = tt[hd, z, o]
+    _assign(
+        s, v, qf[j, Q_REQUEST_TIME], qf[j, Q_VOT], o, qi[j, Q_DESTINATION], t, stamp,
+        t + duration,
+    )  # fmt: skip
+    _start_leg(s, v, LEG_PICKUP, TO_PICKUP, z, o, t, duration, dist[z, o])
+
+
+@_jit
+def _route(s, z, route_dest, route_cdf, uniforms):
+    """Where a vehicle freed in zone z drives: its zone's destination, or a draw."""
+    destination = route_dest[z]
+    if destination >= 0:
+        return destination
+    k = s.counters[DRAWS]
+    s.counters[DRAWS] = k + 1
+    u = uniforms[k]
+    row = route_cdf[z]
+    for j in range(len(row)):
+        if u < row[j]:
+            return j
+    return len(row) - 1  # unreachable: the caller sets each row's end to 1
+
+
 # ---------------------------------------------------------------- events
 @_jit
-def _on_leg_end(s, v, t, hd, hour, tt, dist, spaces, fee, order_from, decisions, out, wait_buf):
+def _on_leg_end(
+    s, v, t, hd, hour, tt, dist, spaces, fee, order_from, route_dest, route_cdf, uniforms,
+    max_pickup, out, wait_buf,
+):  # fmt: skip
     vi, vf = s.vehicle_int, s.vehicle_float
     _book_vehicle(s, v, t, fee, hour, out)
     kind = vi[v, LEG]
@@ -299,6 +410,10 @@ def _on_leg_end(s, v, t, hd, hour, tt, dist, spaces, fee, order_from, decisions,
         _remove_moving(s, v, z)
         if kind == LEG_CRUISE:
             s.zone_int[z, RESERVED] -= 1
+        o = _oldest_in_reach(s, z, hd, tt, order_from, max_pickup)
+        if o >= 0:  # free again where a queued client is in reach
+            _serve_queued(s, v, z, o, t, hd, hour, tt, dist, out)
+        elif kind == LEG_CRUISE:
             _park(s, v, z, t)
         else:
             _settle(s, v, z, t, hd, tt, dist, spaces, order_from, out)
@@ -312,46 +427,24 @@ def _on_leg_end(s, v, t, hd, hour, tt, dist, spaces, fee, order_from, decisions,
         )
         d = vi[v, CLIENT_DESTINATION]
         _start_leg(s, v, LEG_SERVICE, IN_SERVICE, z, d, t, tt[hd, z, d], dist[z, d])
-    elif s.counters[QUEUE_LEN] > 0:  # dropped off, free in zone z, and a client is queued
-        _serve_queue_head(s, v, z, t, hd, hour, tt, dist, out)
     else:  # dropped off, free in zone z
-        _relocate(s, v, z, decisions[z], t, hd, tt, dist, spaces, order_from, out)
+        o = _oldest_in_reach(s, z, hd, tt, order_from, max_pickup)
+        if o >= 0:
+            _serve_queued(s, v, z, o, t, hd, hour, tt, dist, out)
+        else:
+            destination = _route(s, z, route_dest, route_cdf, uniforms)
+            _relocate(s, v, z, destination, t, hd, tt, dist, spaces, order_from, out)
 
 
 @_jit
-def _serve_queue_head(s, v, z, t, hd, hour, tt, dist, out):
-    qf, qi = s.queue_float, s.queue_int
-    head = s.counters[QUEUE_HEAD]
-    stamp = _book_wait(
-        qf[head, Q_ACCOUNTED_UNTIL], t, qf[head, Q_VOT], qi[head, Q_STAMP], hour, out
-    )
-    o = qi[head, Q_ORIGIN]
-    duration = tt[hd, z, o]
-    _assign(
-        s,
-        v,
-        qf[head, Q_REQUEST_TIME],
-        qf[head, Q_VOT],
-        o,
-        qi[head, Q_DESTINATION],
-        t,
-        stamp,
-        t + duration,
-    )
-    s.counters[QUEUE_HEAD] = (head + 1) % len(qf)
-    s.counters[QUEUE_LEN] -= 1
-    _start_leg(s, v, LEG_PICKUP, TO_PICKUP, z, o, t, duration, dist[z, o])
-
-
-@_jit
-def _on_request(s, t, o, d, vot, hd, hour, tt, dist, fee, order_to, out):
+def _on_request(s, t, o, d, vot, hd, hour, tt, dist, fee, order_to, max_pickup, out):
     best_eta = _INF
     best_vehicle = -1
     best_zone = -1
     for k in range(len(fee)):
         z = order_to[hd, o, k]
         base = tt[hd, z, o]
-        if base >= best_eta:
+        if base >= best_eta or base > max_pickup:
             break  # every later zone is at least this far
         if s.zone_int[z, N_PARKED] > 0:
             best_eta = base
@@ -361,20 +454,12 @@ def _on_request(s, t, o, d, vot, hd, hour, tt, dist, fee, order_to, out):
         for i in range(s.zone_int[z, N_MOVING]):
             v = s.moving[z, i]
             eta = s.vehicle_float[v, LEG_END] - t + base
-            if eta < best_eta:
+            if eta < best_eta and eta <= max_pickup:
                 best_eta = eta
                 best_vehicle = v
                 best_zone = z
     if best_zone < 0:
-        qf, qi = s.queue_float, s.queue_int
-        j = (s.counters[QUEUE_HEAD] + s.counters[QUEUE_LEN]) % len(qf)
-        qf[j, Q_REQUEST_TIME] = t
-        qf[j, Q_VOT] = vot
-        qf[j, Q_ACCOUNTED_UNTIL] = t
-        qi[j, Q_ORIGIN] = o
-        qi[j, Q_DESTINATION] = d
-        qi[j, Q_STAMP] = -1
-        s.counters[QUEUE_LEN] += 1
+        _enqueue(s, t, vot, o, d)
         return
     if best_vehicle < 0:
         v = _pop_parked(s, best_zone)
@@ -392,11 +477,11 @@ def _on_request(s, t, o, d, vot, hd, hour, tt, dist, fee, order_to, out):
 
 @_jit
 def _abandon_queue_head(s, t, hour, out):
+    """The oldest queued client gives up; every client has the same patience, so the oldest
+    of all is the one whose patience ends first, and the head of their zone's queue."""
     qf, qi = s.queue_float, s.queue_int
-    head = s.counters[QUEUE_HEAD]
-    _book_wait(qf[head, Q_ACCOUNTED_UNTIL], t, qf[head, Q_VOT], qi[head, Q_STAMP], hour, out)
-    s.counters[QUEUE_HEAD] = (head + 1) % len(qf)
-    s.counters[QUEUE_LEN] -= 1
+    j = _dequeue(s, qi[s.counters[QUEUE_HEAD], Q_ORIGIN])
+    _book_wait(qf[j, Q_ACCOUNTED_UNTIL], t, qf[j, Q_VOT], qi[j, Q_STAMP], hour, out)
     out[m.ABANDONED] += 1
 
 
@@ -418,14 +503,39 @@ def _close_hour(s, t_end, hour, fee, out):
                 out,
             )
             vf[v, CLIENT_ACCOUNTED_UNTIL] = t_end
-    qf, qi = s.queue_float, s.queue_int
-    queued = s.counters[QUEUE_LEN]
-    for i in range(queued):
-        j = (s.counters[QUEUE_HEAD] + i) % len(qf)
+    # book the queued clients and compact the ring, rebuilding the zones' queues in order
+    qf, qi, zi = s.queue_float, s.queue_int, s.zone_int
+    capacity = len(qf)
+    head = s.counters[QUEUE_HEAD]
+    for z in range(len(zi)):
+        zi[z, QZ_LEN] = 0
+    kept = 0
+    for i in range(s.counters[QUEUE_LEN]):
+        j = (head + i) % capacity
+        if qi[j, Q_ALIVE] == 0:
+            continue
         qi[j, Q_STAMP] = _book_wait(
             qf[j, Q_ACCOUNTED_UNTIL], t_end, qf[j, Q_VOT], qi[j, Q_STAMP], hour, out
         )
         qf[j, Q_ACCOUNTED_UNTIL] = t_end
+        k = (head + kept) % capacity  # never ahead of j: the copy overwrites no queued client
+        if k != j:
+            for c in range(3):
+                qf[k, c] = qf[j, c]
+            for c in range(N_QUEUE_INT):
+                qi[k, c] = qi[j, c]
+            qi[j, Q_ALIVE] = 0
+        qi[k, Q_NEXT] = -1
+        o = qi[k, Q_ORIGIN]
+        if zi[o, QZ_LEN] == 0:
+            zi[o, QZ_HEAD] = k
+        else:
+            qi[zi[o, QZ_TAIL], Q_NEXT] = k
+        zi[o, QZ_TAIL] = k
+        zi[o, QZ_LEN] += 1
+        kept += 1
+    s.counters[QUEUE_LEN] = kept
+    queued = s.counters[QUEUE_ALIVE]
     out[m.QUEUED_AT_END] = queued
     out[m.WAITING_AT_END] = waiting + queued
 
@@ -437,7 +547,10 @@ def advance_hour(
     t_start,
     hour,
     hour_of_day,
-    decisions,
+    route_dest,
+    route_cdf,
+    uniforms,
+    rebalance,
     request_time,
     request_origin,
     request_destination,
@@ -449,33 +562,48 @@ def advance_hour(
     order_to,
     order_from,
     max_wait,
+    max_pickup,
     out,
     wait_buf,
 ):
     """Advance the state from ``t_start`` to ``t_start + 60`` under one hour's decisions.
 
-    ``request_*`` are the hour's new requests sorted by time. ``out`` receives the hour's
-    metrics (slots in `savmarl.sim.metrics`) and ``wait_buf[:served]`` the full waits of the
-    clients picked up, so it must hold one slot per possible pick-up. The caller guarantees the
-    queue can take every new request.
+    ``route_dest``, ``route_cdf`` and ``uniforms`` route the vehicles freed during the hour
+    (see the rules above; ``uniforms`` must hold one draw per possible drop-off), and
+    ``rebalance[i, j]`` parked vehicles move from zone i to zone j at its start (the caller
+    checks that zone i holds them). ``request_*`` are the hour's new requests sorted by time.
+    ``out`` receives the hour's metrics (slots in `savmarl.sim.metrics`) and
+    ``wait_buf[:served]`` the full waits of the clients picked up, so it must hold one slot per
+    possible pick-up. The caller guarantees the queue can take every new request.
     """
     out[:] = 0.0
     hd = hour_of_day
     t_end = t_start + 60.0
+    n = len(fee)
     out[m.REQUESTS] = len(request_time)
-    for z in range(len(fee)):
-        destination = decisions[z]
-        if destination != z:
+    s.counters[DRAWS] = 0
+    for i in range(n):
+        for j in range(n):
+            for _ in range(rebalance[i, j] if j != i else 0):
+                v = _pop_parked(s, i)
+                _book_vehicle(s, v, t_start, fee, hour, out)
+                _relocate(s, v, i, j, t_start, hd, tt, dist, spaces, order_from, out)
+    if s.counters[QUEUE_ALIVE] > 0:
+        # the hour's travel times may bring queued clients into a parked vehicle's reach
+        for z in range(n):
             while s.zone_int[z, N_PARKED] > 0:
+                o = _oldest_in_reach(s, z, hd, tt, order_from, max_pickup)
+                if o < 0:
+                    break
                 v = _pop_parked(s, z)
                 _book_vehicle(s, v, t_start, fee, hour, out)
-                _relocate(s, v, z, destination, t_start, hd, tt, dist, spaces, order_from, out)
+                _serve_queued(s, v, z, o, t_start, hd, hour, tt, dist, out)
     next_request = 0
     n_requests = len(request_time)
     while True:
         t_vehicle = s.heap_time[0] if s.counters[HEAP_SIZE] > 0 else _INF
         t_abandon = _INF
-        if s.counters[QUEUE_LEN] > 0:
+        if s.counters[QUEUE_ALIVE] > 0:
             t_abandon = s.queue_float[s.counters[QUEUE_HEAD], Q_REQUEST_TIME] + max_wait
         t_request = request_time[next_request] if next_request < n_requests else _INF
         if t_vehicle <= t_abandon and t_vehicle <= t_request:
@@ -493,7 +621,10 @@ def advance_hour(
                 spaces,
                 fee,
                 order_from,
-                decisions,
+                route_dest,
+                route_cdf,
+                uniforms,
+                max_pickup,
                 out,
                 wait_buf,
             )
@@ -516,6 +647,7 @@ def advance_hour(
                 dist,
                 fee,
                 order_to,
+                max_pickup,
                 out,
             )
             next_request += 1

@@ -14,7 +14,9 @@ from savmarl.sim.state import (
     IN_SERVICE,
     LEG_END,
     N_PARKED,
+    Q_ALIVE,
     Q_ORIGIN,
+    QUEUE_ALIVE,
     QUEUE_HEAD,
     QUEUE_LEN,
     RESERVED,
@@ -25,6 +27,8 @@ from savmarl.sim.state import (
     with_queue_capacity,
 )
 from savmarl.validation import check_integer
+
+_NO_DRAWS = np.zeros(0)
 
 
 def _p95(values: np.ndarray) -> float:
@@ -44,15 +48,17 @@ def _p95(values: np.ndarray) -> float:
 class Simulator:
     """Event-driven SAV fleet simulator in continuous time (minutes), decided hourly.
 
-    Call `reset` to start an episode, then `step` once per hour with one destination zone per
-    zone. Randomness comes only from the generator made in `reset`: a child stream of it draws
-    the clients, so the same seed gives the same clients whatever the decisions.
+    Call `reset` to start an episode, then `step` once per hour with the hour's routing (where
+    the vehicles freed in each zone drive) and, optionally, its rebalancing (how many parked
+    vehicles move from zone to zone at the hour's start). Randomness comes only from the
+    generator made in `reset`: one child stream of it draws the clients, another the routing
+    draws, so the same seed gives the same clients whatever the decisions.
 
     Example::
 
         sim = Simulator(get_builtin("atlanta21"))
         sim.reset(seed=0)
-        metrics = sim.step(np.arange(sim.n_zones))  # every zone stays
+        metrics = sim.step(np.arange(sim.n_zones))  # freed vehicles stay where they are
     """
 
     def __init__(self, scenario: Scenario, *, start_hour: int = 0) -> None:
@@ -71,8 +77,12 @@ class Simulator:
         )
         self._order_from = np.ascontiguousarray(np.argsort(tt, axis=2, kind="stable"))
         self._out = np.zeros(m.N_SLOTS)
+        n = scenario.n_zones
+        self._no_cdf = np.zeros((n, n))  # the routing CDF of a fixed destination per zone
+        self._no_moves = np.zeros((n, n), np.int64)
         self.state: SimState | None = None
         self.demand_rng: np.random.Generator | None = None
+        self.decision_rng: np.random.Generator | None = None
         self.hour = 0
         self.last_requests: Requests | None = None
         self.totals = dict.fromkeys(("requests", "served", "abandoned"), 0)
@@ -98,11 +108,12 @@ class Simulator:
         """Start a new episode: every vehicle parked at its initial zone, no clients.
 
         Pass ``seed``, or a generator ``rng`` owned by the caller (an env's ``np_random``);
-        the clients are drawn from a child stream spawned from it.
+        the clients are drawn from a child stream spawned from it, the routing draws from a
+        second one.
         """
         if rng is None:
             rng = np.random.default_rng(seed)
-        self.demand_rng = rng.spawn(1)[0]
+        self.demand_rng, self.decision_rng = rng.spawn(2)
         self.state = initial_state(np.asarray(self.scenario.initial_vehicles))
         self.hour = 0
         self.last_requests = None
@@ -131,20 +142,31 @@ class Simulator:
             offset = self.hour - self._drawn_from
         return self._drawn[offset]
 
-    def step(self, decisions: np.ndarray, requests: Requests | None = None) -> m.HourMetrics:
-        """Simulate one hour. ``decisions[z]`` is the destination zone for zone z's free vehicles.
+    def step(
+        self,
+        route: np.ndarray,
+        requests: Requests | None = None,
+        *,
+        rebalance: np.ndarray | None = None,
+    ) -> m.HourMetrics:
+        """Simulate one hour under its routing and rebalancing; returns the hour's metrics.
+
+        ``route`` says where each vehicle freed in zone i during the hour (a drop-off with no
+        queued client in reach) drives: an (n,) array of destination zones, or an (n, n)
+        routing matrix whose row i gives the probability of each destination; each freed
+        vehicle draws its destination independently from the simulator's decision stream.
+        ``rebalance[i, j]`` (an (n, n) integer matrix; default none) is how many of the
+        vehicles parked in zone i leave for zone j at the hour's start; row i may move at most
+        the vehicles parked there. Parked vehicles move only through ``rebalance``
+        (`parked_moves` gives the study's "every parked vehicle follows its zone's decision").
 
         ``requests`` replaces the sampled clients (for replaying traces and for tests); they
-        must fall inside the hour. Returns the hour's metrics.
+        must fall inside the hour.
         """
         if self.state is None:
             raise RuntimeError("call reset() before step()")
-        n = self.n_zones
-        decisions = np.asarray(decisions)
-        if decisions.shape != (n,) or not np.issubdtype(decisions.dtype, np.integer):
-            raise ConfigError("decisions", decisions, f"{n} integer zone indices")
-        if decisions.min() < 0 or decisions.max() >= n:
-            raise ConfigError("decisions", decisions, f"zone indices in 0..{n - 1}")
+        route_dest, route_cdf = self._routing(route)
+        moves = self._rebalancing(rebalance)
         t_start = self.time_min
         if requests is None:
             requests = self.sample_requests()
@@ -157,13 +179,20 @@ class Simulator:
         self._ensure_queue_capacity(len(requests.time))
         state = self.state
         fleet = self.scenario.fleet_size
-        wait_buf = np.empty(int(state.counters[QUEUE_LEN]) + len(requests.time) + fleet)
+        pickups = int(state.counters[QUEUE_ALIVE]) + len(requests.time) + fleet
+        wait_buf = np.empty(pickups)
+        # one draw per possible drop-off: the vehicles in service now, and every pick-up
+        stochastic = bool((route_dest < 0).any())
+        uniforms = self.decision_rng.random(pickups + fleet) if stochastic else _NO_DRAWS
         advance_hour(
             state,
             t_start,
             self.hour,
             self.hour_of_week % HOURS_PER_DAY,
-            decisions.astype(np.int64),
+            route_dest,
+            route_cdf,
+            uniforms,
+            moves,
             requests.time,
             requests.origin,
             requests.destination,
@@ -175,6 +204,7 @@ class Simulator:
             self._order_to,
             self._order_from,
             float(self.scenario.max_wait_min),
+            float(self.scenario.max_pickup_min),
             self._out,
             wait_buf,
         )
@@ -188,6 +218,68 @@ class Simulator:
         self.totals["served"] += metrics.served
         self.totals["abandoned"] += metrics.abandoned
         return metrics
+
+    def _routing(self, route: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each zone's fixed destination (-1: drawn) and the routing's row-wise CDF."""
+        n = self.n_zones
+        route = np.asarray(route)
+        if route.shape == (n,):
+            if not np.issubdtype(route.dtype, np.integer):
+                raise ConfigError("route", route, f"{n} integer zone indices")
+            bad = np.flatnonzero((route < 0) | (route >= n))
+            if bad.size:
+                raise ConfigError(f"route[{bad[0]}]", int(route[bad[0]]), f"a zone in 0..{n - 1}")
+            return route.astype(np.int64), self._no_cdf
+        if route.shape != (n, n) or not np.issubdtype(route.dtype, np.floating):
+            raise ConfigError(
+                "route", route, f"{n} destination zones, or an ({n}, {n}) matrix of probabilities"
+            )
+        for i, row in enumerate(route):
+            if not np.all(np.isfinite(row)) or row.min() < 0:
+                raise ConfigError(f"route[{i}]", row, "finite probabilities >= 0")
+            if abs(row.sum() - 1.0) > 1e-6:
+                raise ConfigError(f"route[{i}]", row, "probabilities summing to 1")
+        positive = route > 0
+        single = positive.sum(axis=1) == 1
+        route_dest = np.where(single, positive.argmax(axis=1), -1).astype(np.int64)
+        cdf = np.cumsum(route, axis=1)
+        last = n - 1 - np.argmax(positive[:, ::-1], axis=1)
+        cdf[np.arange(n)[None, :] >= last[:, None]] = 1.0  # a draw never lands past the last
+        return route_dest, np.ascontiguousarray(cdf)
+
+    def _rebalancing(self, rebalance: np.ndarray | None) -> np.ndarray:
+        """The hour-start moves as an (n, n) int64 matrix, checked against the parked vehicles."""
+        n = self.n_zones
+        if rebalance is None:
+            return self._no_moves
+        moves = np.asarray(rebalance)
+        if moves.shape != (n, n) or not np.issubdtype(moves.dtype, np.integer):
+            raise ConfigError("rebalance", moves, f"an ({n}, {n}) integer matrix of counts")
+        parked = self.parked_per_zone()
+        for i, row in enumerate(moves):
+            if row.min() < 0:
+                raise ConfigError(f"rebalance[{i}]", row, "counts >= 0")
+            leaving = int(row.sum() - row[i])
+            if leaving > parked[i]:
+                raise ConfigError(
+                    f"rebalance[{i}]", row,
+                    f"at most the {parked[i]} vehicles parked in zone {i} leaving it",
+                )  # fmt: skip
+        return np.ascontiguousarray(moves, dtype=np.int64)
+
+    def parked_moves(self, destinations: np.ndarray) -> np.ndarray:
+        """The rebalancing in which every parked vehicle leaves for its zone's destination.
+
+        This is the study's reading, in which a zone's decision moves all its free vehicles;
+        ``sim.step(d, rebalance=sim.parked_moves(d))`` replays it.
+        """
+        n = self.n_zones
+        destinations = np.asarray(destinations, dtype=np.int64)
+        moves = np.zeros((n, n), np.int64)
+        zones = np.arange(n)
+        leaving = destinations != zones
+        moves[zones[leaving], destinations[leaving]] = self.parked_per_zone()[leaving]
+        return moves
 
     def _ensure_queue_capacity(self, new_requests: int) -> None:
         state = self.state
@@ -215,14 +307,16 @@ class Simulator:
         zone_int = self.state.zone_int
         return self.scenario.parking_spaces - zone_int[:, N_PARKED] - zone_int[:, RESERVED]
 
-    def movable_vehicles(self) -> np.ndarray:
+    def movable_vehicles(self, parked: bool = True) -> np.ndarray:
         """Per zone, the vehicles the next hour's decision could move (n,).
 
-        Those parked there now plus those due to drop a client there within the next hour.
+        Those due to drop a client there within the next hour, plus (``parked``) those parked
+        there now.
         """
         s = self.state
         due = (s.vehicle_state == IN_SERVICE) & (s.vehicle_float[:, LEG_END] < self.time_min + 60)
-        return self.parked_per_zone() + np.bincount(s.vehicle_zone[due], minlength=self.n_zones)
+        dropping = np.bincount(s.vehicle_zone[due], minlength=self.n_zones)
+        return self.parked_per_zone() + dropping if parked else dropping
 
     def vehicles_per_zone_and_state(self) -> np.ndarray:
         """(n, 5) vehicles by zone (where parked, or where the leg ends) and state."""
@@ -235,7 +329,8 @@ class Simulator:
         """(n,) clients waiting for pick-up now, by origin zone."""
         s = self.state
         capacity = len(s.queue_int)
-        queued = (s.counters[QUEUE_HEAD] + np.arange(s.counters[QUEUE_LEN])) % capacity
+        rows = (s.counters[QUEUE_HEAD] + np.arange(s.counters[QUEUE_LEN])) % capacity
+        queued = rows[s.queue_int[rows, Q_ALIVE] == 1]
         en_route = s.vehicle_state == TO_PICKUP
         origins = np.concatenate(
             [s.queue_int[queued, Q_ORIGIN], s.vehicle_int[en_route, CLIENT_ORIGIN]]
@@ -244,7 +339,7 @@ class Simulator:
 
     def queued_clients(self) -> int:
         """Clients waiting unassigned now."""
-        return int(self.state.counters[QUEUE_LEN])
+        return int(self.state.counters[QUEUE_ALIVE])
 
     def waiting_clients(self) -> int:
         """Clients waiting for pick-up now, queued or with a vehicle en route."""

@@ -55,7 +55,10 @@ N_VEHICLE_FLOAT = 8
 N_PARKED = 0
 N_MOVING = 1  # idle moving vehicles (cruising or relocating) heading to the zone
 RESERVED = 2  # spaces reserved by cruising vehicles
-N_ZONE_INT = 3
+QZ_HEAD = 3  # the zone's oldest queued client (a queue row), valid while QZ_LEN > 0
+QZ_TAIL = 4  # the zone's newest queued client
+QZ_LEN = 5  # clients queued with their origin in the zone
+N_ZONE_INT = 6
 
 # Columns of SimState.heap_int.
 HEAP_SEQ = 0
@@ -68,12 +71,18 @@ Q_ACCOUNTED_UNTIL = 2
 Q_ORIGIN = 0
 Q_DESTINATION = 1
 Q_STAMP = 2
+Q_NEXT = 3  # the next queued client of the same origin zone, or -1
+Q_ALIVE = 4  # 1 while queued; 0 once served or gone, until the hour's end compacts the ring
+N_QUEUE_INT = 5
 
 # Slots of SimState.counters.
 HEAP_SIZE = 0
 NEXT_SEQ = 1
-QUEUE_HEAD = 2
-QUEUE_LEN = 3
+QUEUE_HEAD = 2  # the oldest queued client's row
+QUEUE_LEN = 3  # rows from the head to the newest, served ones inside the hour included
+QUEUE_ALIVE = 4  # clients queued now
+DRAWS = 5  # routing draws used this hour
+N_COUNTERS = 6
 
 
 class SimState(NamedTuple):
@@ -83,7 +92,9 @@ class SimState(NamedTuple):
     ``moving`` one row per zone (``parked[z, :n_parked]`` is a stack, ``moving[z, :n_moving]``
     an unordered list); the event heap holds at most one pending leg end per vehicle, ordered
     by (time, insertion sequence); the queue is a ring buffer of unassigned clients in arrival
-    order.
+    order, threaded into one first-in-first-out list per origin zone (``zone_int[:, QZ_HEAD]``
+    and ``Q_NEXT``). A client served from the middle of the ring is marked dead and the ring is
+    compacted at the hour's end, so between hours it holds exactly the queued clients.
     """
 
     vehicle_int: np.ndarray
@@ -126,8 +137,9 @@ def initial_state(initial_vehicles: np.ndarray, queue_capacity: int = 1024) -> S
         parked[z, k] = v
         vehicle_int[v, LIST_POS] = k
         zone_int[z, N_PARKED] = k + 1
-    queue_int = np.zeros((queue_capacity, 3), np.int64)
+    queue_int = np.zeros((queue_capacity, N_QUEUE_INT), np.int64)
     queue_int[:, Q_STAMP] = -1
+    queue_int[:, Q_NEXT] = -1
     return SimState(
         vehicle_int=vehicle_int,
         vehicle_float=np.zeros((fleet, N_VEHICLE_FLOAT)),
@@ -138,20 +150,31 @@ def initial_state(initial_vehicles: np.ndarray, queue_capacity: int = 1024) -> S
         heap_int=np.zeros((fleet, 2), np.int64),
         queue_float=np.zeros((queue_capacity, 3)),
         queue_int=queue_int,
-        counters=np.zeros(4, np.int64),
+        counters=np.zeros(N_COUNTERS, np.int64),
     )
 
 
 def with_queue_capacity(state: SimState, capacity: int) -> SimState:
     """A state whose queue can hold ``capacity`` clients, the ring unrolled to start at 0."""
+    old = len(state.queue_float)
     head = int(state.counters[QUEUE_HEAD])
     length = int(state.counters[QUEUE_LEN])
-    order = (head + np.arange(length)) % len(state.queue_float)
+    order = (head + np.arange(length)) % old
+    new_row = (np.arange(old) - head) % old  # where each old row goes
     queue_float = np.zeros((capacity, 3))
-    queue_int = np.zeros((capacity, 3), np.int64)
+    queue_int = np.zeros((capacity, N_QUEUE_INT), np.int64)
     queue_int[:, Q_STAMP] = -1
+    queue_int[:, Q_NEXT] = -1
     queue_float[:length] = state.queue_float[order]
     queue_int[:length] = state.queue_int[order]
+    links = queue_int[:length, Q_NEXT]
+    queue_int[:length, Q_NEXT] = np.where(links >= 0, new_row[np.maximum(links, 0)], -1)
+    zone_int = state.zone_int.copy()
+    queued = zone_int[:, QZ_LEN] > 0
+    for column in (QZ_HEAD, QZ_TAIL):
+        zone_int[queued, column] = new_row[zone_int[queued, column]]
     counters = state.counters.copy()
     counters[QUEUE_HEAD] = 0
-    return state._replace(queue_float=queue_float, queue_int=queue_int, counters=counters)
+    return state._replace(
+        queue_float=queue_float, queue_int=queue_int, zone_int=zone_int, counters=counters
+    )

@@ -38,6 +38,75 @@ def test_pettingzoo_api_conformance(actions, mask_mode, centralised, seed):
     api_test(aec, num_cycles=30)
 
 
+@pytest.mark.parametrize("decision", ["distribution", "rebalance"])
+@pytest.mark.parametrize("centralised", [False, True])
+def test_every_decision_passes_the_pettingzoo_checkers(decision, centralised):
+    options = dict(decision=decision, centralised=centralised, mask_mode="info")
+    env = fleet_v0.parallel_env(**options)
+    env.reset(seed=0)
+    parallel_api_test(env, num_cycles=12)
+    aec = parallel_to_aec(fleet_v0.parallel_env(**options))
+    aec.reset(seed=0)
+    api_test(aec, num_cycles=12)
+
+
+@pytest.mark.parametrize("decision", ["destination", "distribution", "rebalance"])
+def test_every_decision_passes_the_gymnasium_checker(decision):
+    env = gymnasium.make(savmarl.envs.PLANNER_ID, episode_hours=6, decision=decision)
+    check_env(env.unwrapped)
+    env.reset(seed=0)
+    for _ in range(6):
+        *_, truncated, info = env.step(env.action_space.sample())
+    assert truncated and info["illegal_actions"] >= 0
+
+
+def test_a_distribution_routes_freed_vehicles_and_leaves_parked_ones():
+    env = fleet_v0.parallel_env(decision="distribution", centralised=True, mask_mode="info")
+    observations, infos = env.reset(seed=4)
+    n, width = 21, 4
+    everywhere = np.ones((n, width), np.float32)  # un-normalised: each choice 1/4
+    relocations = 0
+    for _ in range(8):
+        parked = env.core.sim.parked_per_zone()
+        _, _, _, _, infos = env.step({"planner": everywhere})
+        relocations += infos["planner"][METRICS_KEY]["relocations"]
+        # weight on a masked choice counts as illegal; nothing else here is
+        assert infos["planner"]["illegal_actions"] <= n
+    assert relocations > 0  # freed vehicles drew other zones
+    assert parked.sum() > 0
+
+
+def test_rebalance_moves_idle_vehicles_towards_the_desired_shares():
+    env = fleet_v0.parallel_env(decision="rebalance", centralised=True, mask_mode="info", k=21)
+    env.reset(seed=0)
+    sim = env.core.sim
+    idle = sim.parked_per_zone()
+    wanted = np.zeros(21, np.float32)
+    wanted[0] = 1.0  # every idle vehicle to zone 0: the flow sends all it can
+    _, _, _, _, infos = env.step({"planner": wanted})
+    info = infos["planner"]
+    assert info["illegal_actions"] == 0
+    # every idle vehicle outside zone 0 leaves for it (those that find it full cruise on)
+    assert info[METRICS_KEY]["relocations"] == idle.sum() - idle[0] > 0
+
+
+def test_the_rebalancing_flow_is_minimal_on_a_line():
+    from savmarl.envs.decisions import RebalanceFlow, desired_counts
+
+    # zones 0-1-2 on a line, 5 km apart: moving 2 vehicles from zone 0 to zone 2 may go
+    # 0 -> 2 directly (10 km each) when allowed; nearest-2 tables only allow neighbours.
+    distance = np.array([[1.0, 5.0, 10.0], [5.0, 1.0, 5.0], [10.0, 5.0, 1.0]])
+    everywhere = np.tile(np.arange(3), (3, 1))
+    moves = RebalanceFlow(everywhere, distance).solve(np.array([3, 0, 0]), np.array([1, 0, 2]))
+    assert moves.tolist() == [[0, 0, 2], [0, 0, 0], [0, 0, 0]]
+    # zone 1 short by 1, zones 0 and 2 have 1 spare each: the nearest spare goes (5 km, not 10)
+    moves = RebalanceFlow(everywhere, distance).solve(np.array([2, 0, 1]), np.array([1, 1, 1]))
+    assert moves.tolist() == [[0, 1, 0], [0, 0, 0], [0, 0, 0]]
+    counts, illegal = desired_counts(np.array([0.5, 0.5, np.nan]), np.array([3, 0, 1]))
+    # zone 2's share is illegal and stands for its current 1/4: shares 0.5, 0.5, 0.25 of 4
+    assert illegal == 1 and counts.sum() == 4 and counts.tolist() == [2, 1, 1]
+
+
 def test_aec_factory_gives_the_same_agents():
     aec = fleet_v0.env(actions="all")
     aec.reset(seed=0)
@@ -127,8 +196,16 @@ def test_episode_length_and_start_day_are_configurable():
 
 
 def test_a_zone_without_movable_vehicles_may_only_stay():
-    # one vehicle, parked in zone 0: zone 1 has nothing to move this hour
+    # one vehicle, parked in zone 0; by default a parked vehicle stays, so neither zone has a
+    # vehicle this hour's decision could move
     env = fleet_v0.parallel_env(scenario=line_city(), actions="all", mask_mode="dict")
+    observations, _ = env.reset(seed=0)
+    assert observations["zone_0"]["action_mask"].tolist() == [1, 0]
+    assert observations["zone_1"]["action_mask"].tolist() == [0, 1]
+    # in the study's reading the parked vehicle follows zone 0's decision: zone 0 may move
+    env = fleet_v0.parallel_env(
+        scenario=line_city(), actions="all", mask_mode="dict", move_parked=True
+    )
     observations, _ = env.reset(seed=0)
     assert observations["zone_0"]["action_mask"].tolist() == [1, 1]
     assert observations["zone_1"]["action_mask"].tolist() == [0, 1]  # only "stay" (zone 1)
@@ -139,7 +216,7 @@ def test_a_zone_without_movable_vehicles_may_only_stay():
 
 
 def test_missing_and_out_of_range_actions_fall_back_to_stay():
-    env = fleet_v0.parallel_env(scenario=line_city(), actions="all")
+    env = fleet_v0.parallel_env(scenario=line_city(), actions="all", move_parked=True)
     env.reset(seed=0)
     *_, infos = env.step({"zone_0": 7})  # out of range; zone_1 missing
     assert infos["zone_0"]["illegal_actions"] == 2

@@ -14,15 +14,15 @@ import time
 from pathlib import Path
 
 import pytest
+
+from savmarl.cli import main
+from savmarl.envs.core import EnvConfig
+from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
 from savmarl.experiments.report import COLUMNS
 from savmarl.experiments.runs import RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.training import week_seed
-
-from savmarl.cli import main
-from savmarl.envs.core import EnvConfig
-from savmarl.errors import ConfigError
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -12,13 +12,13 @@ import sys
 
 import numpy as np
 import pytest
-from savmarl.policies import PolicyContext, list_policies, make_policy
-from savmarl.policies.imbalance import ImbalancePolicy, LiteralImbalancePolicy, zone_imbalance
-from savmarl.policies.lp import LPPolicy, solve_flows
 
 from savmarl import ConfigError, Scenario
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
+from savmarl.policies import PolicyContext, list_policies, make_policy
+from savmarl.policies.imbalance import ImbalancePolicy, LiteralImbalancePolicy, zone_imbalance
+from savmarl.policies.lp import LPPolicy, solve_flows
 from tests.cities import line_city
 
 ALL = "all"
@@ -258,9 +258,9 @@ def test_a_fleet_of_three_still_relocates(name):
     # 3 vehicles parked in zone 0, all demand in zone 2 (1 request an hour). A rule on whole
     # vehicles (a threshold of 5, or targets rounded down) would never move one of them.
     scenario = city(initial=(3, 0, 0), origins=(0, 0, 1))
-    result = run_policy(
-        scenario, make_policy(name, context(scenario)), weeks=1, seed=0, actions=ALL
-    )
+    policy = make_policy(name, context(scenario))
+    # in the study's reading, for which these baselines were written: parked vehicles follow
+    result = run_policy(scenario, policy, weeks=1, seed=0, actions=ALL, move_parked=True)
     # the first hour already sends all three to zone 2 (and the one that drops its client back
     # in zone 0 again)
     assert result.hours[0].relocations >= 3

@@ -15,6 +15,11 @@ import time
 import numpy as np
 import pytest
 import torch
+
+from savmarl import ConfigError, Scenario, ValueOfTime
+from savmarl.envs.core import EnvConfig
+from savmarl.envs.planner import action_table
+from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, make_policy
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import (
@@ -27,11 +32,6 @@ from savmarl.policies.learners import (
 from savmarl.policies.networks import ZoneNetwork
 from savmarl.policies.replay import ReplayBuffer
 from savmarl.policies.training import load_checkpoint, train
-
-from savmarl import ConfigError, Scenario, ValueOfTime
-from savmarl.envs.core import EnvConfig
-from savmarl.envs.planner import action_table
-from savmarl.envs.rollout import run_policy
 
 
 # ---------------------------------------------------------------- targets and losses

@@ -1,6 +1,8 @@
-"""A recorded fixed-seed run: a refactor that silently changes the dynamics fails here.
+"""Recorded fixed-seed runs: a refactor that silently changes the dynamics fails here.
 
-If a change to the dynamics is intended, regenerate with tests/golden/make_golden.py and say so.
+If a change to the dynamics is intended, regenerate with ``python -m tests.sim.golden.make_golden``
+and say so. The legacy run (no pick-up radius, parked vehicles follow their zone's decision) is
+the dynamics savmarl had before both existed, and must stay reachable.
 """
 
 from __future__ import annotations
@@ -9,12 +11,15 @@ import json
 
 import pytest
 
-from tests.sim.golden.make_golden import GOLDEN, golden_run
+from tests.sim.golden.make_golden import GOLDEN, LEGACY, golden_run
 
 
-def test_the_dynamics_match_the_recorded_run():
-    recorded = json.loads(GOLDEN.read_text())
-    now = golden_run()
+@pytest.mark.parametrize(
+    ("path", "legacy"), [(GOLDEN, False), (LEGACY, True)], ids=["now", "legacy"]
+)
+def test_the_dynamics_match_the_recorded_run(path, legacy):
+    recorded = json.loads(path.read_text())
+    now = golden_run(legacy)
     assert len(now) == len(recorded)
     for hour, (got, want) in enumerate(zip(now, recorded, strict=True)):
         assert got.keys() == want.keys(), hour

@@ -44,11 +44,16 @@ def test_single_trip_from_a_parked_vehicle():
     assert hour.reward("total_cost") == pytest.approx(-hour.total_cost)
 
 
+def study_step(sim: Simulator, destinations, trips):
+    """One hour in the study's reading: parked vehicles follow their zone's decision too."""
+    return sim.step(destinations, trips, rebalance=sim.parked_moves(destinations))
+
+
 def test_relocation_moves_parked_vehicles_at_the_hour_start():
     sim = start(line_city())
     # zone 0's decision is zone 1: its parked vehicle leaves at t=0 (10 min, 5 km empty) and
     # parks in zone 1 ($1/h) from t=10 to 60.
-    hour = sim.step(np.array([1, 1]), requests())
+    hour = study_step(sim, np.array([1, 1]), requests())
     check_invariants(sim)
     assert hour.relocations == 1 and hour.cruises == 0
     assert hour.empty_km == pytest.approx(5.0)
@@ -61,7 +66,7 @@ def test_a_full_destination_sends_the_vehicle_cruising_to_the_nearest_free_zone(
     # zone 1 has no spaces: the relocated vehicle arrives at t=10, reserves zone 0's space,
     # cruises back (10 min, 5 km) and parks there at t=20 for the remaining 40 min at $2/h.
     sim = start(line_city(spaces=(1, 0)))
-    hour = sim.step(np.array([1, 1]), requests())
+    hour = study_step(sim, np.array([1, 1]), requests())
     check_invariants(sim)
     assert (hour.relocations, hour.cruises) == (1, 1)
     assert hour.empty_km == pytest.approx(10.0)
@@ -126,7 +131,7 @@ def test_a_relocating_vehicle_is_matched_when_it_is_nearest():
     # parked in zone 2. At t=5 a client in zone 1 wants zone 0. The relocating vehicle arrives
     # in zone 1 at t=10 and needs 2 min more: eta 7 < 10 for the parked one in zone 2.
     sim = start(line_city(spaces=(1, 1, 1), initial=(1, 0, 1), fees=(2.0, 1.0, 0.5)))
-    hour = sim.step(np.array([1, 1, 2]), requests((5.0, 1, 0)))
+    hour = study_step(sim, np.array([1, 1, 2]), requests((5.0, 1, 0)))
     check_invariants(sim)
     assert hour.served == 1
     assert hour.mean_wait_min == pytest.approx(7.0)

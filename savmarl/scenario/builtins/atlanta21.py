@@ -83,6 +83,10 @@ VALUE_OF_TIME_SIGMA = 0.5  # log-space spread: the middle 50% of clients lie in 
 # Gas at $3.30/gal, 23 mpg: $3.30 / 23 = $0.143 per mile = $0.089 per km.
 ENERGY_COST_PER_KM = 0.09
 MAX_WAIT_MIN = 1440.0  # the study counts clients who wait up to a day
+# A client is matched only to a vehicle within 15 minutes' drive; farther ones wait in their
+# zone's queue. Fagnant & Kockelman search in rings of growing distance up to a cap, within
+# their 30-minute limit: a 15-minute drive leaves half of it for the queue.
+MAX_PICKUP_MIN = 15.0
 
 DESCRIPTION = (
     "Synthetic 21-zone Atlanta-like metro standing in for the study 'Deep Reinforcement Learning "
@@ -193,5 +197,6 @@ def build_atlanta21() -> Scenario:
         value_of_time=ValueOfTime("lognormal", VALUE_OF_TIME_MEDIAN, VALUE_OF_TIME_SIGMA),
         energy_cost_per_km=ENERGY_COST_PER_KM,
         max_wait_min=MAX_WAIT_MIN,
+        max_pickup_min=MAX_PICKUP_MIN,
         description=DESCRIPTION,
     )

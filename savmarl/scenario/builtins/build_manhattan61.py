@@ -118,6 +118,9 @@ VALUE_OF_TIME_SIGMA = 0.6
 # $2.95 / 25 = $0.118/mi = $0.073/km.
 ENERGY_COST_PER_KM = 0.075
 MAX_WAIT_MIN = 30.0  # Fagnant & Kockelman's 30-minute limit; a taxi client does not wait longer
+# Pick-ups within 10 minutes' drive: the 10-minute limit of Fagnant, Kockelman & Bansal's
+# AMoDeus variant; Manhattan's zones are small, and a street hail rarely comes from farther.
+MAX_PICKUP_MIN = 10.0
 
 DESCRIPTION = (
     "Manhattan's 61 NYC taxi zones with demand and speeds from 2018 NYC TLC trip records "
@@ -372,6 +375,7 @@ def build(data: Path) -> tuple[Scenario, dict[int, list[np.ndarray]]]:
         value_of_time=ValueOfTime("lognormal", VALUE_OF_TIME_MEDIAN, VALUE_OF_TIME_SIGMA),
         energy_cost_per_km=ENERGY_COST_PER_KM,
         max_wait_min=MAX_WAIT_MIN,
+        max_pickup_min=MAX_PICKUP_MIN,
         description=DESCRIPTION,
     )
     polygons = {zone_id: [simplify(ring)] for zone_id, ring in zip(zone_ids, rings, strict=True)}

@@ -1,11 +1,15 @@
-"""Regenerate the golden run: ``python tests/golden/make_golden.py``.
+"""Regenerate the golden runs: ``python -m tests.sim.golden.make_golden``.
 
-Do this only when a change to the dynamics is intended, and say so in the commit message.
+Do this only when a change to the dynamics is intended, and say so in the commit message. The
+legacy run is the dynamics before the pick-up radius and split decisions; it is never
+regenerated: ``max_pickup_min=inf`` with every parked vehicle following its zone's decision
+must keep reproducing it.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -15,19 +19,27 @@ from savmarl.scenario import get_builtin
 from savmarl.sim import Simulator
 
 GOLDEN = Path(__file__).with_name("atlanta21_random_seed7_48h.json")
+LEGACY = Path(__file__).with_name("atlanta21_random_seed7_48h_legacy.json")
 HOURS = 48
 
 
-def golden_run() -> list[dict]:
-    """48 hours of atlanta21, seed 7, destinations drawn uniformly from all zones."""
+def golden_run(legacy: bool = False) -> list[dict]:
+    """48 hours of atlanta21, seed 7, destinations drawn uniformly from all zones.
+
+    ``legacy``: no pick-up radius, and parked vehicles leave with their zone's decision.
+    """
     scenario = get_builtin("atlanta21")
+    if legacy:
+        scenario = scenario.replace(max_pickup_min=math.inf)
     sim = Simulator(scenario)
     sim.reset(seed=7)
     decisions = np.random.default_rng(7)
-    return [
-        sim.step(decisions.integers(0, scenario.n_zones, scenario.n_zones)).as_dict()
-        for _ in range(HOURS)
-    ]
+    hours = []
+    for _ in range(HOURS):
+        destinations = decisions.integers(0, scenario.n_zones, scenario.n_zones)
+        moves = sim.parked_moves(destinations) if legacy else None
+        hours.append(sim.step(destinations, rebalance=moves).as_dict())
+    return hours
 
 
 if __name__ == "__main__":

@@ -1,0 +1,116 @@
+"""The three ways an env's action becomes the simulator's hourly routing and rebalancing.
+
+The core takes two plain arrays an hour (`savmarl.sim.Simulator.step`): where the vehicles
+freed in each zone drive (a destination per zone, or a routing matrix of probabilities), and
+how many parked vehicles move from zone to zone at the hour's start. The envs offer three
+decisions on top of it (``EnvConfig.decision``; docs/envs.md):
+
+* ``"destination"``: each zone names one of its A choices. Freed vehicles drive there; parked
+  vehicles stay, unless ``move_parked`` (the study's reading) sends them along too.
+* ``"distribution"``: each zone gives weights over its A choices; each freed vehicle draws its
+  destination from them. Parked vehicles stay.
+* ``"rebalance"``: the planner gives each zone's desired share of the idle (parked) fleet; a
+  min-cost flow over the allowed moves (HiGHS through scipy) turns it into whole vehicles at
+  least empty-km cost. Freed vehicles stay where they drop their clients.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.sparse import coo_array, vstack
+
+from savmarl.envs.planner import stay_actions
+from savmarl.errors import SavmarlError
+
+
+def to_routing(table: np.ndarray, weights: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """The (n, n) routing matrix of per-zone weights over the zones' A choices.
+
+    A zone's weights are normalised to sum to 1 after negative, non-finite and masked entries
+    are set to 0. A zone whose weights are all 0 then, or whose row is not A numbers, stays;
+    such rows and rows with weight on masked choices count as illegal.
+    """
+    n, width = table.shape
+    zones = np.arange(n)
+    raw = np.asarray(weights, dtype=np.float64)
+    if raw.shape != (n, width):
+        raw = np.full((n, width), np.nan)
+    finite = np.where(np.isfinite(raw) & (raw > 0), raw, 0.0)
+    allowed = finite * (mask == 1)
+    total = allowed.sum(axis=1)
+    bad_row = ~np.isfinite(raw).all(axis=1) | (total <= 0) | (allowed != finite).any(axis=1)
+    route = np.zeros((n, n))
+    for i in range(n):
+        if total[i] > 0:
+            np.add.at(route[i], table[i], allowed[i] / total[i])
+    stays = total <= 0
+    route[zones[stays], table[zones[stays], stay_actions(table)[stays]]] = 1.0
+    return route, int(bad_row.sum())
+
+
+def desired_counts(shares: np.ndarray, idle: np.ndarray) -> tuple[np.ndarray, int]:
+    """Whole vehicles per zone from desired shares of the idle fleet, by largest remainders.
+
+    Shares are normalised to sum to 1; a negative or non-finite share is illegal and stands
+    for the zone's current share (it asks for no change). All shares 0: no change anywhere.
+    """
+    idle = np.asarray(idle, dtype=np.int64)
+    total = int(idle.sum())
+    raw = np.asarray(shares, dtype=np.float64).reshape(-1)
+    if raw.shape != idle.shape:
+        return idle.copy(), len(idle)
+    bad = ~np.isfinite(raw) | (raw < 0)
+    current = idle / total if total > 0 else np.zeros(len(idle))
+    wanted = np.where(bad, current, raw)
+    if total == 0 or wanted.sum() <= 0:
+        return idle.copy(), int(bad.sum())
+    exact = wanted / wanted.sum() * total
+    counts = np.floor(exact).astype(np.int64)
+    short = total - int(counts.sum())
+    order = np.argsort(-(exact - counts), kind="stable")  # the largest remainders first
+    counts[order[:short]] += 1
+    return counts, int(bad.sum())
+
+
+class RebalanceFlow:
+    """The min-cost flow that moves idle vehicles towards desired counts over allowed moves.
+
+    Variables are the moves ``x[i -> j]`` along the action table's edges (j != i) and one
+    shortfall per zone. It minimises the moves' empty km plus a shortfall penalty larger than
+    any route's km, subject to: zone i ends with at least its desired count, less its
+    shortfall; zone i sends at most its idle vehicles. The constraint matrix is a network
+    matrix, so HiGHS's simplex vertex is integral; counts are rounded only to drop float dust.
+    """
+
+    def __init__(self, table: np.ndarray, distance_km: np.ndarray) -> None:
+        n, _ = table.shape
+        edges = sorted({(i, int(j)) for i in range(n) for j in table[i] if int(j) != i})
+        self.n = n
+        self.sources = np.array([i for i, _ in edges], np.int64)
+        self.targets = np.array([j for _, j in edges], np.int64)
+        m = len(edges)
+        cost = distance_km[self.sources, self.targets]
+        penalty = 10.0 * (float(distance_km.max()) + 1.0)
+        self.cost = np.concatenate([cost, np.full(n, penalty)])
+        columns = np.arange(m)
+        # ending count: idle - out + in + shortfall >= desired, written as <= for linprog
+        rows = np.concatenate([self.sources, self.targets, np.arange(n)])
+        cols = np.concatenate([columns, columns, m + np.arange(n)])
+        values = np.concatenate([np.ones(m), -np.ones(m), -np.ones(n)])
+        balance = coo_array((values, (rows, cols)), shape=(n, m + n))
+        supply = coo_array((np.ones(m), (self.sources, columns)), shape=(n, m + n))
+        self.a_ub = vstack([balance, supply]).tocsr()
+
+    def solve(self, idle: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """(n, n) int64 moves: ``moves[i, j]`` idle vehicles from zone i to zone j."""
+        moves = np.zeros((self.n, self.n), np.int64)
+        if len(self.sources) == 0 or np.array_equal(idle, desired):
+            return moves
+        b_ub = np.concatenate([idle - desired, idle]).astype(np.float64)
+        result = linprog(self.cost, A_ub=self.a_ub, b_ub=b_ub, bounds=(0, None), method="highs")
+        if result.status != 0:
+            raise SavmarlError(f"rebalancing flow: HiGHS found no solution ({result.message})")
+        flows = np.rint(result.x[: len(self.sources)]).astype(np.int64)
+        np.add.at(moves, (self.sources, self.targets), flows)
+        return moves
