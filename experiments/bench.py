@@ -44,6 +44,10 @@ class BenchResult:
     """One hour of the zones-as-agents parallel env, observations and infos included."""
     env_overhead_ms: float
     """env_ms_per_step - core_ms_per_step: what the env adds over the core."""
+    rebalance_env_ms_per_step: float
+    """One hour of the planner env under ``decision="rebalance"``, its min-cost flow included."""
+    rebalance_overhead_ms: float
+    """rebalance_env_ms_per_step - core_ms_per_step."""
     machine: str
 
 
@@ -72,7 +76,7 @@ def run_bench(scenario: Scenario, *, weeks: int = 1, seed: int = 0) -> BenchResu
         requests = _simulate(scenario, policy, table, weeks, seed)
         elapsed = time.perf_counter() - started
         timings.append(PolicyTiming(name, elapsed / weeks, requests / elapsed, requests))
-    core_ms, env_ms = _env_overhead(scenario, seed)
+    core_ms, env_ms, rebalance_ms = _env_overhead(scenario, seed)
     slowest = max(timings, key=lambda t: t.seconds_per_week)
     return BenchResult(
         scenario=scenario.name,
@@ -85,6 +89,8 @@ def run_bench(scenario: Scenario, *, weeks: int = 1, seed: int = 0) -> BenchResu
         core_ms_per_step=core_ms,
         env_ms_per_step=env_ms,
         env_overhead_ms=env_ms - core_ms,
+        rebalance_env_ms_per_step=rebalance_ms,
+        rebalance_overhead_ms=rebalance_ms - core_ms,
         machine=f"{platform.machine()}, Python {platform.python_version()}",
     )
 
@@ -102,8 +108,9 @@ def _simulate(scenario: Scenario, policy, table: np.ndarray, weeks: int, seed: i
     return requests
 
 
-def _env_overhead(scenario: Scenario, seed: int) -> tuple[float, float]:
-    """Milliseconds per hourly step of the core and of the parallel env, same decisions."""
+def _env_overhead(scenario: Scenario, seed: int) -> tuple[float, float, float]:
+    """Milliseconds per hourly step of the core, of the parallel env under the same decisions,
+    and of the planner env rebalancing towards random shares every hour."""
     from savmarl import fleet_v0
 
     hours = HOURS_PER_WEEK
@@ -121,7 +128,16 @@ def _env_overhead(scenario: Scenario, seed: int) -> tuple[float, float]:
     for _ in range(hours):
         env.step(actions)
     env_ms = 1000 * (time.perf_counter() - started) / hours
-    return core_ms, env_ms
+    planner = fleet_v0.parallel_env(
+        scenario=scenario, centralised=True, decision="rebalance", episode_hours=hours
+    )
+    planner.reset(seed=seed)
+    shares = np.random.default_rng(seed).random((hours, scenario.n_zones)).astype(np.float32)
+    started = time.perf_counter()
+    for hour in range(hours):
+        planner.step({"planner": shares[hour]})
+    rebalance_ms = 1000 * (time.perf_counter() - started) / hours
+    return core_ms, env_ms, rebalance_ms
 
 
 def format_bench(result: BenchResult) -> str:
@@ -138,6 +154,10 @@ def format_bench(result: BenchResult) -> str:
     lines.append(
         f"  env step {result.env_ms_per_step:.3f} ms, core step {result.core_ms_per_step:.3f} ms: "
         f"the parallel env adds {result.env_overhead_ms:.3f} ms per hourly step"
+    )
+    lines.append(
+        f"  rebalance planner step {result.rebalance_env_ms_per_step:.3f} ms: the flow and the "
+        f"env add {result.rebalance_overhead_ms:.3f} ms per hourly step"
     )
     lines.append(f"  peak memory {result.peak_mb:.0f} MB (process RSS)")
     lines.append(f"  first simulated hour (kernel load or compile) {result.first_call_s:.2f} s")

@@ -10,14 +10,16 @@ decisions on top of it (``EnvConfig.decision``; docs/envs.md):
 * ``"distribution"``: each zone gives weights over its A choices; each freed vehicle draws its
   destination from them. Parked vehicles stay.
 * ``"rebalance"``: the planner gives each zone's desired share of the idle (parked) fleet; a
-  min-cost flow over the allowed moves (HiGHS through scipy) turns it into whole vehicles at
-  least empty-km cost. Freed vehicles stay where they drop their clients.
+  min-cost flow over the allowed moves turns it into whole vehicles at least empty-km cost
+  (HiGHS, through its own bindings). Freed vehicles stay where they drop their clients.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+
 import numpy as np
-from scipy.optimize import linprog
 from scipy.sparse import coo_array, vstack
 
 from savmarl.envs.planner import stay_actions
@@ -73,6 +75,27 @@ def desired_counts(shares: np.ndarray, idle: np.ndarray) -> tuple[np.ndarray, in
     return counts, int(bad.sum())
 
 
+def _quiet_highs():
+    """A HiGHS instance that prints nothing.
+
+    Its constructor writes a banner to the process's standard output before any option can be
+    set (HiGHS issue #1702), so standard output is pointed at the null device around it.
+    """
+    import highspy
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            solver = highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    solver.setOptionValue("output_flag", False)
+    return solver
+
+
 class RebalanceFlow:
     """The min-cost flow that moves idle vehicles towards desired counts over allowed moves.
 
@@ -80,7 +103,13 @@ class RebalanceFlow:
     shortfall per zone. It minimises the moves' empty km plus a shortfall penalty larger than
     any route's km, subject to: zone i ends with at least its desired count, less its
     shortfall; zone i sends at most its idle vehicles. The constraint matrix is a network
-    matrix, so HiGHS's simplex vertex is integral; counts are rounded only to drop float dust.
+    matrix, so the simplex vertex HiGHS returns is integral; counts are rounded only to drop
+    float dust.
+
+    The model is built once; each hour changes only the right-hand sides and re-solves from
+    the last basis, which is why this uses HiGHS's own bindings (highspy) rather than
+    `scipy.optimize.linprog`, which rebuilds and re-checks the model on every call (about
+    1.7 ms an hour on atlanta21, against 0.3 ms).
     """
 
     def __init__(self, table: np.ndarray, distance_km: np.ndarray) -> None:
@@ -94,23 +123,57 @@ class RebalanceFlow:
         penalty = 10.0 * (float(distance_km.max()) + 1.0)
         self.cost = np.concatenate([cost, np.full(n, penalty)])
         columns = np.arange(m)
-        # ending count: idle - out + in + shortfall >= desired, written as <= for linprog
+        # ending count: idle - out + in + shortfall >= desired, i.e. out - in - shortfall <=
+        # idle - desired; and out <= idle
         rows = np.concatenate([self.sources, self.targets, np.arange(n)])
         cols = np.concatenate([columns, columns, m + np.arange(n)])
         values = np.concatenate([np.ones(m), -np.ones(m), -np.ones(n)])
         balance = coo_array((values, (rows, cols)), shape=(n, m + n))
         supply = coo_array((np.ones(m), (self.sources, columns)), shape=(n, m + n))
-        self.a_ub = vstack([balance, supply]).tocsr()
+        self.matrix = vstack([balance, supply]).tocsc()
+        self._solver = None
+
+    def _build(self):
+        solver = _quiet_highs()
+        rows, columns = self.matrix.shape
+        import highspy
+
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = columns, rows
+        lp.col_cost_ = self.cost
+        lp.col_lower_ = np.zeros(columns)
+        lp.col_upper_ = np.full(columns, highspy.kHighsInf)
+        lp.row_lower_ = np.full(rows, -highspy.kHighsInf)
+        lp.row_upper_ = np.zeros(rows)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = self.matrix.indptr
+        lp.a_matrix_.index_ = self.matrix.indices
+        lp.a_matrix_.value_ = self.matrix.data
+        solver.passModel(lp)
+        self._rows = np.arange(rows, dtype=np.int32)
+        self._no_lower = np.full(rows, -highspy.kHighsInf)
+        self._optimal = highspy.HighsModelStatus.kOptimal
+        return solver
 
     def solve(self, idle: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """(n, n) int64 moves: ``moves[i, j]`` idle vehicles from zone i to zone j."""
         moves = np.zeros((self.n, self.n), np.int64)
         if len(self.sources) == 0 or np.array_equal(idle, desired):
             return moves
-        b_ub = np.concatenate([idle - desired, idle]).astype(np.float64)
-        result = linprog(self.cost, A_ub=self.a_ub, b_ub=b_ub, bounds=(0, None), method="highs")
-        if result.status != 0:
-            raise SavmarlError(f"rebalancing flow: HiGHS found no solution ({result.message})")
-        flows = np.rint(result.x[: len(self.sources)]).astype(np.int64)
-        np.add.at(moves, (self.sources, self.targets), flows)
+        if self._solver is None:
+            self._solver = self._build()
+        upper = np.concatenate([idle - desired, idle]).astype(np.float64)
+        solver = self._solver
+        solver.changeRowsBounds(len(upper), self._rows, self._no_lower, upper)
+        solver.run()
+        if solver.getModelStatus() != self._optimal:
+            status = solver.modelStatusToString(solver.getModelStatus())
+            raise SavmarlError(f"rebalancing flow: HiGHS found no optimum ({status})")
+        flows = np.rint(np.asarray(solver.getSolution().col_value)[: len(self.sources)])
+        np.add.at(moves, (self.sources, self.targets), flows.astype(np.int64))
         return moves
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_solver"] = None  # a solver does not pickle; it is rebuilt on first use
+        return state

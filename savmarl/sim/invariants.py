@@ -22,6 +22,16 @@ from savmarl.sim.state import (
     LEG_SERVICE,
     LEG_START,
     LIST_POS,
+    Q_ALIVE,
+    Q_NEXT,
+    Q_ORIGIN,
+    Q_REQUEST_TIME,
+    QUEUE_ALIVE,
+    QUEUE_HEAD,
+    QUEUE_LEN,
+    QZ_HEAD,
+    QZ_LEN,
+    QZ_TAIL,
     N_MOVING,
     N_PARKED,
     PARKED,
@@ -118,9 +128,43 @@ def check_invariants(sim: Simulator) -> None:
     _require(bool(np.all(leg[state == TO_PICKUP] != LEG_SERVICE)), "picked-up client waiting")
     _require(int((leg == LEG_PICKUP).sum()) <= int((state == TO_PICKUP).sum()), "pickup legs")
 
+    _check_queues(sim)
+
     totals = sim.totals
     _require(
         totals["requests"] == totals["served"] + totals["abandoned"] + sim.waiting_clients(),
         f"requests {totals['requests']} != served {totals['served']} + abandoned "
         f"{totals['abandoned']} + waiting {sim.waiting_clients()}",
     )
+
+
+def _check_queues(sim: Simulator) -> None:
+    """Between hours the ring holds exactly the queued clients, in arrival order, and each
+    zone's list holds its clients in that order; no parked vehicle reaches a queued client."""
+    s = sim.state
+    capacity = len(s.queue_int)
+    head, span = int(s.counters[QUEUE_HEAD]), int(s.counters[QUEUE_LEN])
+    rows = (head + np.arange(span)) % capacity
+    _require(span == int(s.counters[QUEUE_ALIVE]), "served clients left in the queue's ring")
+    _require(bool(np.all(s.queue_int[rows, Q_ALIVE] == 1)), "a dead row between hours")
+    times = s.queue_float[rows, Q_REQUEST_TIME]
+    _require(bool(np.all(np.diff(times) >= 0)), "the queue is not in arrival order")
+    zone_int = s.zone_int
+    _require(int(zone_int[:, QZ_LEN].sum()) == span, "zone queues disagree with the ring")
+    for z in np.flatnonzero(zone_int[:, QZ_LEN]):
+        listed, j = [], int(zone_int[z, QZ_HEAD])
+        while j >= 0 and len(listed) <= span:
+            listed.append(j)
+            j = int(s.queue_int[j, Q_NEXT])
+        _require(len(listed) == zone_int[z, QZ_LEN], f"zone {z}'s queue has a wrong length")
+        _require(listed[-1] == zone_int[z, QZ_TAIL], f"zone {z}'s queue has a wrong tail")
+        _require(bool(np.all(s.queue_int[listed, Q_ORIGIN] == z)), f"zone {z}'s queue mixes")
+        ages = (np.array(listed) - head) % capacity
+        _require(bool(np.all(np.diff(ages) > 0)), f"zone {z}'s queue is out of order")
+    if span and sim.hour > 0:
+        # the last hour's travel times decided every match made in it
+        tt = sim.scenario.travel_time_min[(sim.hour_of_week - 1) % 168 % 24]
+        parked = zone_int[:, N_PARKED] > 0
+        queued = zone_int[:, QZ_LEN] > 0
+        reach = tt[np.ix_(parked, queued)] <= sim.scenario.max_pickup_min
+        _require(not bool(reach.any()), "a parked vehicle reaches a queued client")

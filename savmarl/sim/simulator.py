@@ -256,15 +256,17 @@ class Simulator:
         if moves.shape != (n, n) or not np.issubdtype(moves.dtype, np.integer):
             raise ConfigError("rebalance", moves, f"an ({n}, {n}) integer matrix of counts")
         parked = self.parked_per_zone()
-        for i, row in enumerate(moves):
-            if row.min() < 0:
-                raise ConfigError(f"rebalance[{i}]", row, "counts >= 0")
-            leaving = int(row.sum() - row[i])
-            if leaving > parked[i]:
-                raise ConfigError(
-                    f"rebalance[{i}]", row,
-                    f"at most the {parked[i]} vehicles parked in zone {i} leaving it",
-                )  # fmt: skip
+        negative = (moves < 0).any(axis=1)
+        leaving = moves.sum(axis=1) - np.diagonal(moves)
+        bad = np.flatnonzero(negative | (leaving > parked))
+        if bad.size:
+            i = int(bad[0])
+            if negative[i]:
+                raise ConfigError(f"rebalance[{i}]", moves[i], "counts >= 0")
+            raise ConfigError(
+                f"rebalance[{i}]", moves[i],
+                f"at most the {parked[i]} vehicles parked in zone {i} leaving it",
+            )  # fmt: skip
         return np.ascontiguousarray(moves, dtype=np.int64)
 
     def parked_moves(self, destinations: np.ndarray) -> np.ndarray:
