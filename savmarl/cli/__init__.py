@@ -44,9 +44,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     def one_line(message, category, filename, lineno, file=None, line=None) -> None:
         print(f"savmarl {args.command}: note: {message}", file=sys.stderr)
 
-    warnings.showwarning = one_line  # a warning is one line too, with no source echoed
     try:
-        return COMMANDS[args.command].run(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line  # a warning is one line too, with no source echoed
+            return COMMANDS[args.command].run(args)
     except SavmarlError as error:
         print(f"savmarl {args.command}: error: {error}", file=sys.stderr)
         return 2

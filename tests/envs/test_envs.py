@@ -250,6 +250,8 @@ def test_actions_for_unknown_agents_are_an_error():
         ("centralised", "yes"),
         ("scenario", "paris"),
         ("episode_days", 7),  # not an env option
+        ("decision", "teleport"),
+        ("move_parked", "yes"),
     ],
 )
 def test_bad_options_raise_one_clear_error(option, value):

@@ -4,6 +4,7 @@ one `ScenarioError` naming the file, the field, the row and the value."""
 from __future__ import annotations
 
 import io
+import warnings
 import shutil
 import tempfile
 import zipfile
@@ -44,9 +45,24 @@ def tiny_npz(tmp_path: Path) -> Path:
 
 
 # ================================================================================== the example
+def test_a_file_older_than_the_pickup_radius_loads_with_inf_and_says_so_once(tmp_path):
+    folder = tmp_path / "old"
+    shutil.copytree(TINY3, folder)
+    manifest = folder / "scenario.toml"
+    lines = manifest.read_text().splitlines(keepends=True)
+    manifest.write_text("".join(line for line in lines if not line.startswith("max_pickup_min")))
+    with pytest.warns(UserWarning, match="no max_pickup_min") as said:
+        assert load_scenario(folder).max_pickup_min == float("inf")
+    assert len(said) == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a second read says nothing more
+        load_scenario(folder)
+
+
 def test_worked_example_loads_as_documented():
     scenario = load_scenario(str(TINY3))
     assert scenario.name == "tiny3"
+    assert scenario.max_pickup_min == 15.0
     assert scenario.zone_ids == (1, 2, 3)
     assert scenario.zone_names == ("North", "Centre", "South")
     assert scenario.fleet_size == 6
