@@ -4,9 +4,9 @@ one `ScenarioError` naming the file, the field, the row and the value."""
 from __future__ import annotations
 
 import io
-import warnings
 import shutil
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 
