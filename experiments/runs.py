@@ -32,7 +32,7 @@ import numpy as np
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
-from savmarl.envs.rollout import play_episode
+from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import write_json_atomic
 from savmarl.policies import POLICIES, PolicyContext, make_policy
@@ -268,11 +268,13 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
     table = action_table(scenario, spec.env.actions, spec.env.k)
-    config = spec.env.replace(mask_mode="info", episode_hours=HOURS_PER_WEEK)
-    env = FleetPlannerParallelEnv(scenario, config)
+    env = None
     for week in range(len(records), spec.weeks):
         # a fresh policy every week: each week depends on its seeds only, so resuming is exact
         policy = make_policy(spec.method, PolicyContext(scenario, table, spec.checkpoint))
+        if env is None:
+            config = policy_env_config(policy, spec.env, HOURS_PER_WEEK)
+            env = FleetPlannerParallelEnv(scenario, config)
         episode = play_episode(
             env, policy, week_seed(spec.seed, week), policy_seed(spec.seed, week)
         )

@@ -35,15 +35,36 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
             "savmarl.policies.heuristics:RandomPolicy", summary="a uniformly random legal action"
         ),
         "imbalance": PolicyEntry(
-            "savmarl.policies.imbalance:ImbalancePolicy",
-            summary="Fagnant & Kockelman's block balance, vehicle shares against demand shares",
+            "savmarl.policies.rebalancing:BlockBalancePolicy",
+            summary="Fagnant & Kockelman's block balance: idle surplus pushed to deficit zones",
         ),
         "imbalance_literal": PolicyEntry(
             "savmarl.policies.imbalance:LiteralImbalancePolicy",
-            summary="the study's imbalance rule read literally",
+            summary="the study's imbalance rule read literally, one destination per zone",
+        ),
+        "imbalance_destination": PolicyEntry(
+            "savmarl.policies.imbalance:ImbalancePolicy",
+            summary="surplus zones name deficit zones, one destination per zone",
         ),
         "lp": PolicyEntry(
-            "savmarl.policies.lp:LPPolicy", summary="hourly LP rebalancing towards demand shares"
+            "savmarl.policies.rebalancing:FluidLPPolicy",
+            summary="Pavone et al.'s rate-balancing LP for the coming hour, as counts",
+        ),
+        "lp_surplus": PolicyEntry(
+            "savmarl.policies.rebalancing:SurplusLPPolicy",
+            summary="idle surplus over the coming hour's need sent to zones short of it",
+        ),
+        "lp_destination": PolicyEntry(
+            "savmarl.policies.lp:LPPolicy",
+            summary="the movable fleet shared out by need, one destination per zone",
+        ),
+        "mpc": PolicyEntry(
+            "savmarl.policies.rebalancing:LookaheadPolicy",
+            summary="the best of the baselines' plans, simulated 3 hours on the demand model",
+        ),
+        "oracle": PolicyEntry(
+            "savmarl.policies.rebalancing:OraclePolicy",
+            summary="the same, simulated on the actual coming clients: an upper reference",
         ),
         "dqn": PolicyEntry("savmarl.policies.learned:DQNPolicy", True, "a trained DQN"),
         "ddqn": PolicyEntry("savmarl.policies.learned:DoubleDQNPolicy", True, "a trained DDQN"),

@@ -32,6 +32,12 @@ class Policy(ABC):
     """
 
     name: str = ""
+    decision: str = "destination"
+    """What `act` returns: per-zone action indices (``"destination"``) or desired shares of the
+    idle fleet (``"rebalance"``); the env runs under this decision (`savmarl.envs.decisions`)."""
+    needs_what_if: bool = False
+    """True for a planner that simulates its candidate plans: the rollout then sets
+    ``what_if`` to the env's `FleetCore.what_if`."""
 
     def __init__(self, context: PolicyContext) -> None:
         self.context = context

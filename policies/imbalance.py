@@ -87,7 +87,7 @@ class ImbalancePolicy(Policy):
         weighting: ``"gap"`` (weight by the imbalance in fleet share) or ``"uniform"``.
     """
 
-    name = "imbalance"
+    name = "imbalance_destination"
 
     def __init__(
         self,

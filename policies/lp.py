@@ -128,7 +128,7 @@ class LPPolicy(Policy):
             ``"sample"`` (a destination drawn in proportion to the flows).
     """
 
-    name = "lp"
+    name = "lp_destination"
 
     def __init__(self, context: PolicyContext, *, conversion: str = "largest") -> None:
         super().__init__(context)

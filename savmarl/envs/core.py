@@ -22,7 +22,7 @@ from savmarl.envs.planner import (
 )
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
-from savmarl.sim import HourMetrics, Simulator
+from savmarl.sim import HourMetrics, Simulator, sample_hours
 from savmarl.validation import check_choice, check_flag, check_integer, is_integer
 from savmarl.vocabulary import ACTION_KINDS, DECISIONS, MASK_MODES, RENDER_MODES, REWARDS
 
@@ -250,22 +250,56 @@ class FleetCore:
     def reset_info(self) -> dict[str, Any]:
         """The info every step carries, also given at reset: per-zone counts, no metrics yet.
 
-        ``info["zones"]`` maps ``parked``, ``movable`` (what the coming decision could move:
-        vehicles due to drop off, and parked ones where the decision moves them),
+        ``info["hour_of_week"]`` is the hour the coming decision is for. ``info["zones"]`` maps
+        ``parked``, ``movable`` (what the coming decision could move:
+        vehicles due to drop off, and parked ones where the decision moves them), ``queued``
+        (clients waiting unassigned, by origin),
         ``waiting`` (clients by origin), ``vehicles`` (busy or not) and ``free_parking`` to
         (n,) integer arrays.
         """
         sim = self.sim
         return {
             "illegal_actions": 0,
+            "hour_of_week": sim.hour_of_week,
             ZONES_KEY: {
                 "parked": sim.parked_per_zone(),
                 "movable": sim.movable_vehicles(parked=self._parked_move),
+                "queued": sim.queued_per_zone(),
                 "waiting": sim.waiting_per_zone(),
                 "vehicles": sim.vehicles_per_zone(),
                 "free_parking": sim.free_parking(),
             },
         }
+
+    def upcoming_requests(self, hours: int) -> list:
+        """The actual clients of the coming hours (`Simulator.upcoming_requests`): for oracles."""
+        return self.sim.upcoming_requests(hours)
+
+    def what_if(
+        self, plans: list[np.ndarray], hours: int, rng: np.random.Generator | None = None
+    ) -> list[float]:
+        """The total cost of the coming ``hours`` under each plan of hour-start moves.
+
+        Each plan is an (n, n) rebalancing for the coming hour; after it no vehicle is moved
+        and freed vehicles stay. Every plan meets the same clients: the episode's actual ones
+        (``rng=None``: perfect information), or clients drawn from the scenario's rates with
+        ``rng``, a caller's own generator (what a model of the demand predicts).
+        """
+        sim = self.sim
+        if rng is None:
+            clients = sim.upcoming_requests(hours)
+        else:
+            of_week = (sim.hour_of_week + np.arange(hours)) % HOURS_PER_WEEK
+            rates = self.scenario.demand_per_hour[of_week]
+            clients = sample_hours(rng, rates, sim.time_min, self.scenario.value_of_time)
+        stay = np.arange(self.n_zones)
+        costs = []
+        for plan in plans:
+            twin = sim.fork()
+            total = twin.step(stay, clients[0], rebalance=plan).total_cost
+            total += sum(twin.step(stay, hour).total_cost for hour in clients[1:])
+            costs.append(float(total))
+        return costs
 
     def planner_actions(self, action: Any) -> np.ndarray:
         """A planner's joint action as the core takes it; malformed: `no_action` (illegal)."""

@@ -106,10 +106,11 @@ class RebalanceFlow:
     matrix, so the simplex vertex HiGHS returns is integral; counts are rounded only to drop
     float dust.
 
-    The model is built once; each hour changes only the right-hand sides and re-solves from
-    the last basis, which is why this uses HiGHS's own bindings (highspy) rather than
-    `scipy.optimize.linprog`, which rebuilds and re-checks the model on every call (about
-    1.7 ms an hour on atlanta21, against 0.3 ms).
+    The model is built once; each hour changes only the right-hand sides and solves from
+    scratch (a warm start would make the moves depend on earlier hours among equally good
+    ones, and a resumed run would differ). That is why this uses HiGHS's own bindings
+    (highspy) rather than `scipy.optimize.linprog`, which rebuilds and re-checks the model on
+    every call.
     """
 
     def __init__(self, table: np.ndarray, distance_km: np.ndarray) -> None:
@@ -165,6 +166,9 @@ class RebalanceFlow:
         upper = np.concatenate([idle - desired, idle]).astype(np.float64)
         solver = self._solver
         solver.changeRowsBounds(len(upper), self._rows, self._no_lower, upper)
+        # no warm start: from the same counts the same moves, whatever was solved before (a
+        # degenerate LP's optimum is not unique, and the basis would pick among them)
+        solver.clearSolver()
         solver.run()
         if solver.getModelStatus() != self._optimal:
             status = solver.modelStatusToString(solver.getModelStatus())

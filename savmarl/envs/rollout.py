@@ -10,6 +10,7 @@ import numpy as np
 
 from savmarl.envs.core import METRICS_KEY, EnvConfig
 from savmarl.envs.parallel import FleetPlannerParallelEnv
+from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario
 from savmarl.sim import EpisodeSummary, HourMetrics, summarize
 from savmarl.validation import check_integer
@@ -53,6 +54,8 @@ def play_episode(
     """Reset ``env`` and ``policy`` with their seeds and play one whole episode."""
     observations, infos = env.reset(seed=env_seed)
     policy.reset(policy_seed)
+    if getattr(policy, "needs_what_if", False):
+        policy.what_if = env.core.what_if
     hours: list[HourMetrics] = []
     reward = 0.0
     illegal = 0
@@ -72,6 +75,18 @@ def run_seeds(seed: int | None) -> tuple[int, int]:
     return int(env_seed.generate_state(1)[0]), int(policy_seed.generate_state(1)[0])
 
 
+def policy_env_config(
+    policy: PlannerPolicy, config: EnvConfig | None, episode_hours: int, **options: Any
+) -> EnvConfig:
+    """The planner env a policy runs on: ``config`` with ``options``, the policy's decision,
+    the mask in the info and ``episode_hours`` steps."""
+    decision = getattr(policy, "decision", "destination")
+    env_config = EnvConfig.build(config, **options)
+    if env_config.decision not in ("destination", decision):
+        raise ConfigError("decision", env_config.decision, f"{decision!r}, the policy's own")
+    return env_config.replace(decision=decision, mask_mode="info", episode_hours=episode_hours)
+
+
 def run_policy(
     scenario: Scenario,
     policy: PlannerPolicy,
@@ -87,9 +102,7 @@ def run_policy(
     the run decides its own ``episode_hours`` (``weeks`` weeks) and ``mask_mode`` (the info).
     """
     check_integer("weeks", weeks, 1)
-    env_config = EnvConfig.build(
-        config, **{**options, "mask_mode": "info", "episode_hours": weeks * HOURS_PER_WEEK}
-    )
+    env_config = policy_env_config(policy, config, weeks * HOURS_PER_WEEK, **options)
     env_seed, policy_seed = run_seeds(seed)
     env = FleetPlannerParallelEnv(scenario, env_config)
     episode = play_episode(env, policy, env_seed, policy_seed)

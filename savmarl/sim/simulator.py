@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from savmarl.errors import ConfigError
@@ -19,6 +21,7 @@ from savmarl.sim.state import (
     QUEUE_ALIVE,
     QUEUE_HEAD,
     QUEUE_LEN,
+    QZ_LEN,
     RESERVED,
     STATE_NAMES,
     TO_PICKUP,
@@ -86,8 +89,7 @@ class Simulator:
         self.hour = 0
         self.last_requests: Requests | None = None
         self.totals = dict.fromkeys(("requests", "served", "abandoned"), 0)
-        self._drawn: list[Requests] = []
-        self._drawn_from = 0
+        self._days: dict[int, list[Requests]] = {}  # drawn day blocks, by episode day
 
     @property
     def n_zones(self) -> int:
@@ -118,8 +120,7 @@ class Simulator:
         self.hour = 0
         self.last_requests = None
         self.totals = dict.fromkeys(("requests", "served", "abandoned"), 0)
-        self._drawn = []
-        self._drawn_from = 0
+        self._days = {}
 
     def sample_requests(self) -> Requests:
         """The next hour's clients from the demand stream.
@@ -127,20 +128,35 @@ class Simulator:
         Clients are drawn a day at a time, in blocks starting at episode hours 0, 24, 48, ...,
         so which clients arrive depends only on the seed.
         """
+        return self.upcoming_requests(1)[0]
+
+    def upcoming_requests(self, hours: int) -> list[Requests]:
+        """The clients of the next ``hours`` hours, the coming one first.
+
+        These are exactly the clients `step` will then simulate: day blocks are drawn in order,
+        whatever is asked when, so looking ahead never changes which clients arrive. This is
+        what a perfect-information oracle reads; a deployable policy must not.
+        """
         if self.demand_rng is None:
             raise RuntimeError("call reset() before sampling requests")
-        offset = self.hour - self._drawn_from
-        if not 0 <= offset < len(self._drawn):
-            self._drawn_from = self.hour - self.hour % HOURS_PER_DAY
-            hours = (self.start_hour + self._drawn_from + np.arange(HOURS_PER_DAY)) % HOURS_PER_WEEK
-            self._drawn = sample_hours(
+        check_integer("hours", hours, 1)
+        first, last = self.hour // HOURS_PER_DAY, (self.hour + hours - 1) // HOURS_PER_DAY
+        for day in list(self._days):
+            if day < first:
+                del self._days[day]  # the past is never asked for again
+        for day in range(max(self._days, default=first - 1) + 1, last + 1):
+            start = day * HOURS_PER_DAY
+            of_week = (self.start_hour + start + np.arange(HOURS_PER_DAY)) % HOURS_PER_WEEK
+            self._days[day] = sample_hours(
                 self.demand_rng,
-                self.scenario.demand_per_hour[hours],
-                60.0 * self._drawn_from,
+                self.scenario.demand_per_hour[of_week],
+                60.0 * start,
                 self.scenario.value_of_time,
             )
-            offset = self.hour - self._drawn_from
-        return self._drawn[offset]
+        return [
+            self._days[h // HOURS_PER_DAY][h % HOURS_PER_DAY]
+            for h in range(self.hour, self.hour + hours)
+        ]
 
     def step(
         self,
@@ -183,6 +199,8 @@ class Simulator:
         wait_buf = np.empty(pickups)
         # one draw per possible drop-off: the vehicles in service now, and every pick-up
         stochastic = bool((route_dest < 0).any())
+        if stochastic and self.decision_rng is None:
+            raise ConfigError("route", "a routing matrix", "fixed destinations in a fork")
         uniforms = self.decision_rng.random(pickups + fleet) if stochastic else _NO_DRAWS
         advance_hour(
             state,
@@ -218,6 +236,22 @@ class Simulator:
         self.totals["served"] += metrics.served
         self.totals["abandoned"] += metrics.abandoned
         return metrics
+
+    def fork(self) -> Simulator:
+        """A copy of this simulation's state that owns no generator: for what-if rollouts.
+
+        Step it with explicit ``requests`` and a fixed destination per zone; it can draw
+        neither clients nor routing, so it never touches this simulation's streams.
+        """
+        if self.state is None:
+            raise RuntimeError("call reset() before fork()")
+        twin = copy.copy(self)
+        twin.state = SimState(*(array.copy() for array in self.state))
+        twin._out = np.zeros_like(self._out)
+        twin.demand_rng = twin.decision_rng = None
+        twin.totals = dict(self.totals)
+        twin._days = {}
+        return twin
 
     def _routing(self, route: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Each zone's fixed destination (-1: drawn) and the routing's row-wise CDF."""
@@ -338,6 +372,10 @@ class Simulator:
             [s.queue_int[queued, Q_ORIGIN], s.vehicle_int[en_route, CLIENT_ORIGIN]]
         )
         return np.bincount(origins, minlength=self.n_zones)
+
+    def queued_per_zone(self) -> np.ndarray:
+        """(n,) clients queued unassigned now, by origin zone."""
+        return self.state.zone_int[:, QZ_LEN].copy()
 
     def queued_clients(self) -> int:
         """Clients waiting unassigned now."""

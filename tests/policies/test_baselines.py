@@ -19,6 +19,13 @@ from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, list_policies, make_policy
 from savmarl.policies.imbalance import ImbalancePolicy, LiteralImbalancePolicy, zone_imbalance
 from savmarl.policies.lp import LPPolicy, solve_flows
+from savmarl.policies.rebalancing import (
+    BlockBalancePolicy,
+    FluidLPPolicy,
+    LookaheadPolicy,
+    OraclePolicy,
+    SurplusLPPolicy,
+)
 from tests.cities import line_city
 
 ALL = "all"
@@ -245,15 +252,19 @@ def test_a_solver_failure_is_an_error_not_a_silent_stay(monkeypatch):
 
 def test_registered_names_resolve():
     ctx = context(city())
-    assert {"imbalance", "imbalance_literal", "lp"} <= set(list_policies())
-    expected = {"imbalance": ImbalancePolicy, "imbalance_literal": LiteralImbalancePolicy}
-    for name in ("imbalance", "imbalance_literal", "lp"):
+    expected = {
+        "imbalance_destination": ImbalancePolicy, "imbalance_literal": LiteralImbalancePolicy,
+        "lp_destination": LPPolicy, "imbalance": BlockBalancePolicy, "lp": FluidLPPolicy,
+        "lp_surplus": SurplusLPPolicy, "mpc": LookaheadPolicy, "oracle": OraclePolicy,
+    }  # fmt: skip
+    assert set(expected) <= set(list_policies())
+    for name, kind in expected.items():
         policy = make_policy(name, ctx)
-        assert isinstance(policy, expected.get(name, LPPolicy)) and policy.name == name
+        assert type(policy) is kind and policy.name == name
     assert make_policy("imbalance_literal", ctx).rule == "literal"
 
 
-@pytest.mark.parametrize("name", ["imbalance", "lp"])
+@pytest.mark.parametrize("name", ["imbalance_destination", "lp_destination"])
 def test_a_fleet_of_three_still_relocates(name):
     # 3 vehicles parked in zone 0, all demand in zone 2 (1 request an hour). A rule on whole
     # vehicles (a threshold of 5, or targets rounded down) would never move one of them.
@@ -291,8 +302,8 @@ def test_both_baselines_beat_stay_where_relocation_clearly_helps():
         return float(np.mean([run.weekly_rewards[0] for run in runs]))
 
     stay = mean_reward("stay")  # negative: a reward above 0.7 * stay costs 30% less
-    assert mean_reward("imbalance") > 0.7 * stay
-    assert mean_reward("lp") > 0.7 * stay
+    assert mean_reward("imbalance_destination") > 0.7 * stay
+    assert mean_reward("lp_destination") > 0.7 * stay
     # the literal rule sends vehicles to where they pile up, and gains nothing
     assert mean_reward("imbalance_literal") < 0.95 * stay
 

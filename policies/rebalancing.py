@@ -1,0 +1,357 @@
+"""Baselines that move counts of idle vehicles, as the rebalancing literature does.
+
+Each decides under ``decision="rebalance"``: it reads the idle (parked) vehicles, the queued
+clients and the hour from the env's info, computes how many idle vehicles should leave each
+zone for which other zone this hour, and hands the env the resulting desired share of the idle
+fleet per zone. The env's min-cost flow carries it out along the action table's moves
+(`savmarl.envs.decisions`); freed vehicles stay where they drop their clients.
+
+* `FluidLPPolicy` (``lp``): Pavone et al.'s rate-balancing fluid LP for the coming hour.
+* `SurplusLPPolicy` (``lp_surplus``): idle surplus over the coming hour's need, sent to zones
+  short of theirs.
+* `BlockBalancePolicy` (``imbalance``): Fagnant & Kockelman's block balance on idle vehicles.
+* `LookaheadPolicy` (``mpc``): receding-horizon planning that simulates the candidate plans
+  over the next H hours against the demand model; `OraclePolicy` (``oracle``): the same,
+  against the actual coming clients, the upper reference a policy is read against, not a
+  deployable policy.
+
+docs/baselines.md states what each sees, what it decides and what it costs per decision.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from savmarl.envs.core import ZONES_KEY
+from savmarl.errors import ConfigError, SavmarlError
+from savmarl.policies.base import Policy, PolicyContext
+from savmarl.scenario import HOURS_PER_WEEK
+from savmarl.validation import check_integer
+
+
+def _linprog(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, bounds=(0, None)) -> np.ndarray:
+    """HiGHS through scipy; an LP that fails is an error, never a silent "stay"."""
+    from scipy.optimize import linprog  # scipy only when an LP is solved
+
+    result = linprog(
+        cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs"
+    )
+    if result.status != 0:
+        raise SavmarlError(f"rebalancing LP: HiGHS found no optimum ({result.message})")
+    return result.x
+
+
+def allowed_moves(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (source, target) zone pairs a zone may send to (its table row, itself excluded)."""
+    n = table.shape[0]
+    pairs = sorted({(i, int(j)) for i in range(n) for j in table[i] if int(j) != i})
+    return (np.array([i for i, _ in pairs], np.int64), np.array([j for _, j in pairs], np.int64))
+
+
+def shares_after(idle: np.ndarray, moves: np.ndarray) -> np.ndarray:
+    """(n,) the idle fleet's share per zone once ``moves`` (n, n) are made."""
+    after = idle - moves.sum(axis=1) + moves.sum(axis=0)
+    total = idle.sum()
+    return (after / total).astype(np.float32) if total > 0 else np.zeros(len(idle), np.float32)
+
+
+def balance_flows(
+    excess: np.ndarray,
+    idle: np.ndarray,
+    free: np.ndarray,
+    sources: np.ndarray,
+    targets: np.ndarray,
+    cost: np.ndarray,
+) -> np.ndarray:
+    """Pavone's rebalancing LP over allowed moves, as whole vehicles (n, n).
+
+    minimise ``sum c_e x_e + M sum (u_i + w_i)`` subject to, for every zone i,
+    ``out_i - in_i + w_i - u_i = excess_i`` (send the zone's excess, or receive its shortage),
+    ``out_i <= idle_i`` and ``in_i - out_i <= free_i`` (parking), ``x, u, w >= 0``. The slacks
+    keep it feasible where reach, idle vehicles or parking fall short; ``M`` exceeds any
+    move's cost. The matrix is a network matrix and the data whole numbers, so the optimum is
+    whole vehicles.
+    """
+    from scipy.sparse import coo_array, hstack, identity, vstack
+
+    n, m = len(idle), len(sources)
+    moves = np.zeros((n, n), np.int64)
+    if m == 0:
+        return moves
+    columns = np.arange(m)
+    net = coo_array(
+        (np.concatenate([np.ones(m), -np.ones(m)]),
+         (np.concatenate([sources, targets]), np.concatenate([columns, columns]))),
+        shape=(n, m),
+    )  # fmt: skip
+    out = coo_array((np.ones(m), (sources, columns)), shape=(n, m))
+    eye = identity(n, format="coo")
+    zero = coo_array((n, n))
+    a_eq = hstack([net, eye, -eye])  # out - in + w - u = excess
+    a_ub = vstack([hstack([out, zero, zero]), hstack([-net, zero, zero])])
+    penalty = 10.0 * (float(cost.max(initial=0.0)) + 1.0)
+    c = np.concatenate([cost, np.full(2 * n, penalty)])
+    x = _linprog(
+        c, a_ub.tocsr(), np.concatenate([idle, free]).astype(float), a_eq.tocsr(),
+        np.asarray(excess, dtype=float),
+    )  # fmt: skip
+    np.add.at(moves, (sources, targets), np.rint(x[:m]).astype(np.int64))
+    return moves
+
+
+def transport(
+    surplus: np.ndarray, shortage: np.ndarray, sources: np.ndarray, targets: np.ndarray,
+    cost: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """Send as much surplus as can reach a shortage, at least cost, as whole vehicles (n, n).
+
+    maximise the vehicles sent, then minimise their cost: ``sum (c_e - R) x_e`` with
+    ``R`` above any cost, ``sum_out x <= surplus_i``, ``sum_in x <= shortage_j``.
+    """
+    from scipy.sparse import coo_array, vstack
+
+    n = len(surplus)
+    moves = np.zeros((n, n), np.int64)
+    useful = (surplus[sources] > 0) & (shortage[targets] > 0)
+    if not useful.any():
+        return moves
+    src, dst, c = sources[useful], targets[useful], cost[useful]
+    k = len(src)
+    columns = np.arange(k)
+    a_ub = vstack(
+        [coo_array((np.ones(k), (src, columns)), shape=(n, k)),
+         coo_array((np.ones(k), (dst, columns)), shape=(n, k))]
+    ).tocsr()  # fmt: skip
+    reward = 10.0 * (float(c.max()) + 1.0)
+    x = _linprog(c - reward, a_ub, np.concatenate([surplus, shortage]).astype(float))
+    np.add.at(moves, (src, dst), np.rint(x).astype(np.int64))
+    return moves
+
+
+class _CountPolicy(Policy):
+    """What the count-moving baselines share: the state they read and how they answer."""
+
+    decision = "rebalance"
+
+    def __init__(self, context: PolicyContext) -> None:
+        super().__init__(context)
+        scenario = context.scenario
+        self.sources, self.targets = allowed_moves(context.action_table)
+        self._km = scenario.distance_km[self.sources, self.targets]
+        self._requests = scenario.demand_per_hour  # (168, n, n) expected requests per hour
+        self.last_moves = np.zeros((scenario.n_zones, scenario.n_zones), np.int64)
+        """(n, n) the moves the last decision asked for."""
+
+    @staticmethod
+    def state(info: Mapping[str, Any]) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """The hour, and per zone the idle vehicles, the queued clients and free spaces."""
+        try:
+            zones = info[ZONES_KEY]
+            return (
+                int(info["hour_of_week"]),
+                np.asarray(zones["parked"], np.int64),
+                np.asarray(zones["queued"], np.int64),
+                np.asarray(zones["free_parking"], np.int64),
+            )
+        except KeyError as missing:
+            raise ConfigError("info", f"no {missing}", "the info of a savmarl env") from None
+
+    def act(
+        self, observation: np.ndarray, action_mask: np.ndarray, info: Mapping[str, Any]
+    ) -> np.ndarray:
+        hour, idle, queued, free = self.state(info)
+        self.last_moves = self.moves(hour, idle, queued, free)
+        return shares_after(idle, self.last_moves)
+
+    def moves(
+        self, hour: int, idle: np.ndarray, queued: np.ndarray, free: np.ndarray
+    ) -> np.ndarray:
+        """(n, n) idle vehicles to move from zone i to zone j at this hour's start."""
+        raise NotImplementedError
+
+
+class FluidLPPolicy(_CountPolicy):
+    """Pavone et al.'s rate-balancing LP, re-solved every hour (``lp``).
+
+    Sees the coming hour's expected requests (the scenario's rates), the idle vehicles and
+    the free parking. Over the hour, zone i gains ``excess_i = arrivals_i - departures_i``
+    expected vehicles; the LP sends that excess (rounded to whole vehicles) from zones that
+    gain to zones that lose, at least empty km, moving only idle vehicles and never more into
+    a zone than it can park (`balance_flows`).
+    """
+
+    name = "lp"
+
+    def moves(self, hour, idle, queued, free):
+        rates = self._requests[hour % HOURS_PER_WEEK]
+        excess = np.rint(rates.sum(axis=0) - rates.sum(axis=1))
+        return balance_flows(excess, idle, free, self.sources, self.targets, self._km)
+
+
+class SurplusLPPolicy(_CountPolicy):
+    """Idle surplus over the coming hour's need, sent where the need is short (``lp_surplus``).
+
+    A zone needs its coming hour's expected requests plus its queued clients, rounded up. A
+    zone keeps its own need at home; what it has beyond it is surplus, and the LP sends as much
+    surplus as can reach the zones short of idle vehicles, each capped by its free parking, at
+    least empty km (`transport`).
+    """
+
+    name = "lp_surplus"
+
+    def moves(self, hour, idle, queued, free):
+        need = np.ceil(self._requests[hour % HOURS_PER_WEEK].sum(axis=1) - 1e-9) + queued
+        surplus = np.maximum(idle - need, 0)
+        shortage = np.minimum(np.maximum(need - idle, 0), free)
+        return transport(surplus, shortage, self.sources, self.targets, self._km)
+
+
+class BlockBalancePolicy(_CountPolicy):
+    """Fagnant & Kockelman's block balance on idle vehicles, as counts (``imbalance``).
+
+    As in Fagnant's code (../shared facts in docs/baselines.md), run once per decision:
+
+    1. ``balance_b = idle_b - queued_b - share_b * idle_total``, with ``share_b`` the zone's
+       share of the coming hour's expected requests; positive is surplus.
+    2. The threshold is ``max(1, idle_total / 250)``: Fagnant's 5 was for blocks of a
+       100-square-mile grid; a floor of 1 keeps a small fleet rebalancing.
+    3. Repeatedly take the zone with the largest ``|balance|`` above the threshold; each zone
+       pushes once and pulls once. A push sends one vehicle at a time to the reachable zone
+       with the lowest balance while that balance is below its own minus 2; a pull takes one
+       at a time from the reachable zone with the highest balance while it is above its own
+       plus 2 (and the sender has an idle vehicle).
+    """
+
+    name = "imbalance"
+
+    def __init__(self, context: PolicyContext) -> None:
+        super().__init__(context)
+        n = context.scenario.n_zones
+        self._out = [self.targets[self.sources == i] for i in range(n)]
+        self._in = [self.sources[self.targets == i] for i in range(n)]
+
+    def moves(self, hour, idle, queued, free):
+        n = len(idle)
+        moves = np.zeros((n, n), np.int64)
+        total = int(idle.sum())
+        expected = self._requests[hour % HOURS_PER_WEEK].sum(axis=1)
+        share = expected / expected.sum() if expected.sum() > 0 else np.full(n, 1.0 / n)
+        balance = (idle - queued - share * total).astype(float)
+        spare = idle.copy()
+        room = free.copy()
+        threshold = max(1.0, total / 250.0)
+        pushed, pulled = np.zeros(n, bool), np.zeros(n, bool)
+        while True:
+            done = np.where(balance > 0, pushed, pulled)  # each zone pushes once, pulls once
+            open_ = np.flatnonzero((np.abs(balance) > threshold) & ~done)
+            if not len(open_):
+                return moves
+            zone = int(open_[np.argmax(np.abs(balance[open_]))])
+            if balance[zone] > 0:
+                pushed[zone] = True
+                self._push(zone, balance, spare, room, moves)
+            else:
+                pulled[zone] = True
+                self._pull(zone, balance, spare, room, moves)
+
+    def _push(self, zone, balance, spare, room, moves) -> None:
+        neighbours = self._out[zone]
+        while spare[zone] > 0 and len(neighbours):
+            to = int(neighbours[np.argmin(balance[neighbours])])
+            if balance[to] >= balance[zone] - 2 or room[to] <= 0:
+                return
+            self._move(zone, to, balance, spare, room, moves)
+
+    def _pull(self, zone, balance, spare, room, moves) -> None:
+        neighbours = self._in[zone]
+        while room[zone] > 0 and len(neighbours):
+            source = int(neighbours[np.argmax(balance[neighbours])])
+            if balance[source] <= balance[zone] + 2 or spare[source] <= 0:
+                return
+            self._move(source, zone, balance, spare, room, moves)
+
+    @staticmethod
+    def _move(source, target, balance, spare, room, moves) -> None:
+        moves[source, target] += 1
+        balance[source] -= 1
+        balance[target] += 1
+        spare[source] -= 1
+        room[target] -= 1
+        room[source] += 1
+
+
+class LookaheadPolicy(_CountPolicy):
+    """Receding-horizon planning against the scenario's demand model (``mpc``).
+
+    Each hour it weighs candidate plans of hour-start moves: none, and those of ``lp``,
+    ``lp_surplus`` and ``imbalance``. It simulates the next ``horizon`` hours (default 3)
+    under each, from a copy of the current state, against clients drawn from the scenario's
+    rates with the policy's own generator, and carries out the plan of least total cost. This
+    is what an operator who knows the demand model, and can simulate it, can do.
+
+    A fluid LP over the horizon, serving clients only from their own zone, was tried first:
+    it cost more than ``stay`` on ``atlanta21`` ($0.851M against $0.841M, seed 0), because a
+    vehicle serves several clients an hour and the pick-up radius lets neighbours serve; a
+    plan that is judged by simulating it avoids both errors of the fluid model.
+    """
+
+    name = "mpc"
+    needs_what_if = True
+    what_if = None
+    """``what_if(plans, hours, rng)`` -> the plans' costs, set by the rollout from the env."""
+
+    def __init__(self, context: PolicyContext, *, horizon: int = 3) -> None:
+        super().__init__(context)
+        self.horizon = check_integer("horizon", horizon, 1)
+        self.planners = [
+            FluidLPPolicy(context),
+            SurplusLPPolicy(context),
+            BlockBalancePolicy(context),
+        ]
+        self.last_costs: list[float] = []
+        """The candidate plans' simulated costs at the last decision, "no moves" first."""
+
+    def clients(self) -> np.random.Generator | None:
+        """Whose clients the plans are simulated against: drawn with the policy's generator."""
+        return self.rng
+
+    def moves(self, hour, idle, queued, free):
+        if self.what_if is None:
+            raise ConfigError(
+                self.name, "no what-if simulation", "an env that simulates plans (env.core)"
+            )
+        n = len(idle)
+        plans = [np.zeros((n, n), np.int64)]
+        plans += [planner.moves(hour, idle, queued, free) for planner in self.planners]
+        self.last_costs = self.what_if(plans, self.horizon, self.clients())
+        return plans[int(np.argmin(self.last_costs))]  # the first of equal costs: fewest moves
+
+
+class OraclePolicy(LookaheadPolicy):
+    """`LookaheadPolicy` against the episode's actual coming clients (``oracle``).
+
+    A perfect-information reference, not a deployable policy: it sees the clients the
+    coming hours will bring, through the env (`Simulator.upcoming_requests`), which draws them
+    exactly as it would anyway, so looking ahead never changes which clients arrive. The
+    policy itself never touches a random generator. Being judged on the truth, its choice
+    each hour is at least as good over the horizon as any candidate's, "no moves" included.
+    """
+
+    name = "oracle"
+
+    def clients(self) -> np.random.Generator | None:
+        return None  # the actual clients
+
+
+__all__ = [
+    "BlockBalancePolicy",
+    "FluidLPPolicy",
+    "LookaheadPolicy",
+    "OraclePolicy",
+    "SurplusLPPolicy",
+    "balance_flows",
+    "transport",
+]
