@@ -10,13 +10,13 @@ import argparse
 import json
 from pathlib import Path
 
-from savmarl.cli.args import Parser, add_json_option, number_arg, scenario_arg
+from savmarl.cli.args import Parser, add_json_option, number_arg, positive_int, scenario_arg
 from savmarl.scenario import Scenario, find_polygons, get_builtin, list_scenarios, load_scenario
 from savmarl.scenario.summary import format_summary, scenario_summary
 
 
 def add_parser(parent: argparse._SubParsersAction) -> None:
-    """Add ``scenario`` and its list, show, validate, import and plot to the ``savmarl`` command."""
+    """Add ``scenario`` and its commands (list, show, validate, import, headroom, plot)."""
     scenario = parent.add_parser(
         "scenario",
         help="list, inspect, validate, import and plot scenarios",
@@ -74,6 +74,20 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
     imp.add_argument("--arrays", default="npz", choices=("npz", "csv"), help="array file form")
     add_json_option(imp, "print the report as JSON")
 
+    headroom = commands.add_parser(
+        "headroom",
+        help="what relocation could gain: stay, the baselines, mpc and the oracle",
+        description="Run stay, imbalance, lp, lp_surplus, mpc and the perfect-information "
+        "oracle on the same weeks and report each one's weekly cost, wait, served share and "
+        "empty km, the share of stay's cost each saves (by cost component, and in peak and "
+        "off-peak hours), and stay's off-peak wait against the intra-zone floor.",
+    )
+    headroom.add_argument("name", metavar="NAME_OR_PATH", type=scenario_arg)
+    headroom.add_argument("--weeks", type=positive_int, default=1, help="weeks per run")
+    headroom.add_argument("--seeds", type=positive_int, default=5, help="seeds (default 5)")
+    headroom.add_argument("--fleet-size", type=positive_int, help="SAVs (default the scenario's)")
+    add_json_option(headroom)
+
     plot = commands.add_parser(
         "plot",
         help="draw a map of a scenario's zones",
@@ -103,6 +117,15 @@ def run(args: argparse.Namespace) -> int:
         return _validate(args.path)
     if command == "import":
         return _import(args)
+    if command == "headroom":
+        from savmarl.experiments.headroom import format_headroom, run_headroom
+
+        scenario = load_scenario(args.name)
+        if args.fleet_size is not None:
+            scenario = scenario.with_fleet(args.fleet_size)
+        report = run_headroom(scenario, weeks=args.weeks, seeds=args.seeds)
+        print(json.dumps(report, indent=2) if args.json else format_headroom(report))
+        return 0
     if command == "plot":
         from savmarl.scenario.plot import plot_scenario
 

@@ -1,0 +1,180 @@
+"""How much relocation could gain on a scenario: ``savmarl scenario headroom NAME``.
+
+Runs ``stay``, the count-moving baselines, ``mpc`` and the perfect-information ``oracle`` on
+the same weeks (the same env seeds for every policy) and reports, over seeds:
+
+* each policy's weekly total cost, mean wait, served share and empty km, with 95% intervals;
+* the share of ``stay``'s weekly cost that each policy saves, paired by seed, split by cost
+  component and into peak and off-peak hours;
+* the off-peak mean wait of ``stay`` against the intra-zone floor: a trip inside one zone is
+  the shortest pick-up there is, so no relocation can take the wait below it.
+
+Peak hours are the hours of the week whose expected requests are in the top quarter of the
+week's; the rest are off-peak. A result is read against the oracle's saving: a learner that
+closes half the gap between ``stay`` and ``oracle`` has earned half of the known headroom.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from savmarl.envs.planner import action_table
+from savmarl.envs.rollout import run_policy
+from savmarl.experiments.stats import estimate
+from savmarl.policies import PolicyContext, make_policy
+from savmarl.scenario import HOURS_PER_DAY, Scenario
+from savmarl.sim import HourMetrics
+from savmarl.validation import check_integer
+
+POLICIES = ("stay", "imbalance", "lp", "lp_surplus", "mpc", "oracle")
+COMPONENTS = ("wait_cost", "empty_cost", "parking_cost")
+PEAK_QUANTILE = 0.75
+
+
+@dataclass(frozen=True)
+class PolicyRun:
+    """One policy's figures per seed: weekly means over the run's weeks."""
+
+    total_cost: list[float]
+    components: dict[str, list[float]]
+    peak_cost: list[float]
+    offpeak_cost: list[float]
+    mean_wait_min: list[float]
+    offpeak_wait_min: list[float]
+    served_share: list[float]
+    empty_km: list[float]
+    relocations: list[float]
+
+
+def peak_hours(scenario: Scenario) -> np.ndarray:
+    """(168,) bool: the hours whose expected requests are in the week's top quarter."""
+    per_hour = scenario.demand_per_hour.sum(axis=(1, 2))
+    return per_hour >= np.quantile(per_hour, PEAK_QUANTILE)
+
+
+def intra_zone_floor(scenario: Scenario, hours: np.ndarray) -> float:
+    """The demand-weighted mean time of a pick-up inside the client's own zone, over ``hours``."""
+    of_day = np.flatnonzero(hours) % HOURS_PER_DAY
+    origins = scenario.demand_per_hour[np.flatnonzero(hours)].sum(axis=2)  # (h, n)
+    inside = np.diagonal(scenario.travel_time_min[of_day], axis1=1, axis2=2)  # (h, n)
+    return float((origins * inside).sum() / origins.sum()) if origins.sum() > 0 else 0.0
+
+
+def _served_mean(hours: list[HourMetrics], pick) -> float:
+    chosen = [h for h in hours if pick(h.hour_of_week)]
+    served = sum(h.served for h in chosen)
+    return sum(h.mean_wait_min * h.served for h in chosen) / served if served else float("nan")
+
+
+def run_headroom(
+    scenario: Scenario, *, weeks: int = 1, seeds: int = 5, policies=POLICIES, k: int = 4
+) -> dict:
+    """Every policy on the same weeks; the figures `format_headroom` prints, as a dict."""
+    check_integer("weeks", weeks, 1)
+    check_integer("seeds", seeds, 1)
+    table = action_table(scenario, "nearest", k)
+    peak = peak_hours(scenario)
+    runs: dict[str, PolicyRun] = {}
+    for name in policies:
+        per_seed = PolicyRun([], {c: [] for c in COMPONENTS}, [], [], [], [], [], [], [])
+        for seed in range(seeds):
+            policy = make_policy(name, PolicyContext(scenario, table))
+            result = run_policy(scenario, policy, weeks=weeks, seed=seed, k=k)
+            hours, summary = result.hours, result.summary
+            per_seed.total_cost.append(summary.total_cost / weeks)
+            for component in COMPONENTS:
+                per_seed.components[component].append(getattr(summary, component) / weeks)
+            per_seed.peak_cost.append(
+                sum(h.total_cost for h in hours if peak[h.hour_of_week]) / weeks
+            )
+            per_seed.offpeak_cost.append(
+                sum(h.total_cost for h in hours if not peak[h.hour_of_week]) / weeks
+            )
+            per_seed.mean_wait_min.append(summary.mean_wait_min)
+            per_seed.offpeak_wait_min.append(_served_mean(hours, lambda w: not peak[w]))
+            per_seed.served_share.append(summary.served_share)
+            per_seed.empty_km.append(summary.empty_km / weeks)
+            per_seed.relocations.append(summary.relocations / weeks)
+        runs[name] = per_seed
+    return _report(scenario, weeks, seeds, runs, peak)
+
+
+def _report(scenario, weeks, seeds, runs, peak) -> dict:
+    stay = runs["stay"]
+    stay_total = np.array(stay.total_cost)
+    rows = {}
+    for name, run in runs.items():
+        row = {
+            "weekly_total_cost": estimate(run.total_cost).as_dict(),
+            "mean_wait_min": estimate(run.mean_wait_min).as_dict(),
+            "served_share": estimate(run.served_share).as_dict(),
+            "weekly_empty_km": estimate(run.empty_km).as_dict(),
+            "weekly_relocations": estimate(run.relocations).as_dict(),
+        }
+        # paired by seed: the share of stay's weekly cost saved, in total and by part
+        saved = {"total": (stay_total - np.array(run.total_cost)) / stay_total}
+        for component in COMPONENTS:
+            part = np.array(stay.components[component]) - np.array(run.components[component])
+            saved[component] = part / stay_total
+        saved["peak_hours"] = (np.array(stay.peak_cost) - np.array(run.peak_cost)) / stay_total
+        saved["offpeak_hours"] = (
+            np.array(stay.offpeak_cost) - np.array(run.offpeak_cost)
+        ) / stay_total
+        row["saving_share_of_stay"] = {key: estimate(list(v)).as_dict() for key, v in saved.items()}
+        rows[name] = row
+    return {
+        "scenario": scenario.name,
+        "fleet_size": scenario.fleet_size,
+        "weeks": weeks,
+        "seeds": seeds,
+        "peak_hours_per_week": int(peak.sum()),
+        "offpeak_wait_min_stay": estimate(stay.offpeak_wait_min).as_dict(),
+        "offpeak_intra_zone_floor_min": intra_zone_floor(scenario, ~peak),
+        "policies": rows,
+    }
+
+
+def _interval(e: dict, scale: float = 1.0, digits: int = 3) -> str:
+    if e["ci95"] is None:
+        return f"{e['mean'] * scale:.{digits}f}"
+    return f"{e['mean'] * scale:.{digits}f} ± {e['ci95'] * scale:.{digits}f}"
+
+
+def format_headroom(report: dict) -> str:
+    """The report as the command prints it."""
+    lines = [
+        f"savmarl scenario headroom: {report['scenario']}, {report['fleet_size']:,} SAVs, "
+        f"{report['weeks']} week(s) x {report['seeds']} seed(s); mean ± 95% interval over seeds",
+        "",
+        f"{'policy':<11} {'weekly cost ($M)':>18} {'saves of stay':>16} {'mean wait':>14} "
+        f"{'served':>8} {'empty km/week':>15} {'moves/week':>10}",
+    ]
+    for name, row in report["policies"].items():
+        saved = row["saving_share_of_stay"]["total"]
+        lines.append(
+            f"{name:<11} {_interval(row['weekly_total_cost'], 1e-6):>18} "
+            f"{_interval(saved, 100, 1) + '%':>16} {_interval(row['mean_wait_min'], 1, 2):>14} "
+            f"{row['served_share']['mean']:>8.2%} {row['weekly_empty_km']['mean']:>15,.0f} "
+            f"{row['weekly_relocations']['mean']:>10,.0f}"
+        )
+    lines += ["", "share of stay's weekly cost saved, by part (%):"]
+    parts = ("wait_cost", "empty_cost", "parking_cost", "peak_hours", "offpeak_hours")
+    lines.append(f"{'policy':<11} " + " ".join(f"{p:>16}" for p in parts))
+    for name, row in report["policies"].items():
+        if name == "stay":
+            continue
+        saved = row["saving_share_of_stay"]
+        lines.append(f"{name:<11} " + " ".join(f"{_interval(saved[p], 100, 2):>16}" for p in parts))
+    lines += [
+        "",
+        f"peak hours: the {report['peak_hours_per_week']} hours a week with the most expected "
+        "requests (the top quarter)",
+        f"off-peak: stay waits {_interval(report['offpeak_wait_min_stay'], 1, 2)} min; a pick-up "
+        f"inside the client's zone takes {report['offpeak_intra_zone_floor_min']:.2f} min",
+    ]
+    return "\n".join(lines)
+
+
+__all__ = ["POLICIES", "format_headroom", "intra_zone_floor", "peak_hours", "run_headroom"]
