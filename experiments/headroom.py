@@ -9,8 +9,8 @@ the same weeks (the same env seeds for every policy) and reports, over seeds:
 * the off-peak mean wait of ``stay`` against the intra-zone floor: a trip inside one zone is
   the shortest pick-up there is, so no relocation can take the wait below it.
 
-Peak hours are the hours of the week whose expected requests are in the top quarter of the
-week's; the rest are off-peak. A result is read against the oracle's saving: a learner that
+Peak hours are the hours of the week whose expected requests are above the week's upper
+quartile; the rest are off-peak. A result is read against the oracle's saving: a learner that
 closes half the gap between ``stay`` and ``oracle`` has earned half of the known headroom.
 """
 
@@ -49,9 +49,12 @@ class PolicyRun:
 
 
 def peak_hours(scenario: Scenario) -> np.ndarray:
-    """(168,) bool: the hours whose expected requests are in the week's top quarter."""
+    """(168,) bool: the hours whose expected requests are in the week's top quarter.
+
+    Strictly above the quarter's bound, so a city as busy at every hour has no peak.
+    """
     per_hour = scenario.demand_per_hour.sum(axis=(1, 2))
-    return per_hour >= np.quantile(per_hour, PEAK_QUANTILE)
+    return per_hour > np.quantile(per_hour, PEAK_QUANTILE)
 
 
 def intra_zone_floor(scenario: Scenario, hours: np.ndarray) -> float:
@@ -71,9 +74,13 @@ def _served_mean(hours: list[HourMetrics], pick) -> float:
 def run_headroom(
     scenario: Scenario, *, weeks: int = 1, seeds: int = 5, policies=POLICIES, k: int = 4
 ) -> dict:
-    """Every policy on the same weeks; the figures `format_headroom` prints, as a dict."""
+    """Every policy on the same weeks; the figures `format_headroom` prints, as a dict.
+
+    The baselines move along each zone's ``k`` nearest zones (every zone in a smaller city).
+    """
     check_integer("weeks", weeks, 1)
     check_integer("seeds", seeds, 1)
+    k = min(check_integer("k", k, 1), scenario.n_zones)
     table = action_table(scenario, "nearest", k)
     peak = peak_hours(scenario)
     runs: dict[str, PolicyRun] = {}
@@ -112,6 +119,7 @@ def _report(scenario, weeks, seeds, runs, peak) -> dict:
             "served_share": estimate(run.served_share).as_dict(),
             "weekly_empty_km": estimate(run.empty_km).as_dict(),
             "weekly_relocations": estimate(run.relocations).as_dict(),
+            "weekly_total_cost_per_seed": list(run.total_cost),
         }
         # paired by seed: the share of stay's weekly cost saved, in total and by part
         saved = {"total": (stay_total - np.array(run.total_cost)) / stay_total}
@@ -169,8 +177,8 @@ def format_headroom(report: dict) -> str:
         lines.append(f"{name:<11} " + " ".join(f"{_interval(saved[p], 100, 2):>16}" for p in parts))
     lines += [
         "",
-        f"peak hours: the {report['peak_hours_per_week']} hours a week with the most expected "
-        "requests (the top quarter)",
+        f"peak hours: the {report['peak_hours_per_week']} hours a week whose expected requests "
+        "are above the week's upper quartile",
         f"off-peak: stay waits {_interval(report['offpeak_wait_min_stay'], 1, 2)} min; a pick-up "
         f"inside the client's zone takes {report['offpeak_intra_zone_floor_min']:.2f} min",
     ]

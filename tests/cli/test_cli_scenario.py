@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from savmarl.cli import main
@@ -146,3 +147,21 @@ def test_import_errors_are_one_line_in_process(tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "zones.csv" in err[0]  # tiny3's zones.csv is no import zone table
+
+
+def test_headroom_reports_every_policy_against_stay(capsys):
+    assert main(["scenario", "headroom", str(TINY3), "--seeds", "2", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    policies = report["policies"]
+    assert list(policies) == ["stay", "imbalance", "lp", "lp_surplus", "mpc", "oracle"]
+    stay = np.array(policies["stay"]["weekly_total_cost_per_seed"])
+    for name, row in policies.items():
+        saved = row["saving_share_of_stay"]
+        cost = np.array(row["weekly_total_cost_per_seed"])
+        assert saved["total"]["mean"] == pytest.approx(np.mean((stay - cost) / stay)), name
+        parts = sum(saved[p]["mean"] for p in ("wait_cost", "empty_cost", "parking_cost"))
+        hours = saved["peak_hours"]["mean"] + saved["offpeak_hours"]["mean"]
+        assert parts == pytest.approx(saved["total"]["mean"], abs=1e-9), name
+        assert hours == pytest.approx(saved["total"]["mean"], abs=1e-9), name
+    assert policies["stay"]["weekly_relocations"]["mean"] == 0
+    assert 0 < report["offpeak_intra_zone_floor_min"] <= report["offpeak_wait_min_stay"]["mean"]
