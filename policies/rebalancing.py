@@ -26,22 +26,11 @@ from typing import Any
 import numpy as np
 
 from savmarl.envs.core import ZONES_KEY
-from savmarl.errors import ConfigError, SavmarlError
+from savmarl.envs.decisions import FixedLP
+from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.scenario import HOURS_PER_WEEK
 from savmarl.validation import check_integer
-
-
-def _linprog(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, bounds=(0, None)) -> np.ndarray:
-    """HiGHS through scipy; an LP that fails is an error, never a silent "stay"."""
-    from scipy.optimize import linprog  # scipy only when an LP is solved
-
-    result = linprog(
-        cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs"
-    )
-    if result.status != 0:
-        raise SavmarlError(f"rebalancing LP: HiGHS found no optimum ({result.message})")
-    return result.x
 
 
 def allowed_moves(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,15 +47,8 @@ def shares_after(idle: np.ndarray, moves: np.ndarray) -> np.ndarray:
     return (after / total).astype(np.float32) if total > 0 else np.zeros(len(idle), np.float32)
 
 
-def balance_flows(
-    excess: np.ndarray,
-    idle: np.ndarray,
-    free: np.ndarray,
-    sources: np.ndarray,
-    targets: np.ndarray,
-    cost: np.ndarray,
-) -> np.ndarray:
-    """Pavone's rebalancing LP over allowed moves, as whole vehicles (n, n).
+class BalanceLP:
+    """Pavone's rebalancing LP over allowed moves, built once and re-solved each hour.
 
     minimise ``sum c_e x_e + M sum (u_i + w_i)`` subject to, for every zone i,
     ``out_i - in_i + w_i - u_i = excess_i`` (send the zone's excess, or receive its shortage),
@@ -75,60 +57,77 @@ def balance_flows(
     move's cost. The matrix is a network matrix and the data whole numbers, so the optimum is
     whole vehicles.
     """
-    from scipy.sparse import coo_array, hstack, identity, vstack
 
-    n, m = len(idle), len(sources)
-    moves = np.zeros((n, n), np.int64)
-    if m == 0:
+    def __init__(self, n: int, sources: np.ndarray, targets: np.ndarray, cost: np.ndarray):
+        from scipy.sparse import coo_array, hstack, identity, vstack
+
+        self.n, self.sources, self.targets = n, sources, targets
+        m = len(sources)
+        columns = np.arange(m)
+        net = coo_array(
+            (np.concatenate([np.ones(m), -np.ones(m)]),
+             (np.concatenate([sources, targets]), np.concatenate([columns, columns]))),
+            shape=(n, m),
+        )  # fmt: skip
+        out = coo_array((np.ones(m), (sources, columns)), shape=(n, m))
+        eye, zero = identity(n, format="coo"), coo_array((n, n))
+        matrix = vstack(
+            [hstack([net, eye, -eye]),  # out - in + w - u = excess
+             hstack([out, zero, zero]),  # out <= idle
+             hstack([-net, zero, zero])]  # in - out <= free
+        )  # fmt: skip
+        penalty = 10.0 * (float(cost.max(initial=0.0)) + 1.0)
+        self.lp = FixedLP(np.concatenate([cost, np.full(2 * n, penalty)]), matrix)
+
+    def solve(self, excess: np.ndarray, idle: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """(n, n) whole vehicles to move."""
+        moves = np.zeros((self.n, self.n), np.int64)
+        if len(self.sources) == 0:
+            return moves
+        excess = np.asarray(excess, dtype=float)
+        lower = np.concatenate([excess, np.full(2 * self.n, -np.inf)])
+        upper = np.concatenate([excess, idle, free]).astype(float)
+        x = self.lp.solve(lower, upper)
+        np.add.at(
+            moves, (self.sources, self.targets), np.rint(x[: len(self.sources)]).astype(np.int64)
+        )
         return moves
-    columns = np.arange(m)
-    net = coo_array(
-        (np.concatenate([np.ones(m), -np.ones(m)]),
-         (np.concatenate([sources, targets]), np.concatenate([columns, columns]))),
-        shape=(n, m),
-    )  # fmt: skip
-    out = coo_array((np.ones(m), (sources, columns)), shape=(n, m))
-    eye = identity(n, format="coo")
-    zero = coo_array((n, n))
-    a_eq = hstack([net, eye, -eye])  # out - in + w - u = excess
-    a_ub = vstack([hstack([out, zero, zero]), hstack([-net, zero, zero])])
-    penalty = 10.0 * (float(cost.max(initial=0.0)) + 1.0)
-    c = np.concatenate([cost, np.full(2 * n, penalty)])
-    x = _linprog(
-        c, a_ub.tocsr(), np.concatenate([idle, free]).astype(float), a_eq.tocsr(),
-        np.asarray(excess, dtype=float),
-    )  # fmt: skip
-    np.add.at(moves, (sources, targets), np.rint(x[:m]).astype(np.int64))
-    return moves
 
 
-def transport(
-    surplus: np.ndarray, shortage: np.ndarray, sources: np.ndarray, targets: np.ndarray,
-    cost: np.ndarray,
-) -> np.ndarray:  # fmt: skip
-    """Send as much surplus as can reach a shortage, at least cost, as whole vehicles (n, n).
+def balance_flows(excess, idle, free, sources, targets, cost) -> np.ndarray:
+    """`BalanceLP` solved once: the moves (n, n) that send each zone's excess."""
+    return BalanceLP(len(idle), sources, targets, cost).solve(excess, idle, free)
 
-    maximise the vehicles sent, then minimise their cost: ``sum (c_e - R) x_e`` with
-    ``R`` above any cost, ``sum_out x <= surplus_i``, ``sum_in x <= shortage_j``.
+
+class TransportLP:
+    """Send as much surplus as can reach a shortage, at least cost, as whole vehicles.
+
+    maximise the vehicles sent, then minimise their cost: ``min sum (c_e - R) x_e`` with ``R``
+    above any move's cost, ``sum_out x <= surplus_i`` and ``sum_in x <= shortage_j``; built
+    once over the allowed moves and re-solved each hour (`FixedLP`).
     """
-    from scipy.sparse import coo_array, vstack
 
-    n = len(surplus)
-    moves = np.zeros((n, n), np.int64)
-    useful = (surplus[sources] > 0) & (shortage[targets] > 0)
-    if not useful.any():
+    def __init__(self, n: int, sources: np.ndarray, targets: np.ndarray, cost: np.ndarray):
+        from scipy.sparse import coo_array, vstack
+
+        self.n, self.sources, self.targets = n, sources, targets
+        m = len(sources)
+        columns = np.arange(m)
+        matrix = vstack(
+            [coo_array((np.ones(m), (sources, columns)), shape=(n, m)),
+             coo_array((np.ones(m), (targets, columns)), shape=(n, m))]
+        )  # fmt: skip
+        reward = 10.0 * (float(cost.max(initial=0.0)) + 1.0)
+        self.lp = FixedLP(cost - reward, matrix)
+
+    def solve(self, surplus: np.ndarray, shortage: np.ndarray) -> np.ndarray:
+        """(n, n) whole vehicles to move."""
+        moves = np.zeros((self.n, self.n), np.int64)
+        if not ((surplus[self.sources] > 0) & (shortage[self.targets] > 0)).any():
+            return moves
+        x = self.lp.solve(None, np.concatenate([surplus, shortage]))
+        np.add.at(moves, (self.sources, self.targets), np.rint(x).astype(np.int64))
         return moves
-    src, dst, c = sources[useful], targets[useful], cost[useful]
-    k = len(src)
-    columns = np.arange(k)
-    a_ub = vstack(
-        [coo_array((np.ones(k), (src, columns)), shape=(n, k)),
-         coo_array((np.ones(k), (dst, columns)), shape=(n, k))]
-    ).tocsr()  # fmt: skip
-    reward = 10.0 * (float(c.max()) + 1.0)
-    x = _linprog(c - reward, a_ub, np.concatenate([surplus, shortage]).astype(float))
-    np.add.at(moves, (src, dst), np.rint(x).astype(np.int64))
-    return moves
 
 
 class _CountPolicy(Policy):
@@ -185,10 +184,14 @@ class FluidLPPolicy(_CountPolicy):
 
     name = "lp"
 
+    def __init__(self, context: PolicyContext) -> None:
+        super().__init__(context)
+        self._lp = BalanceLP(context.scenario.n_zones, self.sources, self.targets, self._km)
+
     def moves(self, hour, idle, queued, free):
         rates = self._requests[hour % HOURS_PER_WEEK]
         excess = np.rint(rates.sum(axis=0) - rates.sum(axis=1))
-        return balance_flows(excess, idle, free, self.sources, self.targets, self._km)
+        return self._lp.solve(excess, idle, free)
 
 
 class SurplusLPPolicy(_CountPolicy):
@@ -197,16 +200,20 @@ class SurplusLPPolicy(_CountPolicy):
     A zone needs its coming hour's expected requests plus its queued clients, rounded up. A
     zone keeps its own need at home; what it has beyond it is surplus, and the LP sends as much
     surplus as can reach the zones short of idle vehicles, each capped by its free parking, at
-    least empty km (`transport`).
+    least empty km (`TransportLP`).
     """
 
     name = "lp_surplus"
+
+    def __init__(self, context: PolicyContext) -> None:
+        super().__init__(context)
+        self._lp = TransportLP(context.scenario.n_zones, self.sources, self.targets, self._km)
 
     def moves(self, hour, idle, queued, free):
         need = np.ceil(self._requests[hour % HOURS_PER_WEEK].sum(axis=1) - 1e-9) + queued
         surplus = np.maximum(idle - need, 0)
         shortage = np.minimum(np.maximum(need - idle, 0), free)
-        return transport(surplus, shortage, self.sources, self.targets, self._km)
+        return self._lp.solve(surplus, shortage)
 
 
 class BlockBalancePolicy(_CountPolicy):
@@ -352,6 +359,7 @@ __all__ = [
     "LookaheadPolicy",
     "OraclePolicy",
     "SurplusLPPolicy",
+    "BalanceLP",
+    "TransportLP",
     "balance_flows",
-    "transport",
 ]

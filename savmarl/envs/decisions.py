@@ -96,49 +96,27 @@ def _quiet_highs():
     return solver
 
 
-class RebalanceFlow:
-    """The min-cost flow that moves idle vehicles towards desired counts over allowed moves.
+class FixedLP:
+    """``min c x`` subject to ``row_lower <= A x <= row_upper`` and ``x >= 0``, with ``c`` and
+    ``A`` fixed and the row bounds given at each `solve`.
 
-    Variables are the moves ``x[i -> j]`` along the action table's edges (j != i) and one
-    shortfall per zone. It minimises the moves' empty km plus a shortfall penalty larger than
-    any route's km, subject to: zone i ends with at least its desired count, less its
-    shortfall; zone i sends at most its idle vehicles. The constraint matrix is a network
-    matrix, so the simplex vertex HiGHS returns is integral; counts are rounded only to drop
-    float dust.
-
-    The model is built once; each hour changes only the right-hand sides and solves from
-    scratch (a warm start would make the moves depend on earlier hours among equally good
-    ones, and a resumed run would differ). That is why this uses HiGHS's own bindings
-    (highspy) rather than `scipy.optimize.linprog`, which rebuilds and re-checks the model on
-    every call.
+    The model is built once, with HiGHS's own bindings (highspy), and each solve changes only
+    the row bounds: `scipy.optimize.linprog` rebuilds and re-checks the model on every call,
+    which costs more than the small LPs savmarl solves every hour. Each solve starts from
+    scratch: a warm start would make the answer depend on earlier solves among equally good
+    optima, and a resumed run would then differ from an uninterrupted one.
     """
 
-    def __init__(self, table: np.ndarray, distance_km: np.ndarray) -> None:
-        n, _ = table.shape
-        edges = sorted({(i, int(j)) for i in range(n) for j in table[i] if int(j) != i})
-        self.n = n
-        self.sources = np.array([i for i, _ in edges], np.int64)
-        self.targets = np.array([j for _, j in edges], np.int64)
-        m = len(edges)
-        cost = distance_km[self.sources, self.targets]
-        penalty = 10.0 * (float(distance_km.max()) + 1.0)
-        self.cost = np.concatenate([cost, np.full(n, penalty)])
-        columns = np.arange(m)
-        # ending count: idle - out + in + shortfall >= desired, i.e. out - in - shortfall <=
-        # idle - desired; and out <= idle
-        rows = np.concatenate([self.sources, self.targets, np.arange(n)])
-        cols = np.concatenate([columns, columns, m + np.arange(n)])
-        values = np.concatenate([np.ones(m), -np.ones(m), -np.ones(n)])
-        balance = coo_array((values, (rows, cols)), shape=(n, m + n))
-        supply = coo_array((np.ones(m), (self.sources, columns)), shape=(n, m + n))
-        self.matrix = vstack([balance, supply]).tocsc()
+    def __init__(self, cost: np.ndarray, matrix) -> None:
+        self.cost = np.asarray(cost, dtype=np.float64)
+        self.matrix = matrix.tocsc()
         self._solver = None
 
     def _build(self):
-        solver = _quiet_highs()
-        rows, columns = self.matrix.shape
         import highspy
 
+        solver = _quiet_highs()
+        rows, columns = self.matrix.shape
         lp = highspy.HighsLp()
         lp.num_col_, lp.num_row_ = columns, rows
         lp.col_cost_ = self.cost
@@ -152,32 +130,70 @@ class RebalanceFlow:
         lp.a_matrix_.value_ = self.matrix.data
         solver.passModel(lp)
         self._rows = np.arange(rows, dtype=np.int32)
-        self._no_lower = np.full(rows, -highspy.kHighsInf)
         self._optimal = highspy.HighsModelStatus.kOptimal
+        self.unbounded = highspy.kHighsInf
         return solver
+
+    def solve(self, row_lower: np.ndarray | None, row_upper: np.ndarray) -> np.ndarray:
+        """The optimal ``x``; ``row_lower=None`` leaves every row unbounded below."""
+        if self._solver is None:
+            self._solver = self._build()
+        solver = self._solver
+        upper = np.asarray(row_upper, dtype=np.float64)
+        lower = np.full(len(upper), -self.unbounded) if row_lower is None else row_lower
+        solver.changeRowsBounds(len(upper), self._rows, np.asarray(lower, np.float64), upper)
+        solver.clearSolver()
+        solver.run()
+        if solver.getModelStatus() != self._optimal:
+            status = solver.modelStatusToString(solver.getModelStatus())
+            raise SavmarlError(f"HiGHS found no optimum ({status})")
+        return np.asarray(solver.getSolution().col_value)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_solver"] = None  # a solver does not pickle; it is rebuilt on first use
+        return state
+
+
+class RebalanceFlow:
+    """The min-cost flow that moves idle vehicles towards desired counts over allowed moves.
+
+    Variables are the moves ``x[i -> j]`` along the action table's edges (j != i) and one
+    shortfall per zone. It minimises the moves' empty km plus a shortfall penalty larger than
+    any route's km, subject to: zone i ends with at least its desired count, less its
+    shortfall; zone i sends at most its idle vehicles. The constraint matrix is a network
+    matrix, so the simplex vertex HiGHS returns is integral; counts are rounded only to drop
+    float dust. It is a `FixedLP`: built once, re-solved every hour.
+    """
+
+    def __init__(self, table: np.ndarray, distance_km: np.ndarray) -> None:
+        n, _ = table.shape
+        edges = sorted({(i, int(j)) for i in range(n) for j in table[i] if int(j) != i})
+        self.n = n
+        self.sources = np.array([i for i, _ in edges], np.int64)
+        self.targets = np.array([j for _, j in edges], np.int64)
+        m = len(edges)
+        cost = distance_km[self.sources, self.targets]
+        penalty = 10.0 * (float(distance_km.max()) + 1.0)
+        columns = np.arange(m)
+        # ending count: idle - out + in + shortfall >= desired, i.e. out - in - shortfall <=
+        # idle - desired; and out <= idle
+        rows = np.concatenate([self.sources, self.targets, np.arange(n)])
+        cols = np.concatenate([columns, columns, m + np.arange(n)])
+        values = np.concatenate([np.ones(m), -np.ones(m), -np.ones(n)])
+        balance = coo_array((values, (rows, cols)), shape=(n, m + n))
+        supply = coo_array((np.ones(m), (self.sources, columns)), shape=(n, m + n))
+        self.lp = FixedLP(np.concatenate([cost, np.full(n, penalty)]), vstack([balance, supply]))
 
     def solve(self, idle: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """(n, n) int64 moves: ``moves[i, j]`` idle vehicles from zone i to zone j."""
         moves = np.zeros((self.n, self.n), np.int64)
         if len(self.sources) == 0 or np.array_equal(idle, desired):
             return moves
-        if self._solver is None:
-            self._solver = self._build()
-        upper = np.concatenate([idle - desired, idle]).astype(np.float64)
-        solver = self._solver
-        solver.changeRowsBounds(len(upper), self._rows, self._no_lower, upper)
-        # no warm start: from the same counts the same moves, whatever was solved before (a
-        # degenerate LP's optimum is not unique, and the basis would pick among them)
-        solver.clearSolver()
-        solver.run()
-        if solver.getModelStatus() != self._optimal:
-            status = solver.modelStatusToString(solver.getModelStatus())
-            raise SavmarlError(f"rebalancing flow: HiGHS found no optimum ({status})")
-        flows = np.rint(np.asarray(solver.getSolution().col_value)[: len(self.sources)])
-        np.add.at(moves, (self.sources, self.targets), flows.astype(np.int64))
+        try:
+            x = self.lp.solve(None, np.concatenate([idle - desired, idle]))
+        except SavmarlError as error:
+            raise SavmarlError(f"rebalancing flow: {error}") from None
+        flows = np.rint(x[: len(self.sources)]).astype(np.int64)
+        np.add.at(moves, (self.sources, self.targets), flows)
         return moves
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        state["_solver"] = None  # a solver does not pickle; it is rebuilt on first use
-        return state
