@@ -219,7 +219,7 @@ class SurplusLPPolicy(_CountPolicy):
 class BlockBalancePolicy(_CountPolicy):
     """Fagnant & Kockelman's block balance on idle vehicles, as counts (``imbalance``).
 
-    As in Fagnant's code (../shared facts in docs/baselines.md), run once per decision:
+    As in Fagnant's code (docs/baselines.md), run once per decision:
 
     1. ``balance_b = idle_b - queued_b - share_b * idle_total``, with ``share_b`` the zone's
        share of the coming hour's expected requests; positive is surplus.
