@@ -1,7 +1,13 @@
 """Atomic writes: a file is either its old self or complete, never half-written.
 
 Every file savmarl writes (results, reports, figures, checkpoints, scenario files) goes through
-a temporary file beside its target and `os.replace`, which is atomic on POSIX and Windows.
+a temporary file beside its target and `os.replace`, which is atomic on POSIX and Windows. The
+temporary file is flushed to disk before the rename and the folder after it, so a power cut
+leaves the old file or the new one.
+
+Temporary files are named ``.<target>.savmarl-<pid>-<random>.tmp``: a name no other program
+makes, carrying the id of the process writing it, so that `remove_stale_temporaries` deletes
+only what a dead savmarl process left and never a file another run is still writing.
 """
 
 from __future__ import annotations
@@ -11,10 +17,19 @@ import csv
 import io
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+from savmarl.errors import SavmarlError
+
+LOCK = ".lock"
+"""The lock file of a folder savmarl works in (see `locked_folder`)."""
+TEMP_MARK = ".savmarl-"
+"""What every savmarl temporary file's name holds, before the writer's process id."""
+_TEMP_NAME = re.compile(r"^\..+\.savmarl-(\d+)-[^.]+\.tmp$")
 
 
 def current_umask() -> int:
@@ -32,16 +47,121 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    fd, name = tempfile.mkstemp(
+        prefix=f".{target.name}{TEMP_MARK}{os.getpid()}-", suffix=".tmp", dir=target.parent
+    )
     os.close(fd)
     temporary = Path(name)
     try:
         yield temporary
         os.chmod(temporary, 0o666 & ~current_umask())
+        fsync_file(temporary)  # the library that wrote it may not have
         os.replace(temporary, target)
+        fsync_folder(target.parent)  # make the rename itself durable
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
+
+
+def fsync_file(path: str | os.PathLike) -> None:
+    """Flush a file's contents to the disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_folder(path: str | os.PathLike) -> None:
+    """Flush a folder's entries (a rename into it) to the disk, where the system allows it."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # pragma: no cover - Windows cannot open folders
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - some file systems refuse to sync a folder
+        pass
+    finally:
+        os.close(fd)
+
+
+def is_temporary(name: str) -> bool:
+    """Whether ``name`` is the name of a savmarl temporary file."""
+    return _TEMP_NAME.match(name) is not None
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files in ``folder`` that a savmarl process now dead left behind.
+
+    Only names `atomic_output` gives are considered, and only those whose writer's process no
+    longer exists: another run's file in the middle of being written is never touched, nor a
+    user's own ``.*.tmp`` file. Returns the files removed.
+    """
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except FileNotFoundError:
+        return removed
+    for entry in entries:
+        match = _TEMP_NAME.match(entry.name)
+        if match is None or not entry.is_file(follow_symlinks=False):
+            continue
+        if process_alive(int(match.group(1))):
+            continue
+        try:
+            os.remove(entry.path)
+        except FileNotFoundError:  # another process cleared it first
+            continue
+        removed.append(Path(entry.path))
+    return removed
+
+
+def process_alive(pid: int) -> bool:
+    """Whether a process with id ``pid`` exists (ours counts)."""
+    if pid == os.getpid():
+        return True
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, under another user
+        return True
+    except OSError:  # pragma: no cover - Windows: os.kill(pid, 0) is not a probe
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def locked_folder(
+    folder: str | os.PathLike, *, wait: bool = True, what: str = "run"
+) -> Iterator[None]:
+    """Hold ``folder``'s lock file (``.lock``): one savmarl process at a time works in it.
+
+    ``wait=False`` raises `SavmarlError` at once when another process holds it. The operating
+    system releases the lock when its holder dies, so a killed run never leaves it held.
+    Without fcntl (Windows) there is no lock.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    folder = Path(folder)
+    with open(folder / LOCK, "a") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise SavmarlError(
+                f"{folder}: another savmarl {what} is using this folder (it holds {folder / LOCK});"
+                " wait for it to finish or choose another folder"
+            ) from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
@@ -49,8 +169,6 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
     with atomic_output(path) as temporary:
         with open(temporary, "wb") as handle:
             handle.write(data.encode("utf-8") if isinstance(data, str) else data)
-            handle.flush()
-            os.fsync(handle.fileno())
     return Path(path)
 
 

@@ -40,7 +40,13 @@ from savmarl.errors import ConfigError, ScenarioError
 from savmarl.io import current_umask
 from savmarl.scenario import tables
 from savmarl.scenario.geometry import read_polygons
-from savmarl.scenario.model import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario, ValueOfTime
+from savmarl.scenario.model import (
+    HOURS_PER_DAY,
+    HOURS_PER_WEEK,
+    MAX_ZONES,
+    Scenario,
+    ValueOfTime,
+)
 
 FORMAT = "savmarl.scenario"
 FORMAT_VERSION = 1
@@ -106,12 +112,14 @@ def read_scenario(path: str | os.PathLike[str]) -> Scenario:
     optional ``zones.geojson``.
     """
     folder, manifest_path = _resolve(Path(path))
+    for name in FORMAT_FILES:
+        _refuse_symlink(folder / name)
     manifest = _read_manifest(manifest_path)
     zones = _read_zones(folder / ZONES)
     if manifest["arrays"] == "npz":
         for name in CSV_ARRAY_FILES:
             _forbid(folder / name, manifest_path, "npz")
-        arrays, origins = _read_npz(folder / NPZ)
+        arrays, origins = _read_npz(folder / NPZ, zones.n)
     else:
         _forbid(folder / NPZ, manifest_path, "csv")
         arrays, origins = _read_csv_arrays(folder, zones)
@@ -130,6 +138,17 @@ def _resolve(path: Path) -> tuple[Path, Path]:
     raise ScenarioError(
         "path", str(path), f"a scenario folder or its {MANIFEST} file", source=str(path)
     )
+
+
+def _refuse_symlink(path: Path) -> None:
+    """A scenario file must be the folder's own: a link could point anywhere (a key file, a
+    device), and an error message quoting its first line would show someone else's data."""
+    if path.is_symlink():
+        raise ScenarioError(
+            "file", "a symbolic link",
+            "a regular file in the scenario folder (copy the file in instead of linking it)",
+            source=str(path),
+        )  # fmt: skip
 
 
 def _forbid(path: Path, manifest_path: Path, form: str) -> None:
@@ -247,6 +266,12 @@ def _read_zones(path: Path) -> _Zones:
     lines: list[int] = []
     seen: dict[int, int] = {}
     for line, row in tables.csv_rows(path, ZONE_COLUMNS):
+        if len(ids) == MAX_ZONES:  # refuse before the arrays of this many zones are allocated
+            raise ScenarioError(
+                "id", f"more than {MAX_ZONES} zones",
+                f"at most {MAX_ZONES} zone rows (the documented limit, docs/reliability.md)",
+                source=source, row=line,
+            )  # fmt: skip
         zone_id = tables.zone_id(row["id"], "id", source, line)
         tables.check_new_zone_id(zone_id, seen, source, line)
         ids.append(zone_id)
@@ -282,18 +307,33 @@ def _hour(text: str, column: str, limit: int, source: str, line: int) -> int | N
     return hour
 
 
+class _HourlyLines:
+    """Where each entry of an hourly array came from, kept sparsely: the CSV line of the row
+    for one hour, else of the ``*`` row, else none (0)."""
+
+    def __init__(self) -> None:
+        self.single: dict[tuple[int, int, int], int] = {}
+        self.every: dict[tuple[int, int], int] = {}
+
+    def __call__(self, index: tuple[int, ...]) -> int | None:
+        if len(index) != 3:
+            return None
+        hour, o, d = (int(i) for i in index)
+        return self.single.get((hour, o, d)) or self.every.get((o, d)) or None
+
+
 def _read_hourly(
     path: Path, columns: tuple[str, ...], hours: int, index: dict[int, int], default: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """An (hours, n, n) array from a long CSV, and the line each entry came from (0: none).
+) -> tuple[np.ndarray, _HourlyLines, np.ndarray]:
+    """An (hours, n, n) array from a long CSV, where each entry came from, and which entries a
+    row set (boolean, same shape).
 
-    A ``*`` row sets a pair for every hour; a row for one hour overrides it.
+    A ``*`` row sets a pair for every hour; a row for one hour overrides it. The rows are
+    collected first and the array is allocated once (its size is bounded by `MAX_ZONES`).
     """
     source = str(path)
     hour_col, value_col = columns[0], columns[3]
     n = len(index)
-    values = np.full((hours, n, n), default)
-    lines = np.zeros((hours, n, n), np.int64)
     every: dict[tuple[int, int], tuple[int, float]] = {}
     single: list[tuple[int, int, int, float, int]] = []
     seen: dict[tuple[int | None, int, int], int] = {}
@@ -316,13 +356,18 @@ def _read_hourly(
             every[(o, d)] = (line, value)
         else:
             single.append((hour, o, d, value, line))
+    values = np.full((hours, n, n), default)
+    covered = np.zeros((hours, n, n), bool)
+    lines = _HourlyLines()
     for (o, d), (line, value) in every.items():
         values[:, o, d] = value
-        lines[:, o, d] = line
+        covered[:, o, d] = True
+        lines.every[(o, d)] = line
     for hour, o, d, value, line in single:
         values[hour, o, d] = value
-        lines[hour, o, d] = line
-    return values, lines
+        covered[hour, o, d] = True
+        lines.single[(hour, o, d)] = line
+    return values, lines, covered
 
 
 def _known(text: str, column: str, index: dict[int, int], source: str, line: int) -> int:
@@ -339,13 +384,11 @@ def _read_csv_arrays(
 ) -> tuple[dict[str, np.ndarray], dict[str, _Origin]]:
     index = zones.index()
     ids = zones.ids
-    demand, demand_lines = _read_hourly(
-        folder / DEMAND_CSV, DEMAND_COLUMNS, HOURS_PER_WEEK, index, 0.0
-    )
-    travel, travel_lines = _read_hourly(
+    # the small tables first, so that a folder missing rows fails before demand is allocated
+    travel, travel_lines, travel_covered = _read_hourly(
         folder / TRAVEL_TIME_CSV, TRAVEL_TIME_COLUMNS, HOURS_PER_DAY, index, math.nan
     )
-    missing = np.argwhere(travel_lines == 0)
+    missing = np.argwhere(~travel_covered)
     if missing.size:
         h, i, j = (int(k) for k in missing[0])
         raise ScenarioError(
@@ -355,13 +398,15 @@ def _read_csv_arrays(
             "row covers all 24 hours)",
             source=str(folder / TRAVEL_TIME_CSV),
         )
+    del travel_covered
     distance, distance_lines = _read_distance(folder / DISTANCE_CSV, index, ids)
+    demand, demand_lines, _ = _read_hourly(
+        folder / DEMAND_CSV, DEMAND_COLUMNS, HOURS_PER_WEEK, index, 0.0
+    )
     arrays = {"travel_time_min": travel, "distance_km": distance, "demand_per_hour": demand}
     origins = {
-        "demand_per_hour": _Origin(
-            str(folder / DEMAND_CSV), "trips_per_hour", _lookup(demand_lines)
-        ),
-        "travel_time_min": _Origin(str(folder / TRAVEL_TIME_CSV), "minutes", _lookup(travel_lines)),
+        "demand_per_hour": _Origin(str(folder / DEMAND_CSV), "trips_per_hour", demand_lines),
+        "travel_time_min": _Origin(str(folder / TRAVEL_TIME_CSV), "minutes", travel_lines),
         "distance_km": _Origin(str(folder / DISTANCE_CSV), "km", _lookup(distance_lines)),
     }
     return arrays, origins
@@ -401,12 +446,53 @@ def _lookup(lines: np.ndarray) -> Callable[[tuple[int, ...]], int | None]:
 
 
 # -------------------------------------------------------------------------------------- npz
-def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, _Origin]]:
+def _npz_shapes(n: int) -> dict[str, tuple[int, ...]]:
+    return {
+        "travel_time_min": (HOURS_PER_DAY, n, n),
+        "distance_km": (n, n),
+        "demand_per_hour": (HOURS_PER_WEEK, n, n),
+    }
+
+
+def _check_npz_headers(path: Path, n: int) -> None:
+    """Each member's declared shape and dtype, read from its header before any data is.
+
+    A few bytes of header can declare an array of petabytes; numpy would try to allocate it.
+    """
+    source = str(path)
+    expected = _npz_shapes(n)
+    with zipfile.ZipFile(path) as archive:
+        for member in archive.infolist():
+            name = member.filename.removesuffix(".npy")
+            if name not in expected:
+                continue  # reported as an unknown array below
+            with archive.open(member) as handle:
+                version = np.lib.format.read_magic(handle)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
+                else:
+                    raise ValueError(f"unsupported .npy format version {version}")
+            if dtype.kind not in "fiu":
+                raise ScenarioError(
+                    name, f"an array of dtype {dtype}", "a real numeric array", source=source
+                )
+            if tuple(shape) != expected[name]:
+                raise ScenarioError(
+                    name, f"array of shape {tuple(shape)}",
+                    f"shape {expected[name]} ({n} zones in {ZONES})", source=source,
+                )  # fmt: skip
+
+
+def _read_npz(path: Path, n: int) -> tuple[dict[str, np.ndarray], dict[str, _Origin]]:
     source = str(path)
     if not path.is_file():
         raise ScenarioError("file", source, f"the array file {NPZ}", source=source)
     arrays: dict[str, np.ndarray] = {}
     try:
+        if zipfile.is_zipfile(path):
+            _check_npz_headers(path, n)
         loaded = np.load(path, allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):
             raise ScenarioError(

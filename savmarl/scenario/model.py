@@ -13,6 +13,8 @@ Conventions used throughout savmarl:
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -28,6 +30,13 @@ HOURS_PER_DAY = 24
 HOURS_PER_WEEK = 168
 DAY_NAMES = ("Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun")
 MAX_COUNT = 10**9  # vehicles and spaces; far beyond any city, well inside int64
+MAX_ZONES = 500
+"""The most zones a scenario may have. Its demand array alone is 168 x n x n floats (336 MB at
+500 zones), and the simulator keeps more of that size, so a file declaring more zones is
+refused before anything that size is allocated (docs/reliability.md)."""
+MAX_TRIPS_PER_HOUR = 1e6
+"""The most trip requests per hour a scenario may expect, for one zone pair and for the whole
+city: about 20 times New York's taxi peak, far below what overflows a Poisson draw."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,25 @@ def _check_array(
     return array
 
 
+def _check_demand_bounds(demand: np.ndarray) -> None:
+    """Each rate and each hour's total at most `MAX_TRIPS_PER_HOUR`."""
+    over = demand > MAX_TRIPS_PER_HOUR
+    if over.any():
+        index = tuple(int(i) for i in np.argwhere(over)[0])
+        raise ScenarioError(
+            "demand_per_hour", float(demand[index]),
+            f"at most {MAX_TRIPS_PER_HOUR:.0e} trips per hour", row=index,
+        )  # fmt: skip
+    totals = demand.sum(axis=(1, 2))
+    if totals.max() > MAX_TRIPS_PER_HOUR:
+        hour = int(totals.argmax())
+        raise ScenarioError(
+            "demand_per_hour",
+            f"{float(totals[hour]):.6g} trips in hour of week {hour}",
+            f"at most {MAX_TRIPS_PER_HOUR:.0e} trips per hour in the whole city",
+        )
+
+
 def _row(index: tuple[int, ...]) -> int | tuple[int, ...]:
     return index[0] if len(index) == 1 else index
 
@@ -167,6 +195,8 @@ class Scenario:
         n = len(zone_ids)
         if n < 1:
             raise ScenarioError("zone_ids", zone_ids, "at least one zone")
+        if n > MAX_ZONES:
+            raise ScenarioError("zone_ids", f"{n} zones", f"at most {MAX_ZONES} zones")
         for i, zone_id in enumerate(zone_ids):
             if not is_integer(zone_id):
                 raise ScenarioError("zone_ids", zone_id, "an integer", row=i)
@@ -197,10 +227,9 @@ class Scenario:
             ),
         )
         set_("distance_km", _check_array("distance_km", self.distance_km, (n, n), positive=True))
-        set_(
-            "demand_per_hour",
-            _check_array("demand_per_hour", self.demand_per_hour, (HOURS_PER_WEEK, n, n)),
-        )
+        demand = _check_array("demand_per_hour", self.demand_per_hour, (HOURS_PER_WEEK, n, n))
+        _check_demand_bounds(demand)
+        set_("demand_per_hour", demand)
         set_(
             "parking_spaces",
             _check_array("parking_spaces", self.parking_spaces, (n,), integer=True),
@@ -288,6 +317,37 @@ class Scenario:
             )
         placement = proportional_placement(int(fleet_size), spaces, spaces)
         return self.replace(fleet_size=int(fleet_size), initial_vehicles=placement)
+
+    def content_digest(self) -> str:
+        """A SHA-256 hex digest of what the simulator sees: every field but ``description``.
+
+        Arrays are hashed in a canonical form (little-endian float64 or int64 with their
+        shape), so equal scenarios have equal digests whichever file form they came from. Run
+        ids and checkpoints record it: a scenario edited on disk is a different scenario.
+        """
+        cached = self.__dict__.get("_digest")
+        if cached is not None:
+            return cached
+        digest = hashlib.sha256(b"savmarl.scenario.content/1")
+        for f in dataclasses.fields(self):
+            if f.name == "description":
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                kind = "<i8" if value.dtype.kind in "iu" else "<f8"
+                canonical = np.ascontiguousarray(value, dtype=kind)
+                head = {"field": f.name, "dtype": kind, "shape": list(canonical.shape)}
+                digest.update(json.dumps(head, sort_keys=True).encode())
+                digest.update(canonical.tobytes())
+                continue
+            if isinstance(value, ValueOfTime):
+                value = [value.distribution, float(value.median), float(value.sigma)]
+            elif isinstance(value, float):
+                value = repr(value)  # exact, unlike JSON's shortest form across versions
+            digest.update(json.dumps({"field": f.name, "value": value}).encode())
+        text = digest.hexdigest()
+        object.__setattr__(self, "_digest", text)
+        return text
 
     # ------------------------------------------------------------------ equality
     def __eq__(self, other: object) -> bool:
