@@ -10,6 +10,8 @@ import concurrent.futures
 import multiprocessing
 import os
 import sys
+import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -30,6 +32,35 @@ def setup_worker() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+PARENT_POLL_S = 0.5
+"""How often a pool worker checks that the process that started it is still alive."""
+
+
+def setup_pool_worker() -> None:
+    """`setup_worker`, and a watchdog: the worker exits when its parent dies.
+
+    A SIGKILLed experiment cannot stop its pool, and each worker holds a few hundred MB; the
+    watchdog sees the parent go (the worker is adopted by another process, so its parent id
+    changes) and ends the worker at once. The run it was in is left as a kill leaves it: its
+    last checkpoint and weeks are intact, its lock is released, and a rerun resumes it.
+    """
+    setup_worker()
+    watch_parent(os.getppid())
+
+
+def watch_parent(parent: int, poll_s: float = PARENT_POLL_S) -> threading.Thread:
+    """Start a daemon thread that ends this process as soon as its parent is not ``parent``."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(3)  # no cleanup handlers: the parent that would collect the result is gone
+
+    thread = threading.Thread(target=watch, name="savmarl-parent-watchdog", daemon=True)
+    thread.start()
+    return thread
 
 
 def run_in_worker(spec: RunSpec, run_dir: str) -> str:
@@ -107,7 +138,7 @@ def _run_pool(pending: list[RunSpec], run_dir: Path, workers: int, bar) -> None:
     # spawn, not fork: torch and numba state must not be copied half-initialised
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(workers, len(pending)), mp_context=context, initializer=setup_worker
+        max_workers=min(workers, len(pending)), mp_context=context, initializer=setup_pool_worker
     ) as pool:
         futures = [pool.submit(run_in_worker, spec, str(run_dir)) for spec in pending]
         try:

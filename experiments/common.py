@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,6 +11,7 @@ from savmarl.experiments.report import collect
 from savmarl.experiments.runs import Arm
 
 from savmarl.errors import ConfigError
+from savmarl.io import remove_stale_temporaries
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
@@ -78,14 +78,16 @@ def scenario_key(name_or_path: str) -> str:
 
 
 def prepare(args: ExperimentArgs) -> Path:
-    """Create the output folder and clear temporary files an interrupted report left.
+    """Create the output folder and clear the temporary files a killed savmarl process left.
 
-    A run's own temporary files need no clearing: resuming the run rewrites each of them.
+    Only files named as `savmarl.io` names its temporary files, and only those whose writer is
+    no longer running, are removed: a user's own ``.*.tmp`` file stays, and so does the file
+    another experiment is writing its report through at this moment. A run's own folder is
+    cleared the same way when the run starts, under its lock.
     """
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for leftover in out.glob(".*.tmp"):  # the names savmarl.io gives its temporary files
-        os.remove(leftover)
+    remove_stale_temporaries(out)
     return out
 
 

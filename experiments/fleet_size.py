@@ -103,8 +103,9 @@ def resolve_fleets(fleets: tuple[str, ...], base: int, spaces: int) -> list[int]
     sizes = set()
     for text in fleets:
         try:
+            # a share such as "1e400%" is infinite, and round() of it overflows
             size = round(base * float(text[:-1]) / 100) if text.endswith("%") else int(text)
-        except ValueError:
+        except (ValueError, OverflowError):
             raise ConfigError("fleets", text, "a number of SAVs or a percentage") from None
         if not 1 <= size <= spaces:
             raise ConfigError(

@@ -16,13 +16,13 @@ pairwise week by week.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
+import functools
 import hashlib
 import json
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,8 +35,9 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode
 from savmarl.errors import ConfigError, SavmarlError
-from savmarl.io import write_json_atomic
-from savmarl.scenario import HOURS_PER_WEEK, load_scenario
+from savmarl.io import locked_folder, remove_stale_temporaries, write_json_atomic
+from savmarl.scenario import HOURS_PER_WEEK, list_scenarios, load_scenario
+from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import ALGORITHMS, SHARING
@@ -46,7 +47,6 @@ DONE = "done.json"
 WEEKS = "weeks.csv"
 SPEC = "spec.json"
 CHECKPOINT = "checkpoint.pt"
-LOCK = ".lock"
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,10 @@ class RunSpec:
     """Trained weights for a baseline run of a learned policy (dqn, ddqn, reinforce)."""
     checkpoint_sha256: str | None = None
     """The checkpoint file's digest: the run id follows the weights, not the path."""
+    scenario_sha256: str | None = None
+    """A scenario folder's content digest (`Scenario.content_digest`), computed when left
+    None: the run id follows what the folder holds, not its path, so an edited folder gives a
+    new run. Always None for a built-in scenario, whose name fixes its content."""
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, KINDS)
@@ -98,6 +102,11 @@ class RunSpec:
             check_integer("fleet_size", self.fleet_size, 1)
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ConfigError("scenario", self.scenario, "a built-in name or a path")
+        if self.scenario in list_scenarios():
+            if self.scenario_sha256 is not None:
+                raise ConfigError("scenario_sha256", self.scenario_sha256, "None for a built-in")
+        elif self.scenario_sha256 is None:
+            object.__setattr__(self, "scenario_sha256", scenario_digest(self.scenario))
 
     @property
     def run_id(self) -> str:
@@ -133,6 +142,8 @@ class RunSpec:
         extra = {n: v for n, v in self.env.changed().items() if n not in ("actions", "k")}
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         fields.pop("env")
+        if fields["scenario_sha256"] is None:  # built-in scenarios keep the ids they had
+            fields.pop("scenario_sha256")
         head = {name: fields.pop(name) for name in ("kind", "method", "sharing")}
         return {**head, "actions": self.actions, "k": self.k, **extra, **fields}
 
@@ -146,6 +157,26 @@ class Arm:
 
     label: str
     spec: RunSpec
+
+
+def scenario_digest(path: str) -> str:
+    """The content digest of the scenario folder at ``path`` (cached while its files are
+    unchanged: an experiment makes many specs of one scenario)."""
+    folder = Path(path)
+    folder = folder.parent if folder.suffix == ".toml" else folder
+    signature = []
+    for name in sorted(FORMAT_FILES):
+        try:
+            stat = (folder / name).stat()
+        except OSError:
+            continue
+        signature.append((name, stat.st_mtime_ns, stat.st_size, stat.st_ino))
+    return _cached_digest(str(Path(path).resolve()), tuple(signature))
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_digest(path: str, signature: tuple) -> str:
+    return load_scenario(path).content_digest()
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -184,40 +215,26 @@ def execute(
     if (folder / DONE).exists():
         return folder
     folder.mkdir(parents=True, exist_ok=True)
-    with _locked(folder):
+    # one process at a time runs a run: a rerun started while another process (or a killed
+    # experiment's last worker) is in it waits here; the lock dies with its holder
+    with locked_folder(folder):
         if (folder / DONE).exists():  # another process finished it while we waited
             return folder
+        remove_stale_temporaries(folder)  # what a killed writer of this run left
         _execute(spec, folder, on_week)
     return folder
-
-
-@contextlib.contextmanager
-def _locked(folder: Path) -> Iterator[None]:
-    """Hold the run's lock: one process at a time runs it.
-
-    A killed experiment's pool workers finish the run they are in, and a rerun started
-    meanwhile must not write the same files at the same time; it waits here instead. The
-    operating system releases the lock when its holder dies. Without fcntl (Windows) there
-    is no lock.
-    """
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        yield
-        return
-    with open(folder / LOCK, "a") as handle:
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None) -> None:
     from savmarl.policies.training import write_weeks_csv
 
-    write_json_atomic(folder / SPEC, {"run_id": spec.run_id, **spec.as_dict()})
     scenario = load_scenario(spec.scenario)
+    if spec.scenario_sha256 is not None and scenario.content_digest() != spec.scenario_sha256:
+        raise SavmarlError(
+            f"scenario {spec.scenario}: its content changed after run {spec.run_id} was planned "
+            "(its digest differs); run the experiment again to plan runs on what it holds now"
+        )
+    write_json_atomic(folder / SPEC, {"run_id": spec.run_id, **spec.as_dict()})
     if spec.fleet_size is not None:
         scenario = scenario.with_fleet(spec.fleet_size)
     if spec.kind == "train":

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import load_checkpoint, make_learner
+from savmarl.policies.training import load_checkpoint, make_learner, restore_learner
 
 from savmarl.errors import ConfigError
 
@@ -42,7 +42,7 @@ class LearnedPolicy(Policy):
                 f"{saved['n_actions']} (check --scenario, --actions and --k)",
             )  # fmt: skip
         self.learner = make_learner(n, width, config)
-        self.learner.load_state_dict(saved["learner"])
+        restore_learner(context.checkpoint, saved, self.learner)
         self.learner.network.eval()
 
     def act(

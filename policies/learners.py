@@ -28,6 +28,16 @@ def check_finite(value: float, what: str, step: int) -> None:
         raise TrainingError(f"{what} is {value} at training step {step}; training stopped")
 
 
+def as_array(value: Any, dtype: Any) -> np.ndarray:
+    """A saved array (a tensor, or a numpy array in older checkpoints) as numpy, exactly."""
+    if isinstance(value, torch.Tensor):
+        value = value.detach().cpu().numpy()
+    array = np.asarray(value)
+    if array.dtype != np.dtype(dtype):
+        raise ValueError(f"an array of dtype {array.dtype}, expected {np.dtype(dtype)}")
+    return array.copy()
+
+
 # ---------------------------------------------------------------- targets and losses
 def dqn_targets(
     rewards: torch.Tensor,
@@ -269,9 +279,13 @@ class ReinforceLearner(_Learner):
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        state["baseline"] = self.baseline
+        # a tensor, not a numpy array: checkpoints load with torch's weights-only unpickler
+        state["baseline"] = (
+            None if self.baseline is None else torch.from_numpy(self.baseline.copy())
+        )
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
-        self.baseline = state["baseline"]
+        baseline = state["baseline"]
+        self.baseline = None if baseline is None else as_array(baseline, np.float64)

@@ -5,6 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import torch
+
+_ARRAYS = ("states", "actions", "rewards", "next_states", "next_masks")
 
 
 class ReplayBuffer:
@@ -56,24 +59,41 @@ class ReplayBuffer:
         }
 
     def state_dict(self) -> dict[str, Any]:
-        """The filled part of the buffer and its write position."""
+        """The filled part of the buffer and its write position.
+
+        The arrays are saved as tensors, which torch's weights-only unpickler reads without
+        running any code.
+        """
         filled = slice(0, self.size)
-        return {
-            "capacity": self.capacity,
-            "size": self.size,
-            "position": self.position,
-            "states": self.states[filled].copy(),
-            "actions": self.actions[filled].copy(),
-            "rewards": self.rewards[filled].copy(),
-            "next_states": self.next_states[filled].copy(),
-            "next_masks": self.next_masks[filled].copy(),
-        }
+        arrays = {name: torch.from_numpy(getattr(self, name)[filled].copy()) for name in _ARRAYS}
+        return {"capacity": self.capacity, "size": self.size, "position": self.position, **arrays}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what `state_dict` saved into a buffer of the same capacity and shapes."""
+        """Restore what `state_dict` saved into a buffer of the same capacity and shapes.
+
+        A mismatch (capacity, sizes, shapes, dtypes) raises `ValueError`.
+        """
         if state["capacity"] != self.capacity:
             raise ValueError(f"replay buffer capacity {state['capacity']} != {self.capacity}")
-        size = state["size"]
-        for name in ("states", "actions", "rewards", "next_states", "next_masks"):
-            getattr(self, name)[:size] = state[name]
-        self.size, self.position = size, state["position"]
+        size, position = state["size"], state["position"]
+        for name, value in (("size", size), ("position", position)):
+            if not isinstance(value, int) or not 0 <= value <= self.capacity:
+                raise ValueError(f"replay buffer {name} {value!r} is not in 0..{self.capacity}")
+        arrays = {}
+        for name in _ARRAYS:
+            value = state[name]
+            if isinstance(value, torch.Tensor):
+                value = value.detach().cpu().numpy()
+            target = getattr(self, name)
+            value = np.asarray(value)
+            if value.shape != (size, *target.shape[1:]) or value.dtype != target.dtype:
+                raise ValueError(
+                    f"replay buffer {name} of shape {value.shape} and dtype {value.dtype}, "
+                    f"expected {(size, *target.shape[1:])} and {target.dtype}"
+                )
+            if value.dtype.kind == "f" and not np.isfinite(value).all():
+                raise ValueError(f"replay buffer {name} holds NaN or infinite values")
+            arrays[name] = value
+        for name, value in arrays.items():
+            getattr(self, name)[:size] = value
+        self.size, self.position = size, position

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pickle
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -147,14 +149,14 @@ def train(
     view = _PlannerView(fleet_env)
     n_zones, n_actions = fleet_env.core.n_zones, fleet_env.core.n_actions
     learner = make_learner(n_zones, n_actions, config)
-    meta = {"scenario": scenario.name, **env_meta(fleet_env.config)}
+    meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
         saved = load_checkpoint(path)
         _check_compatible(path, saved, config, meta)
-        learner.load_state_dict(saved["learner"])
-        records = [WeekRecord(**r) for r in saved["weeks"]]
+        restore_learner(path, saved, learner)
+        records = saved_weeks(path, saved)
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
         hours: list[HourMetrics] = []
@@ -201,22 +203,162 @@ def save_checkpoint(
         "weeks": [dataclasses.asdict(r) for r in records],
     }
     with atomic_output(path) as temporary:
-        torch.save(payload, temporary)
+        try:
+            torch.save(payload, temporary)
+        except RuntimeError as error:  # torch reports a full disk as a RuntimeError
+            cause = str(error).strip().splitlines()[0] if str(error).strip() else "write failed"
+            raise SavmarlError(
+                f"checkpoint {path}: could not be written ({short_text(cause)}); is the disk full?"
+            ) from None
+
+
+CHECKPOINT_KEYS = ("format", "config", "scenario", "n_zones", "n_actions", "learner", "weeks")
+"""The keys every checkpoint holds (it may hold the env options of `env_meta` and the
+scenario's ``scenario_sha256`` too)."""
+
+CHECKPOINT_GLOBALS = (
+    np._core.multiarray._reconstruct,
+    np.ndarray,
+    np.dtype,
+    np.dtypes.Float32DType,
+    np.dtypes.Float64DType,
+    np.dtypes.Int64DType,
+    np.dtypes.Int8DType,
+)
+"""The only Python objects besides tensors and plain data a checkpoint may hold: the numpy
+arrays of checkpoints written before replay buffers were saved as tensors. Anything else (a
+planted ``__reduce__`` payload, say) is refused by torch's weights-only unpickler unrun."""
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """Read a checkpoint written by `save_checkpoint`; a bad file is one clear error."""
+    """Read a checkpoint written by `save_checkpoint`; a bad file is one clear error.
+
+    The file is read with torch's weights-only unpickler, which builds tensors, plain
+    containers and numbers and the numpy types of `CHECKPOINT_GLOBALS`, and refuses to call
+    anything else: a checkpoint from elsewhere cannot run code. Its keys and their types are
+    checked here; `restore_learner` checks the shapes and that every weight is finite.
+    """
     path = Path(path)
     try:
-        # our own files hold numpy generator states, which weights_only loading refuses
-        saved = torch.load(path, map_location="cpu", weights_only=False)
+        with torch.serialization.safe_globals(list(CHECKPOINT_GLOBALS)):
+            saved = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise SavmarlError(f"checkpoint {path}: no such file") from None
+    except IsADirectoryError:
+        raise SavmarlError(f"checkpoint {path}: a folder, not a checkpoint file") from None
+    except OSError as error:
+        raise SavmarlError(f"checkpoint {path}: {error.strerror or error}") from None
+    except pickle.UnpicklingError as error:
+        found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(error))
+        if found is None:
+            raise SavmarlError(f"checkpoint {path}: unreadable (UnpicklingError)") from None
+        raise SavmarlError(
+            f"checkpoint {path}: refused: it holds the Python object {found.group(1)}, which "
+            "could run code on loading; savmarl loads only tensors and plain data"
+        ) from None
     except Exception as error:  # torch raises many types for a damaged file
         raise SavmarlError(f"checkpoint {path}: unreadable ({type(error).__name__})") from None
     if not isinstance(saved, dict) or saved.get("format") != CHECKPOINT_FORMAT:
         raise SavmarlError(f"checkpoint {path}: not a savmarl checkpoint of format 1")
+    _check_structure(path, saved)
     return saved
+
+
+def _check_structure(path: Path, saved: dict[str, Any]) -> None:
+    """Every key a checkpoint needs, with the type it needs, before anything reads it."""
+
+    def need(where: dict, key: str, kind: type | tuple[type, ...], label: str) -> Any:
+        if key not in where:
+            raise SavmarlError(f"checkpoint {path}: missing {label}")
+        value = where[key]
+        if not isinstance(value, kind) or isinstance(value, bool) and kind is int:
+            raise SavmarlError(f"checkpoint {path}: {label} is a {type(value).__name__}")
+        return value
+
+    for key in CHECKPOINT_KEYS:
+        kind = {"config": dict, "scenario": str, "learner": dict, "weeks": list}.get(key, int)
+        need(saved, key, kind, f"key {key!r}")
+    learner = saved["learner"]
+    for key, kind in (("network", dict), ("optimizer", dict), ("rng", dict), ("steps", int),
+                      ("updates", int)):  # fmt: skip
+        need(learner, key, kind, f"key 'learner.{key}'")
+    for name, tensor in learner["network"].items():
+        if not isinstance(tensor, torch.Tensor):
+            raise SavmarlError(f"checkpoint {path}: weight {name} is not a tensor")
+    names = {f.name for f in dataclasses.fields(WeekRecord)}
+    for week, record in enumerate(saved["weeks"]):
+        if not isinstance(record, dict) or set(record) != names:
+            raise SavmarlError(f"checkpoint {path}: week {week} is not a week record")
+
+
+def restore_learner(path: str | os.PathLike, saved: dict[str, Any], learner) -> None:
+    """Load a checkpoint's learner state into ``learner``, checking that it fits.
+
+    Wrong shapes, a missing tensor or a NaN or infinite weight are one `SavmarlError` naming
+    the file: such a network would act on garbage without a word.
+    """
+    state = saved["learner"]
+    for group in ("network", "target"):
+        for name, tensor in (state.get(group) or {}).items():
+            if isinstance(tensor, torch.Tensor) and tensor.is_floating_point():
+                if not torch.isfinite(tensor).all():
+                    raise SavmarlError(
+                        f"checkpoint {path}: weight {group}.{name} holds NaN or infinite values"
+                    )
+    try:
+        learner.load_state_dict(state)
+    except (RuntimeError, KeyError, ValueError, TypeError, IndexError) as error:
+        cause = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise SavmarlError(
+            f"checkpoint {path}: does not fit this learner ({short_text(cause)})"
+        ) from None
+
+
+def saved_weeks(path: str | os.PathLike, saved: dict[str, Any]) -> list[WeekRecord]:
+    """The week records of a checkpoint."""
+    try:
+        return [WeekRecord(**r) for r in saved["weeks"]]
+    except TypeError as error:
+        raise SavmarlError(f"checkpoint {path}: a week record is damaged ({error})") from None
+
+
+def short_text(text: str, limit: int = 160) -> str:
+    """``text`` cut to ``limit`` characters for a one-line message."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_resumable(
+    path: str | os.PathLike,
+    scenario: Scenario,
+    config: LearnerConfig,
+    env: EnvConfig | None = None,
+) -> list[WeekRecord]:
+    """The weeks an existing checkpoint at ``path`` holds, if `train` may resume it with these
+    arguments (none if there is no checkpoint); otherwise the error `train` would raise.
+
+    For callers that write files about the run (its ``config.json``) only once the resume is
+    known to be allowed.
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    saved = load_checkpoint(path)
+    fleet_env = make_env(scenario, config, env)
+    _check_compatible(path, saved, config, run_meta(scenario, fleet_env.config))
+    restore_learner(
+        path, saved, make_learner(fleet_env.core.n_zones, fleet_env.core.n_actions, config)
+    )
+    return saved_weeks(path, saved)
+
+
+def run_meta(scenario: Scenario, env: EnvConfig) -> dict[str, Any]:
+    """What a checkpoint records about the run besides its config: the scenario's name and
+    content digest, and the env options that change what is learnt."""
+    return {
+        "scenario": scenario.name,
+        "scenario_sha256": scenario.content_digest(),
+        **env_meta(env),
+    }
 
 
 def env_meta(config: EnvConfig) -> dict[str, Any]:
@@ -237,7 +379,18 @@ def _check_compatible(
                 f"{key} (resuming {path})", new.get(key), f"{old.get(key)!r}, as when it was made"
             )
     defaults = EnvConfig().as_dict()
+    digest = meta.get("scenario_sha256")
+    before = saved.get("scenario_sha256")
+    # a checkpoint from before digests were recorded is checked by the scenario's name only
+    if digest is not None and before is not None and before != digest:
+        raise SavmarlError(
+            f"checkpoint {path}: made on other scenario content (digest {before[:12]}, the "
+            f"scenario {meta.get('scenario')!r} now has {digest[:12]}): the scenario changed "
+            "since; restore it, or train into a new folder"
+        )
     for key, value in meta.items():
+        if key == "scenario_sha256":
+            continue
         # an option a checkpoint does not record had its default when it was made
         before = saved.get(key, defaults.get(key))
         if before != value:

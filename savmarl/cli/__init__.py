@@ -1,11 +1,14 @@
 """The ``savmarl`` command: one module per command group, every shared option in `args`.
 
 Each command module has ``add_parser(commands)`` and ``run(args) -> int``. Every error savmarl
-raises on purpose is printed here as one line naming the command (exit status 2).
+raises on purpose, every operating-system error (a full disk, a read-only folder, a path
+through a file) and running out of memory is printed here as one line naming the command,
+the file where there is one, and the cause (exit status 2). See docs/reliability.md.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from collections.abc import Sequence
@@ -44,10 +47,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SavmarlError as error:
         print(f"savmarl {args.command}: error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"savmarl {args.command}: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
         # the reader went away (e.g. `| head`): stop quietly, as Unix tools do
         sys.stderr = open(os.devnull, "w")  # noqa: SIM115
         return 0
+    except OSError as error:
+        print(f"savmarl {args.command}: error: {os_error_text(error)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(
+            f"savmarl {args.command}: error: out of memory (the scenario or the options ask for "
+            "more memory than this machine has)",
+            file=sys.stderr,
+        )
+        return 2
+    except KeyboardInterrupt:
+        print(f"savmarl {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def os_error_text(error: OSError) -> str:
+    """One line for an operating-system error: the file or files, the cause, its errno name."""
+    cause = error.strerror or type(error).__name__
+    if error.errno is not None and error.errno in errno.errorcode:
+        cause += f" ({errno.errorcode[error.errno]})"
+    files = [str(name) for name in (error.filename, error.filename2) if name is not None]
+    if not files:
+        text = str(error).strip().splitlines()
+        return f"{cause}: {text[0]}" if text and error.strerror is None else cause
+    return f"{' -> '.join(files)}: {cause}"

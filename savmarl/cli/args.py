@@ -30,11 +30,13 @@ def number_arg(
     low: float, *, above: bool = False, integer: bool = False, high: float = math.inf
 ) -> Callable[[str], float | int]:
     """An argparse type for a finite number >= low (> low with ``above``) and <= high."""
-    upper = "" if math.isinf(high) else f" and <= {high:g}"
+    upper = "" if math.isinf(high) else f" and <= {_number_text(high)}"
+    kind = "an integer" if integer else "a number"
+    what = f"{kind} {'>' if above else '>='} {_number_text(low)}{upper}"
 
     def parse(text: str) -> float | int:
-        what = f"{'an integer' if integer else 'a number'} {'>' if above else '>='} {low:g}{upper}"
         try:
+            # int() refuses texts of more than 4300 digits with a ValueError too
             value = int(text) if integer else float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
@@ -45,10 +47,24 @@ def number_arg(
     return parse
 
 
-positive_int = number_arg(1, integer=True)
-"""An integer >= 1: weeks, seeds, workers, k."""
-seed_arg = number_arg(0, integer=True)
-"""A seed: an integer >= 0."""
+MAX_OPTION_INT = 10**6
+"""The largest weeks, seeds, workers or k an option takes: far beyond any run, and small
+enough that no count derived from it overflows."""
+MAX_SEED = 2**32 - 1
+"""The largest seed: numpy's legacy global seeding, which commands also do, stops here."""
+
+
+def _number_text(value: float) -> str:
+    """A bound as an error shows it: whole numbers in full (4294967295, not 4.29497e+09)."""
+    if math.isfinite(value) and float(value).is_integer() and abs(value) < 1e16:
+        return str(int(value))
+    return f"{value:g}"
+
+
+positive_int = number_arg(1, integer=True, high=MAX_OPTION_INT)
+"""An integer in 1..10**6: weeks, seeds, workers, k."""
+seed_arg = number_arg(0, integer=True, high=MAX_SEED)
+"""A seed: an integer in 0..2**32 - 1."""
 
 
 def names_arg(choices: tuple[str, ...]) -> Callable[[str], tuple[str, ...]]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import time
 from types import ModuleType
 
@@ -22,20 +23,32 @@ from savmarl.cli.args import (
 )
 from savmarl.experiments import EXPERIMENTS
 from savmarl.experiments.common import RESUME
+from savmarl.scenario import MAX_COUNT
+
+MAX_FLEET_SHARE_PCT = 10_000.0
+"""The largest fleet share ``--fleets`` takes: 100 times the scenario's fleet."""
 
 
 def _fleets(text: str) -> tuple[str, ...]:
-    """Comma-separated fleet sizes: SAVs ("800") or shares of the scenario's fleet ("40%")."""
+    """Comma-separated fleet sizes: SAVs ("800") or shares of the scenario's fleet ("40%").
+
+    Shares are finite percentages in (0, 10000]; sizes are integers in 1..MAX_COUNT.
+    """
     parts = tuple(part.strip() for part in text.split(",") if part.strip())
     for part in parts:
         number = part[:-1] if part.endswith("%") else part
         try:
-            ok = float(number) > 0 if part.endswith("%") else int(number) >= 1
+            if part.endswith("%"):
+                share = float(number)
+                ok = math.isfinite(share) and 0 < share <= MAX_FLEET_SHARE_PCT
+            else:
+                ok = 1 <= int(number) <= MAX_COUNT
         except ValueError:
             ok = False
         if not ok:
             raise argparse.ArgumentTypeError(
-                f"expected fleet sizes such as 600,1000 or 40%,100%,160%, got {text!r}"
+                f"expected fleet sizes such as 600,1000 (1..{MAX_COUNT}) or 40%,100%,160% "
+                f"(above 0% and at most {MAX_FLEET_SHARE_PCT:g}%), got {text!r}"
             )
     if not parts:
         raise argparse.ArgumentTypeError("expected at least one fleet size")
@@ -46,7 +59,7 @@ TYPES = {
     "scenario": scenario_arg,
     "fleets": _fleets,
     "target_served": number_arg(0, above=True, high=1),
-    "target_wait": number_arg(0, above=True),
+    "target_wait": number_arg(0, above=True, high=1e6),
     "k": positive_int,
 }
 """Argument types of the fields whose annotation alone does not say enough."""

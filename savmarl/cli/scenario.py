@@ -11,7 +11,14 @@ import json
 from pathlib import Path
 
 from savmarl.cli.args import Parser, add_json_option, number_arg, scenario_arg
-from savmarl.scenario import Scenario, find_polygons, get_builtin, list_scenarios, load_scenario
+from savmarl.scenario import (
+    MAX_COUNT,
+    Scenario,
+    find_polygons,
+    get_builtin,
+    list_scenarios,
+    load_scenario,
+)
 from savmarl.scenario.summary import format_summary, scenario_summary
 
 
@@ -60,17 +67,34 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
     imp.add_argument("--strict", action="store_true", help="fail on the first unusable record")
     imp.add_argument("--config", metavar="FILE", help="TOML file of import options")
     imp.add_argument("--name", help="scenario name (default: the --out folder's name)")
-    imp.add_argument("--fleet-size", type=number_arg(1, integer=True), help="SAVs")
-    imp.add_argument("--parking-spaces", type=number_arg(0, integer=True), help="spaces per zone")
-    imp.add_argument("--parking-fee", type=number_arg(0), help="$ per vehicle-hour in every zone")
-    imp.add_argument("--energy-cost-per-km", type=number_arg(0), help="$ per km driven")
-    imp.add_argument("--max-wait-min", type=number_arg(0, above=True), help="patience, minutes")
-    imp.add_argument("--vot-median", type=number_arg(0, above=True), help="value of time, $/h")
-    imp.add_argument("--vot-sigma", type=number_arg(0), help="value of time log-space spread")
+    # every bound is finite: a huge value would overflow the arrays the importer builds
+    imp.add_argument("--fleet-size", type=number_arg(1, integer=True, high=MAX_COUNT), help="SAVs")
     imp.add_argument(
-        "--fallback-speed-kmh", type=number_arg(0, above=True), help="speed where no trip is timed"
+        "--parking-spaces",
+        type=number_arg(0, integer=True, high=MAX_COUNT),
+        help="spaces per zone",
     )
-    imp.add_argument("--detour-factor", type=number_arg(1), help="road / straight-line distance")
+    imp.add_argument(
+        "--parking-fee", type=number_arg(0, high=1e6), help="$ per vehicle-hour in every zone"
+    )
+    imp.add_argument("--energy-cost-per-km", type=number_arg(0, high=1e6), help="$ per km driven")
+    imp.add_argument(
+        "--max-wait-min", type=number_arg(0, above=True, high=1e6), help="patience, minutes"
+    )
+    imp.add_argument(
+        "--vot-median", type=number_arg(0, above=True, high=1e6), help="value of time, $/h"
+    )
+    imp.add_argument(
+        "--vot-sigma", type=number_arg(0, high=10), help="value of time log-space spread"
+    )
+    imp.add_argument(
+        "--fallback-speed-kmh",
+        type=number_arg(0, above=True, high=1000),
+        help="speed where no trip is timed",
+    )
+    imp.add_argument(
+        "--detour-factor", type=number_arg(1, high=10), help="road / straight-line distance"
+    )
     imp.add_argument("--arrays", default="npz", choices=("npz", "csv"), help="array file form")
     add_json_option(imp, "print the report as JSON")
 

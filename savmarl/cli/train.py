@@ -11,7 +11,7 @@ import numpy as np
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
 from savmarl.envs.core import EnvConfig
-from savmarl.io import write_json_atomic
+from savmarl.io import locked_folder, remove_stale_temporaries, write_json_atomic
 from savmarl.policies.config import LearnerConfig
 from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, REWARDS, SHARING
@@ -47,8 +47,6 @@ def run(args: argparse.Namespace) -> int:
     """Run ``savmarl train``."""
     import torch  # only when training: listing the commands needs no torch
 
-    from savmarl.policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
-
     # seed every library at the entry point; one thread is faster for this small network
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
@@ -58,17 +56,27 @@ def run(args: argparse.Namespace) -> int:
         device=args.device,
     )  # fmt: skip
     scenario = load_scenario(args.scenario)
+    env = EnvConfig(actions=args.actions, k=args.k, reward=args.reward)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    run = {"scenario": scenario.name, "actions": args.actions, "k": args.k, "reward": args.reward}
-    write_json_atomic(out / "config.json", {**run, "learner": config.as_dict()})
+    # one training per folder: a second one on it stops at once rather than interleave weeks
+    with locked_folder(out, wait=False, what="train"):
+        remove_stale_temporaries(out)
+        return _train(args, scenario, config, env, out)
+
+
+def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path) -> int:
+    from savmarl.policies.training import check_resumable, train, write_weeks_csv
+
     started = time.perf_counter()
     checkpoint = out / "checkpoint.pt"
-    # a resumed run's weeks.csv keeps the weeks done before the interruption
-    records = (
-        [WeekRecord(**r) for r in load_checkpoint(checkpoint)["weeks"]]
-        if checkpoint.exists()
-        else []
+    # a resumed run's weeks.csv keeps the weeks done before the interruption; config.json is
+    # written only once the checkpoint is known to belong to this run
+    records = check_resumable(checkpoint, scenario, config, env)
+    run = {"scenario": scenario.name, "actions": args.actions, "k": args.k, "reward": args.reward}
+    write_json_atomic(
+        out / "config.json",
+        {**run, "scenario_sha256": scenario.content_digest(), "learner": config.as_dict()},
     )
     resumed = len(records)
 
@@ -86,10 +94,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
 
-    result = train(
-        scenario, config, env=EnvConfig(actions=args.actions, k=args.k, reward=args.reward),
-        checkpoint=checkpoint, on_week=on_week,
-    )  # fmt: skip
+    result = train(scenario, config, env=env, checkpoint=checkpoint, on_week=on_week)
     write_weeks_csv(out / "weeks.csv", result.weeks)
     last = result.weeks[-1]
     print(

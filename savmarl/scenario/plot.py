@@ -35,6 +35,8 @@ def draw_map(
     scenario: Scenario, out: str | os.PathLike[str], polygons: ZonePolygons | None = None
 ) -> Path:
     """Draw ``scenario`` (with optional zone polygons) to the PNG file ``out``, atomically."""
+    if Path(out).is_dir():
+        raise ConfigError("out", str(out), "the path of a PNG file to write (this is a folder)")
     try:
         from matplotlib import colormaps
         from matplotlib.backends.backend_agg import FigureCanvasAgg
