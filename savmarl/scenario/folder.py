@@ -46,6 +46,7 @@ from savmarl.scenario.model import (
     MAX_ZONES,
     Scenario,
     ValueOfTime,
+    first_true,
 )
 
 FORMAT = "savmarl.scenario"
@@ -388,9 +389,9 @@ def _read_csv_arrays(
     travel, travel_lines, travel_covered = _read_hourly(
         folder / TRAVEL_TIME_CSV, TRAVEL_TIME_COLUMNS, HOURS_PER_DAY, index, math.nan
     )
-    missing = np.argwhere(~travel_covered)
-    if missing.size:
-        h, i, j = (int(k) for k in missing[0])
+    missing = first_true(~travel_covered)
+    if missing is not None:
+        h, i, j = missing
         raise ScenarioError(
             "minutes",
             f"no row for hour {h} from zone {ids[i]} to zone {ids[j]}",
@@ -429,9 +430,9 @@ def _read_distance(
             )  # fmt: skip
         values[o, d] = tables.number(row["km"], "km", source, line)
         lines[o, d] = line
-    missing = np.argwhere(lines == 0)
-    if missing.size:
-        i, j = (int(k) for k in missing[0])
+    missing = first_true(lines == 0)
+    if missing is not None:
+        i, j = missing
         raise ScenarioError(
             "km",
             f"no row from zone {ids[i]} to zone {ids[j]}",

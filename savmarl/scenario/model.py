@@ -73,6 +73,18 @@ class ValueOfTime:
         return rng.lognormal(math.log(self.median), self.sigma, size)
 
 
+def first_true(mask: np.ndarray) -> tuple[int, ...] | None:
+    """The index of the first True entry of ``mask`` (None if there is none).
+
+    Unlike ``np.argwhere(mask)[0]`` it allocates nothing the size of the array.
+    """
+    flat = mask.ravel()
+    k = int(flat.argmax())
+    if not flat[k]:
+        return None
+    return tuple(int(i) for i in np.unravel_index(k, mask.shape))
+
+
 def _check_scalar(name: str, value: Any, *, positive: bool = False) -> float:
     if not is_number(value):
         raise ScenarioError(name, value, "a number")
@@ -104,17 +116,17 @@ def _check_array(
         raise ScenarioError(name, f"array of shape {array.shape}", f"shape {shape}")
     bad = ~np.isfinite(array)
     if bad.any():
-        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        index = first_true(bad)
         raise ScenarioError(name, float(array[index]), "finite numbers", row=_row(index))
     bad = array <= 0 if positive else array < 0
     if not any_sign and bad.any():
-        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        index = first_true(bad)
         expected = "numbers > 0" if positive else "numbers >= 0"
         raise ScenarioError(name, float(array[index]), expected, row=_row(index))
     if integer:
         bad = (array != np.round(array)) | (np.abs(array) > MAX_COUNT)
         if bad.any():
-            index = tuple(int(i) for i in np.argwhere(bad)[0])
+            index = first_true(bad)
             expected = f"whole numbers up to {MAX_COUNT:.0e}"
             raise ScenarioError(name, float(array[index]), expected, row=_row(index))
         array = array.astype(np.int64)
@@ -126,7 +138,7 @@ def _check_demand_bounds(demand: np.ndarray) -> None:
     """Each rate and each hour's total at most `MAX_TRIPS_PER_HOUR`."""
     over = demand > MAX_TRIPS_PER_HOUR
     if over.any():
-        index = tuple(int(i) for i in np.argwhere(over)[0])
+        index = first_true(over)
         raise ScenarioError(
             "demand_per_hour", float(demand[index]),
             f"at most {MAX_TRIPS_PER_HOUR:.0e} trips per hour", row=index,
