@@ -18,6 +18,7 @@ from pathlib import Path
 from savmarl.experiments.runs import RunSpec, execute, is_done
 
 from savmarl.errors import SavmarlError
+from savmarl.io import make_folder
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
 
@@ -91,7 +92,7 @@ def run_specs(
     check_choice("backend", backend, BACKENDS)
     check_integer("workers", workers, 1)
     run_dir = Path(run_dir).resolve()
-    run_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(run_dir)
     unique = list(dict.fromkeys(specs))  # experiments may name one run twice
     pending = [spec for spec in unique if not is_done(spec, run_dir)]
     bar = _bar(progress, total=len(unique), initial=len(unique) - len(pending), desc="runs")

@@ -11,7 +11,7 @@ from savmarl.experiments.report import collect
 from savmarl.experiments.runs import Arm
 
 from savmarl.errors import ConfigError
-from savmarl.io import remove_stale_temporaries
+from savmarl.io import make_folder, remove_stale_temporaries
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
@@ -86,7 +86,7 @@ def prepare(args: ExperimentArgs) -> Path:
     cleared the same way when the run starts, under its lock.
     """
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     remove_stale_temporaries(out)
     return out
 

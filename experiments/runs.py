@@ -35,7 +35,7 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode
 from savmarl.errors import ConfigError, SavmarlError
-from savmarl.io import locked_folder, remove_stale_temporaries, write_json_atomic
+from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
 from savmarl.scenario import HOURS_PER_WEEK, list_scenarios, load_scenario
 from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
@@ -214,7 +214,7 @@ def execute(
     folder = Path(run_dir) / spec.run_id
     if (folder / DONE).exists():
         return folder
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folder(folder)
     # one process at a time runs a run: a rerun started while another process (or a killed
     # experiment's last worker) is in it waits here; the lock dies with its holder
     with locked_folder(folder):

@@ -19,7 +19,7 @@ from savmarl.policies.learners import DQNLearner, ReinforceLearner, check_finite
 from savmarl.envs.core import METRICS_KEY, EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.errors import ConfigError, SavmarlError
-from savmarl.io import atomic_output, write_csv_atomic
+from savmarl.io import atomic_output, make_folder, write_csv_atomic
 from savmarl.scenario import Scenario
 from savmarl.sim import EpisodeSummary, HourMetrics, summarize
 
@@ -192,7 +192,7 @@ def save_checkpoint(
     path: Path, config: LearnerConfig, meta: dict[str, Any], learner, records: list[WeekRecord]
 ) -> None:
     """Write the whole training state to ``path`` atomically (temp file, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     payload = {
         "format": CHECKPOINT_FORMAT,
         "config": config.as_dict(),

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import io
 import json
 import os
@@ -46,7 +47,10 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     For libraries that write to a path themselves (``torch.save``, PIL, matplotlib).
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        make_folder(target.parent)
+    except NotADirectoryError as error:  # name the file the caller meant to write
+        raise NotADirectoryError(error.errno, error.strerror, str(target)) from None
     fd, name = tempfile.mkstemp(
         prefix=f".{target.name}{TEMP_MARK}{os.getpid()}-", suffix=".tmp", dir=target.parent
     )
@@ -61,6 +65,17 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
+
+
+def make_folder(folder: str | os.PathLike) -> Path:
+    """Create ``folder`` and its parents; a file in the way is ENOTDIR naming the folder (mkdir
+    would report "File exists" about the file, which reads as if nothing were wrong)."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(folder)) from None
+    return folder
 
 
 def fsync_file(path: str | os.PathLike) -> None:

@@ -43,7 +43,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``savmarl`` console command."""
     args = build_parser().parse_args(argv)
     try:
-        return COMMANDS[args.command].run(args)
+        status = COMMANDS[args.command].run(args)
+        sys.stdout.flush()  # a full disk under a redirected stdout is reported here, not at exit
+        return status
     except SavmarlError as error:
         print(f"savmarl {args.command}: error: {error}", file=sys.stderr)
         return 2

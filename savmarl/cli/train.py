@@ -11,7 +11,12 @@ import numpy as np
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
 from savmarl.envs.core import EnvConfig
-from savmarl.io import locked_folder, remove_stale_temporaries, write_json_atomic
+from savmarl.io import (
+    locked_folder,
+    make_folder,
+    remove_stale_temporaries,
+    write_json_atomic,
+)
 from savmarl.policies.config import LearnerConfig
 from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, REWARDS, SHARING
@@ -58,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     env = EnvConfig(actions=args.actions, k=args.k, reward=args.reward)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     # one training per folder: a second one on it stops at once rather than interleave weeks
     with locked_folder(out, wait=False, what="train"):
         remove_stale_temporaries(out)

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ConfigError, ScenarioError
-from savmarl.io import current_umask
+from savmarl.io import current_umask, make_folder
 from savmarl.scenario import tables
 from savmarl.scenario.geometry import read_polygons
 from savmarl.scenario.model import (
@@ -625,7 +625,7 @@ def save_scenario(
             raise ConfigError("extra_files", name, "a plain file name that is not a scenario file")
     target = Path(path)
     _check_replaceable(target, set(extra))
-    target.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(target.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     try:
         os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes it private; the folder is not
