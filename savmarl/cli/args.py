@@ -50,6 +50,9 @@ def number_arg(
 MAX_OPTION_INT = 10**6
 """The largest weeks, seeds, workers or k an option takes: far beyond any run, and small
 enough that no count derived from it overflows."""
+MAX_WEEKS = 10_000
+"""The most weeks a command simulates or trains: a run keeps every simulated hour's metrics in
+memory (about 1.7 million hours at this limit), and 192 years is beyond any study."""
 MAX_SEED = 2**32 - 1
 """The largest seed: numpy's legacy global seeding, which commands also do, stops here."""
 
@@ -63,6 +66,8 @@ def _number_text(value: float) -> str:
 
 positive_int = number_arg(1, integer=True, high=MAX_OPTION_INT)
 """An integer in 1..10**6: weeks, seeds, workers, k."""
+weeks_arg = number_arg(1, integer=True, high=MAX_WEEKS)
+"""A number of weeks: an integer in 1..10000."""
 seed_arg = number_arg(0, integer=True, high=MAX_SEED)
 """A seed: an integer in 0..2**32 - 1."""
 

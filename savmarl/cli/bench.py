@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from savmarl.cli.args import add_scenario_option, positive_int
+from savmarl.cli.args import add_scenario_option, weeks_arg
 from savmarl.experiments.bench import bench_dict, format_bench, run_bench
 from savmarl.scenario import load_scenario
 
@@ -19,7 +19,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "trips per second, seconds per simulated week and peak memory.",
     )
     add_scenario_option(bench)
-    bench.add_argument("--weeks", type=positive_int, default=1, help="weeks per policy")
+    bench.add_argument("--weeks", type=weeks_arg, default=1, help="weeks per policy")
     bench.add_argument("--json", action="store_true", help="print machine-readable JSON")
 
 

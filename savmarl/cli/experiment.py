@@ -20,6 +20,7 @@ from savmarl.cli.args import (
     number_arg,
     positive_int,
     scenario_arg,
+    weeks_arg,
 )
 from savmarl.experiments import EXPERIMENTS
 from savmarl.experiments.common import RESUME
@@ -61,6 +62,7 @@ TYPES = {
     "target_served": number_arg(0, above=True, high=1),
     "target_wait": number_arg(0, above=True, high=1e6),
     "k": positive_int,
+    "weeks": weeks_arg,
 }
 """Argument types of the fields whose annotation alone does not say enough."""
 

@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 import json
 
-from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
+from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
@@ -26,7 +26,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     )
     add_scenario_option(simulate)
     simulate.add_argument("--policy", default="stay", choices=list_policies())
-    simulate.add_argument("--weeks", type=positive_int, default=1, help="weeks to simulate")
+    simulate.add_argument("--weeks", type=weeks_arg, default=1, help="weeks to simulate")
     simulate.add_argument("--seed", type=seed_arg, default=0)
     simulate.add_argument(
         "--actions",

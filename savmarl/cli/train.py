@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from savmarl.cli.args import add_scenario_option, positive_int, seed_arg
+from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
 from savmarl.envs.core import EnvConfig
 from savmarl.io import (
     locked_folder,
@@ -41,7 +41,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     train.add_argument("--actions", default="nearest", choices=ACTION_KINDS)
     train.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
     train.add_argument("--reward", default="paper", choices=REWARDS)
-    train.add_argument("--weeks", type=positive_int, default=100, help="training weeks")
+    train.add_argument("--weeks", type=weeks_arg, default=100, help="training weeks")
     train.add_argument("--seed", type=seed_arg, default=0)
     train.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     train.add_argument("--out", required=True, help="run directory")

@@ -42,14 +42,15 @@ def one_line_error(capsys, command: str) -> str:
 IMPORT = ("scenario", "import", "--trips", "t.csv", "--zones", "z.csv", "--out", "o")
 BAD_NUMBERS = [
     ("simulate", "--weeks", "1e23"),
-    ("simulate", "--weeks", "10000001"),
+    ("simulate", "--weeks", "10001"),  # a run keeps every hour: bounded so memory is
     ("simulate", "--seed", "-1"),
     ("simulate", "--seed", str(2**32)),
     ("simulate", "--seed", "1e400"),
     ("simulate", "--k", "0"),
     ("simulate", "--k", "99999999999999999999"),
     ("simulate", "--weeks", "9" * 5000),  # int() refuses this many digits
-    ("train", "dqn", "--out", "x", "--weeks", "2000000"),
+    ("train", "dqn", "--out", "x", "--weeks", "20000"),
+    ("bench", "--weeks", "10001"),
     ("train", "dqn", "--out", "x", "--seed", str(2**40)),
     ("bench", "--weeks", "inf"),
     (*IMPORT, "--fleet-size", "1e23"),
@@ -70,6 +71,7 @@ BAD_NUMBERS = [
     ("experiment", "fleet-size", "--out", "x", "--target-wait", "1e308"),
     ("experiment", "fleet-size", "--out", "x", "--target-served", "2"),
     ("experiment", "exp2", "--out", "x", "--weeks", "1e9"),
+    ("experiment", "exp1", "--out", "x", "--weeks", "10001"),
     ("experiment", "exp2", "--out", "x", "--seeds", "10000001"),
     ("experiment", "exp2", "--out", "x", "--workers", "1000001"),
 ]
