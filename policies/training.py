@@ -218,6 +218,8 @@ scenario's ``scenario_sha256`` too)."""
 
 CHECKPOINT_GLOBALS = (
     np._core.multiarray._reconstruct,
+    # the same function as numpy 1 names it, in checkpoints written under numpy 1
+    (np._core.multiarray._reconstruct, "numpy.core.multiarray._reconstruct"),
     np.ndarray,
     np.dtype,
     np.dtypes.Float32DType,
