@@ -10,11 +10,14 @@ import concurrent.futures
 import multiprocessing
 import os
 import sys
+import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from savmarl.errors import SavmarlError
 from savmarl.experiments.runs import RunSpec, execute, is_done
+from savmarl.io import make_folder
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
 
@@ -29,6 +32,35 @@ def setup_worker() -> None:
     import torch
 
     torch.set_num_threads(1)
+
+
+PARENT_POLL_S = 0.5
+"""How often a pool worker checks that the process that started it is still alive."""
+
+
+def setup_pool_worker() -> None:
+    """`setup_worker`, and a watchdog: the worker exits when its parent dies.
+
+    A SIGKILLed experiment cannot stop its pool, and each worker holds a few hundred MB; the
+    watchdog sees the parent go (the worker is adopted by another process, so its parent id
+    changes) and ends the worker at once. The run it was in is left as a kill leaves it: its
+    last checkpoint and weeks are intact, its lock is released, and a rerun resumes it.
+    """
+    setup_worker()
+    watch_parent(os.getppid())
+
+
+def watch_parent(parent: int, poll_s: float = PARENT_POLL_S) -> threading.Thread:
+    """Start a daemon thread that ends this process as soon as its parent is not ``parent``."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(3)  # no cleanup handlers: the parent that would collect the result is gone
+
+    thread = threading.Thread(target=watch, name="savmarl-parent-watchdog", daemon=True)
+    thread.start()
+    return thread
 
 
 def run_in_worker(spec: RunSpec, run_dir: str) -> str:
@@ -59,7 +91,7 @@ def run_specs(
     check_choice("backend", backend, BACKENDS)
     check_integer("workers", workers, 1)
     run_dir = Path(run_dir).resolve()
-    run_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(run_dir)
     unique = list(dict.fromkeys(specs))  # experiments may name one run twice
     pending = [spec for spec in unique if not is_done(spec, run_dir)]
     bar = _bar(progress, total=len(unique), initial=len(unique) - len(pending), desc="runs")
@@ -106,7 +138,7 @@ def _run_pool(pending: list[RunSpec], run_dir: Path, workers: int, bar) -> None:
     # spawn, not fork: torch and numba state must not be copied half-initialised
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(workers, len(pending)), mp_context=context, initializer=setup_worker
+        max_workers=min(workers, len(pending)), mp_context=context, initializer=setup_pool_worker
     ) as pool:
         futures = [pool.submit(run_in_worker, spec, str(run_dir)) for spec in pending]
         try:
