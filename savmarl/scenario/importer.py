@@ -17,15 +17,11 @@ with the documented defaults of ``docs/importing.md``.
 
 from __future__ import annotations
 
-import csv
-import datetime as dt
-import gzip
 import math
 import os
 import tomllib
-import zlib
-from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -42,45 +38,36 @@ from savmarl.scenario.model import (
     proportional_placement,
 )
 from savmarl.scenario.tables import csv_rows
-
-SCHEMAS = ("tlc", "generic")
-KM_PER_MILE = 1.609344
-EARTH_RADIUS_KM = 6371.0088
-BATCH = 65_536  # records aggregated at a time
-
-# Why a record is set aside, in the order the checks run: a record is counted once, under the
-# first reason that applies.
-REASONS = (
-    "malformed_row",  # a CSV row with the wrong number of fields
-    "duplicate_id",  # its trip_id was seen before (only where the records have a trip_id)
-    "unparsable_time",  # a departure (or TLC drop-off) time that is not a date and time
-    "unknown_zone",  # an origin or destination that is not an integer id of the zone table
-    "negative_duration",  # drop-off before pick-up, or a negative duration_min
-    "zero_duration",  # drop-off at the pick-up time: no travel time can be learnt from it
-    "bad_duration",  # a duration_min that is not a finite number
-    "bad_distance",  # a distance that is not a finite number >= 0
+from savmarl.scenario.trip_records import (
+    GENERIC_COLUMNS,
+    KM_PER_MILE,
+    REASONS,
+    REQUIRED_ROLES,
+    SCHEMAS,
+    TLC_COLUMNS,
+    Tally,
+    TripReader,
+    check_trip_files,
+    expand_trip_paths,
+    parse_float,
+    parse_int,
 )
 
-# Column names by role; the first present wins. TLC names are matched case-insensitively,
-# since the published files spell them inconsistently (PULocationID, PUlocationID).
-TLC_COLUMNS = {
-    "departure": ("tpep_pickup_datetime", "lpep_pickup_datetime", "pickup_datetime"),
-    "arrival": ("tpep_dropoff_datetime", "lpep_dropoff_datetime", "dropoff_datetime"),
-    "origin": ("PULocationID",),
-    "destination": ("DOLocationID",),
-    "distance_mi": ("trip_distance", "trip_miles"),
-    "id": ("trip_id",),
-}
-GENERIC_COLUMNS = {
-    "departure": ("departure_time",),
-    "origin": ("origin_zone",),
-    "destination": ("destination_zone",),
-    "duration_min": ("duration_min",),
-    "distance_km": ("distance_km",),
-    "id": ("trip_id",),
-}
-REQUIRED_ROLES = {"tlc": ("departure", "arrival", "origin", "destination"),
-                  "generic": ("departure", "origin", "destination")}  # fmt: skip
+EARTH_RADIUS_KM = 6371.0088
+__all__ = [
+    "GENERIC_COLUMNS",
+    "KM_PER_MILE",
+    "REASONS",
+    "REQUIRED_ROLES",
+    "TLC_COLUMNS",
+    "ImportOptions",
+    "ImportReport",
+    "ZoneTable",
+    "import_to_folder",
+    "import_trips",
+    "read_zone_table",
+]
+
 ZONE_TABLE_COLUMNS = (
     "id",
     "name",
@@ -91,15 +78,6 @@ ZONE_TABLE_COLUMNS = (
     "parking_spaces",
     "parking_fee_per_hour",
 )
-
-__all__ = [
-    "ImportOptions",
-    "ImportReport",
-    "ZoneTable",
-    "import_to_folder",
-    "import_trips",
-    "read_zone_table",
-]
 
 
 # ====================================================================================== options
@@ -295,7 +273,7 @@ def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
     lines: list[int] = []
     seen: dict[int, int] = {}
     for line, row in rows:
-        zone_id = _int(row["id"])
+        zone_id = parse_int(row["id"])
         if zone_id is None or zone_id < 0:
             raise ScenarioError("id", row["id"], "an integer zone id >= 0", source=source, row=line)
         if zone_id in seen:
@@ -305,7 +283,7 @@ def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
             )  # fmt: skip
         seen[zone_id] = line
         a, b = ("x_km", "y_km") if xy else ("lat", "lon")
-        first, second = _float(row[a]), _float(row[b])
+        first, second = parse_float(row[a]), parse_float(row[b])
         for column, value in ((a, first), (b, second)):
             if value is None or not math.isfinite(value):
                 raise ScenarioError(column, row[column], "a number", source=source, row=line)
@@ -330,7 +308,7 @@ def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
         if column in columns:
             values = []
             for line, row in rows:
-                value = _float(row[column])
+                value = parse_float(row[column])
                 if value is None:
                     raise ScenarioError(column, row[column], "a number", source=source, row=line)
                 values.append(value)
@@ -347,334 +325,6 @@ def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
     )
 
 
-# ====================================================================================== records
-def _int(value: Any) -> int | None:
-    """An integer id from a CSV string or a Parquet value; None if it is not one."""
-    if type(value) is str:  # the common case first: int() takes "12" and " 12 "
-        try:
-            return int(value)
-        except ValueError:
-            pass
-    if isinstance(value, bool) or value is None:
-        return None
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return int(value) if math.isfinite(value) and value == int(value) else None
-    try:
-        text = str(value).strip()
-        number = float(text)
-    except ValueError:
-        return None
-    return int(number) if math.isfinite(number) and number == int(number) else None
-
-
-def _float(value: Any) -> float | None:
-    if type(value) is str:
-        try:
-            return float(value)
-        except ValueError:
-            return None
-    if isinstance(value, bool) or value is None:
-        return None
-    if isinstance(value, (int, float, np.integer, np.floating)):
-        return float(value)
-    try:
-        return float(str(value).strip())
-    except ValueError:
-        return None
-
-
-_TIME_FORMATS = ("%m/%d/%Y %I:%M:%S %p", "%m/%d/%Y %H:%M:%S", "%m/%d/%Y %H:%M")
-
-
-def _time(value: Any) -> dt.datetime | None:
-    """A clock time: ISO 8601 (``2018-01-01 00:21:05``) or NYC Open Data's
-    ``01/01/2018 12:21:05 AM``. An offset, if given, is kept, not converted."""
-    if isinstance(value, dt.datetime):
-        return value
-    if not isinstance(value, str):
-        return None
-    text = value.strip()
-    if len(text) <= 10:  # a date without a time of day has no hour
-        return None
-    try:
-        return dt.datetime.fromisoformat(text)
-    except ValueError:
-        pass
-    for fmt in _TIME_FORMATS:
-        try:
-            return dt.datetime.strptime(text, fmt)
-        except ValueError:
-            continue
-    return None
-
-
-@dataclass
-class _Tally:
-    """The running sums of an import."""
-
-    n: int
-    counts: np.ndarray = field(init=False)
-    duration_sum: np.ndarray = field(init=False)
-    duration_n: np.ndarray = field(init=False)
-    distance_sum: np.ndarray = field(init=False)
-    distance_n: np.ndarray = field(init=False)
-    days: list[set[dt.date]] = field(default_factory=lambda: [set() for _ in range(7)])
-    records: int = 0
-    used: int = 0
-    zero_distance: int = 0
-    bad: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REASONS, 0))
-    examples: dict[str, list[str]] = field(default_factory=lambda: {r: [] for r in REASONS})
-
-    def __post_init__(self) -> None:
-        n = self.n
-        self.counts = np.zeros((HOURS_PER_WEEK, n, n))
-        self.duration_sum = np.zeros((HOURS_PER_DAY, n, n))
-        self.duration_n = np.zeros((HOURS_PER_DAY, n, n))
-        self.distance_sum = np.zeros((n, n))
-        self.distance_n = np.zeros((n, n))
-
-
-class _Batch:
-    """Used records waiting to be added to the tally with numpy."""
-
-    def __init__(self) -> None:
-        self.hour_of_week: list[int] = []
-        self.origin: list[int] = []
-        self.destination: list[int] = []
-        self.duration: list[float] = []  # nan: none
-        self.distance: list[float] = []  # nan: none
-
-    def flush(self, tally: _Tally) -> None:
-        if not self.origin:
-            return
-        how = np.array(self.hour_of_week)
-        o, d = np.array(self.origin), np.array(self.destination)
-        np.add.at(tally.counts, (how, o, d), 1.0)
-        duration, distance = np.array(self.duration), np.array(self.distance)
-        timed = ~np.isnan(duration)
-        hod = how % HOURS_PER_DAY
-        np.add.at(tally.duration_sum, (hod[timed], o[timed], d[timed]), duration[timed])
-        np.add.at(tally.duration_n, (hod[timed], o[timed], d[timed]), 1.0)
-        known = ~np.isnan(distance)
-        np.add.at(tally.distance_sum, (o[known], d[known]), distance[known])
-        np.add.at(tally.distance_n, (o[known], d[known]), 1.0)
-        self.__init__()
-
-
-def _columns(header: Sequence[str], schema: str, source: str) -> dict[str, str]:
-    """Role -> the file's column name, for the roles present."""
-    table = TLC_COLUMNS if schema == "tlc" else GENERIC_COLUMNS
-    lower = {name.lower(): name for name in header}
-    found = {}
-    for role, names in table.items():
-        for name in names:
-            if name.lower() in lower:
-                found[role] = lower[name.lower()]
-                break
-    for role in REQUIRED_ROLES[schema]:
-        if role not in found:
-            raise ScenarioError(
-                table[role][0],
-                "a missing column",
-                f"a column {' or '.join(table[role])} in the {schema} schema (see "
-                "docs/importing.md; --schema picks the other one)",
-                source=source,
-            )
-    return found
-
-
-@dataclass(frozen=True)
-class _Malformed:
-    """A CSV row with the wrong number of fields."""
-
-    fields: int
-    columns: int
-
-
-def _csv_records(path: Path) -> Iterator[tuple[list[str], Iterator[tuple[int, Any]]]]:
-    """The header, then (line, row) pairs; a row is a dict, or `_Malformed`."""
-    source = str(path)
-    try:
-        handle = gzip.open(path, "rt", encoding="utf-8-sig", newline="") if path.suffix == ".gz" \
-            else open(path, encoding="utf-8-sig", newline="")  # fmt: skip
-    except OSError as error:
-        raise ScenarioError("file", str(error), "a readable file", source=source) from None
-    with handle:
-        reader = csv.reader(handle)
-        try:
-            header = next(reader, None)
-            if header is None:
-                raise ScenarioError("header", "an empty file", "a header row", source=source)
-            header = [h.strip() for h in header]
-
-            def rows() -> Iterator[tuple[int, Any]]:
-                try:
-                    for fields_ in reader:
-                        if not fields_:
-                            continue
-                        if len(fields_) != len(header):
-                            yield reader.line_num, _Malformed(len(fields_), len(header))
-                        else:
-                            yield reader.line_num, dict(zip(header, fields_, strict=True))
-                except (csv.Error, UnicodeDecodeError, EOFError, OSError, zlib.error) as error:
-                    raise ScenarioError(
-                        "file", str(error), "readable CSV", source=source, row=reader.line_num
-                    ) from None
-
-            yield header, rows()
-        except (csv.Error, UnicodeDecodeError, EOFError, OSError, zlib.error) as error:
-            raise ScenarioError("file", str(error), "readable CSV", source=source) from None
-
-
-def _parquet_records(path: Path) -> Iterator[tuple[list[str], Iterator[tuple[int, Any]]]]:
-    source = str(path)
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise ScenarioError(
-            "trips", source, "the optional pyarrow package to read Parquet: "
-            "pip install 'savmarl[parquet]'", source=source,
-        ) from None  # fmt: skip
-    try:
-        parquet = pq.ParquetFile(path)
-        header = list(parquet.schema_arrow.names)
-    except (OSError, pa.ArrowException) as error:
-        raise ScenarioError("file", str(error), "a readable Parquet file", source=source) from None
-
-    def rows() -> Iterator[tuple[int, Any]]:
-        row = 0
-        try:
-            for batch in parquet.iter_batches(batch_size=BATCH):
-                columns = {}
-                for name, column in zip(batch.schema.names, batch.columns, strict=True):
-                    if pa.types.is_timestamp(column.type):
-                        # nanosecond stamps need pandas to become Python objects; microseconds not
-                        column = column.cast(pa.timestamp("us", column.type.tz), safe=False)
-                    columns[name] = column.to_pylist()
-                for k in range(batch.num_rows):
-                    row += 1
-                    yield row, {name: values[k] for name, values in columns.items()}
-        except (OSError, pa.ArrowException) as error:
-            raise ScenarioError(
-                "file", str(error), "a readable Parquet file", source=source, row=row
-            ) from None
-
-    yield header, rows()
-
-
-def _is_parquet(path: Path) -> bool:
-    if path.suffix.lower() in (".parquet", ".pq"):
-        return True
-    try:
-        with open(path, "rb") as f:
-            return f.read(4) == b"PAR1"
-    except OSError:
-        return False
-
-
-def _read_records(
-    path: Path, schema: str, index: dict[int, int], tally: _Tally, ids: set, strict: bool
-) -> None:
-    source = str(path)
-    if not path.is_file():
-        raise ScenarioError("file", source, "a trip-record file", source=source)
-    opened = _parquet_records(path) if _is_parquet(path) else _csv_records(path)
-    for header, rows in opened:
-        columns = _columns(header, schema, source)
-        batch = _Batch()
-        for row_number, row in rows:
-            tally.records += 1
-            outcome = _record(row, columns, schema, index, ids)
-            if isinstance(outcome[0], str):  # (reason, column, value): set aside
-                reason, column, value = outcome
-                if strict:
-                    raise ScenarioError(
-                        column, value, f"a usable record (set aside as {reason}; --strict)",
-                        source=source, row=row_number,
-                    )  # fmt: skip
-                tally.bad[reason] += 1
-                if len(tally.examples[reason]) < 3:
-                    tally.examples[reason].append(
-                        f"{path.name} row {row_number}: {column} = {value!r}"
-                    )
-                continue
-            when, o, d, duration, distance = outcome
-            if distance == 0:
-                tally.zero_distance += 1
-                distance = math.nan
-            tally.used += 1
-            tally.days[when.weekday()].add(when.date())
-            batch.hour_of_week.append(when.weekday() * HOURS_PER_DAY + when.hour)
-            batch.origin.append(o)
-            batch.destination.append(d)
-            batch.duration.append(duration)
-            batch.distance.append(distance)
-            if len(batch.origin) >= BATCH:
-                batch.flush(tally)
-        batch.flush(tally)
-
-
-def _record(
-    row: Any, columns: dict[str, str], schema: str, index: dict[int, int], ids: set
-) -> tuple[Any, ...]:
-    """(time, origin, destination, minutes or nan, km or nan), or (reason, column, value)."""
-    if isinstance(row, _Malformed):
-        return "malformed_row", "row", f"{row.fields} fields for {row.columns} columns"
-    if "id" in columns:
-        trip_id = row[columns["id"]]
-        if trip_id is not None and str(trip_id).strip() != "":
-            key = str(trip_id).strip()
-            if key in ids:
-                return "duplicate_id", columns["id"], trip_id
-            ids.add(key)
-    departure = _time(row[columns["departure"]])
-    if departure is None:
-        return "unparsable_time", columns["departure"], row[columns["departure"]]
-    arrival = None
-    if schema == "tlc":
-        arrival = _time(row[columns["arrival"]])
-        if arrival is None:
-            return "unparsable_time", columns["arrival"], row[columns["arrival"]]
-    zones = []
-    for role in ("origin", "destination"):
-        zone_id = _int(row[columns[role]])
-        if zone_id is None or zone_id not in index:
-            return "unknown_zone", columns[role], row[columns[role]]
-        zones.append(index[zone_id])
-    duration = math.nan
-    if arrival is not None:
-        try:
-            duration = (arrival - departure).total_seconds() / 60.0
-        except TypeError:  # one time with an offset, one without
-            return "unparsable_time", columns["arrival"], row[columns["arrival"]]
-    elif "duration_min" in columns and _present(row[columns["duration_min"]]):
-        value = _float(row[columns["duration_min"]])
-        if value is None or not math.isfinite(value):
-            return "bad_duration", columns["duration_min"], row[columns["duration_min"]]
-        duration = value
-    if duration < 0:
-        column = columns.get("arrival", columns.get("duration_min"))
-        return "negative_duration", column, row[column]
-    if duration == 0:
-        column = columns.get("arrival", columns.get("duration_min"))
-        return "zero_duration", column, row[column]
-    distance = math.nan
-    for role, scale in (("distance_mi", KM_PER_MILE), ("distance_km", 1.0)):
-        if role in columns and _present(row[columns[role]]):
-            value = _float(row[columns[role]])
-            if value is None or not math.isfinite(value) or value < 0:
-                return "bad_distance", columns[role], row[columns[role]]
-            distance = value * scale
-    return departure, zones[0], zones[1], duration, distance
-
-
-def _present(value: Any) -> bool:
-    return value is not None and not (isinstance(value, str) and not value.strip())
-
-
 # ====================================================================================== build
 def import_trips(
     trips: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
@@ -684,8 +334,14 @@ def import_trips(
     strict: bool = False,
     options: ImportOptions | None = None,
     options_source: str = "import options",
+    progress: Callable[[int, int, int], None] | None = None,
 ) -> tuple[Scenario, ImportReport]:
     """Build a scenario from trip records (CSV, CSV.gz or Parquet files) and a zone table.
+
+    ``trips`` is a file, a folder (every file in it) or a glob pattern, or a sequence of
+    them; the files may mix CSV and Parquet. Every file is checked before a record is read.
+    The records are read in batches, so memory does not grow with them. ``progress``, if
+    given, is called after every batch with (records so far, bytes read, bytes in all files).
 
     Returns the scenario and the report of what was used and set aside. Raises
     `ScenarioError` for an unusable file or option, and, with ``strict``, for the first bad
@@ -695,25 +351,28 @@ def import_trips(
         raise ScenarioError("schema", schema, "'tlc' or 'generic'", source=options_source)
     options = options or ImportOptions()
     options.check(options_source)
-    paths = [Path(trips)] if isinstance(trips, (str, os.PathLike)) else [Path(p) for p in trips]
-    if not paths:
-        raise ScenarioError("trips", "no files", "at least one trip-record file")
+    items = [trips] if isinstance(trips, (str, os.PathLike)) else list(trips)
+    files = check_trip_files(expand_trip_paths(items), schema)
     table = read_zone_table(zones)
+    tally = TripReader(table.ids, schema, strict, progress).read(files)
+    return build_scenario(tally, table, options, options_source, str(files[0].path))
+
+
+def build_scenario(
+    tally: Tally, table: ZoneTable, options: ImportOptions, options_source: str, first: str
+) -> tuple[Scenario, ImportReport]:
+    """The scenario and the report from the records' sums (``first``: the first trip file)."""
     n = len(table.ids)
-    index = {zone_id: i for i, zone_id in enumerate(table.ids)}
-    tally = _Tally(n)
-    seen_ids: set = set()
-    for path in paths:
-        _read_records(path, schema, index, tally, seen_ids, strict)
     if tally.used == 0:
         raise ScenarioError(
             "trips", f"{tally.records} records, none usable", "at least one usable record",
-            source=str(paths[0]),
+            source=first,
         )  # fmt: skip
 
-    days = np.array([len(d) for d in tally.days], dtype=np.float64)
+    days = tally.days_per_weekday().astype(np.float64)
     divisor = np.repeat(np.maximum(days, 1.0), HOURS_PER_DAY)[:, None, None]
-    demand = tally.counts / divisor  # a weekday with no days has no counts either
+    # in place: the counts are not needed again, and a year of a big city's demand is large
+    demand = np.divide(tally.counts, divisor, out=tally.counts)  # no days: no counts either
 
     distance, from_trips = _distance(tally, table, options.detour_factor)
     timed = tally.duration_n > 0
@@ -754,15 +413,15 @@ def import_trips(
         )
     except ScenarioError as error:
         raise _relocate(error, table, options_source) from None
-    first, last = _day_range(tally)
+    first_day, last_day = tally.day_range()
     report = ImportReport(
         records=tally.records,
         used=tally.used,
         bad=dict(tally.bad),
         examples={k: list(v) for k, v in tally.examples.items()},
         days_per_weekday=tuple(int(d) for d in days),
-        first_day=first,
-        last_day=last,
+        first_day=first_day,
+        last_day=last_day,
         travel_time_from_trips=int(timed.sum()),
         travel_time_fallback=int((~timed).sum()),
         distance_from_trips=int(from_trips.sum()),
@@ -794,7 +453,7 @@ def _relocate(error: ScenarioError, table: ZoneTable, options_source: str) -> Sc
     return ScenarioError(error.field, error.value, error.expected, source=options_source)
 
 
-def _distance(tally: _Tally, table: ZoneTable, detour: float) -> tuple[np.ndarray, np.ndarray]:
+def _distance(tally: Tally, table: ZoneTable, detour: float) -> tuple[np.ndarray, np.ndarray]:
     centroids = table.centroids_km
     n = len(centroids)
     straight = np.linalg.norm(centroids[:, None, :] - centroids[None, :, :], axis=-1)
@@ -824,8 +483,11 @@ def _distance(tally: _Tally, table: ZoneTable, detour: float) -> tuple[np.ndarra
 def _fleet(options: ImportOptions, demand: np.ndarray, travel_time: np.ndarray) -> tuple[int, str]:
     if options.fleet_size is not None:
         return options.fleet_size, "as set"
-    hour_of_day = np.arange(HOURS_PER_WEEK) % HOURS_PER_DAY
-    busy = (demand * travel_time[hour_of_day]).sum(axis=(1, 2)) / 60.0
+    busy = np.empty(HOURS_PER_WEEK)
+    for start in range(0, HOURS_PER_WEEK, HOURS_PER_DAY):  # a day at a time: less memory
+        day = slice(start, start + HOURS_PER_DAY)
+        busy[day] = (demand[day] * travel_time).sum(axis=(1, 2))
+    busy /= 60.0
     fleet = max(1, math.ceil(options.fleet_per_peak_vehicle_hour * busy.max()))
     return fleet, (
         f"default: {options.fleet_per_peak_vehicle_hour:g} x the peak hour's "
@@ -844,13 +506,6 @@ def _spaces(options: ImportOptions, table: ZoneTable, demand: np.ndarray, fleet:
     return proportional_placement(total, drop_offs, np.full(n, total))
 
 
-def _day_range(tally: _Tally) -> tuple[str | None, str | None]:
-    dates = set().union(*tally.days)
-    if not dates:
-        return None, None
-    return min(dates).isoformat(), max(dates).isoformat()
-
-
 def import_to_folder(
     trips: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     zones: str | os.PathLike[str],
@@ -861,22 +516,27 @@ def import_to_folder(
     options: ImportOptions | None = None,
     options_source: str = "import options",
     arrays: str = "npz",
+    progress: Callable[[int, int, int], None] | None = None,
 ) -> tuple[Scenario, ImportReport]:
     """`import_trips`, then write the scenario folder ``out`` (named after it by default)."""
     options = options or ImportOptions()
     if options.name is None:
         options = ImportOptions(**{**asdict(options), "name": Path(out).resolve().name})
+    items = [trips] if isinstance(trips, (str, os.PathLike)) else list(trips)
     if not options.description:
-        files = [Path(trips)] if isinstance(trips, (str, os.PathLike)) else map(Path, trips)
+        names = [p.name for p in expand_trip_paths(items)]
+        if len(names) > 4:  # a year of monthly files: the first, the last and how many
+            names = [names[0], "...", f"{names[-1]} ({len(names)} files)"]
         options = ImportOptions(
             **{
                 **asdict(options),
-                "description": f"Imported by savmarl from {', '.join(p.name for p in files)} "
+                "description": f"Imported by savmarl from {', '.join(names)} "
                 f"({schema} schema) and {Path(zones).name}.",
             }
         )
     scenario, report = import_trips(
-        trips, zones, schema=schema, strict=strict, options=options, options_source=options_source
-    )
+        items, zones, schema=schema, strict=strict, options=options,
+        options_source=options_source, progress=progress,
+    )  # fmt: skip
     save_scenario(scenario, out, arrays=arrays)
     return scenario, report

@@ -1,0 +1,194 @@
+"""``savmarl bench --import``: how fast `import_trips` reads trip records, and in how much memory.
+
+Generates ``rows`` synthetic NYC-TLC-like records (7 columns, as the yellow-taxi files of
+2018; about 1% of them set aside as in real files: TLC's unknown zones 264 and 265, zero
+durations) as CSV and as Parquet, then imports each in a fresh Python process pinned to one
+core, and reports records per second and that process's peak resident memory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pa_csv
+import pyarrow.parquet as pq
+
+FORMATS = ("csv", "parquet")
+ZONES = 263
+"""Zones of the generated zone table: TLC's 1-263 (264 and 265 are TLC's "unknown")."""
+CHUNK = 1_000_000
+TLC_HEADER = (
+    "VendorID,tpep_pickup_datetime,tpep_dropoff_datetime,passenger_count,trip_distance,"
+    "PULocationID,DOLocationID"
+)
+
+
+@dataclass(frozen=True)
+class ImportTiming:
+    """One import of one generated file."""
+
+    format: str
+    rows: int
+    file_mb: float
+    seconds: float
+    records_per_s: float
+    peak_mb: float
+    """Peak resident memory of the importing process (Python, numpy and pyarrow included)."""
+    baseline_mb: float
+    """Resident memory of the same process after its imports, before reading a record."""
+    used: int
+    set_aside: int
+
+
+def write_zone_table(path: Path, seed: int = 0) -> Path:
+    """A zone table of `ZONES` zones at random centroids in a 20 km square."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-10, 10, size=(ZONES, 2))
+    lines = ["id,name,x_km,y_km"] + [
+        f"{i + 1},zone {i + 1},{x:.4f},{y:.4f}" for i, (x, y) in enumerate(xy)
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _chunk(rng: np.random.Generator, n: int) -> pa.Table:
+    """``n`` records of a year, TLC columns; 1% unknown zones, 0.2% zero durations."""
+    start = np.datetime64("2018-01-01T00:00:00", "s")
+    pickup = start + rng.integers(0, 365 * 86_400, n).astype("timedelta64[s]")
+    minutes = np.maximum(rng.gamma(2.0, 7.0, n), 1.0)
+    dropoff = pickup + (minutes * 60).astype("timedelta64[s]")
+    zero = rng.random(n) < 0.002
+    dropoff[zero] = pickup[zero]
+    origin = rng.integers(1, 266, n)  # 264 and 265: TLC's unknown zones
+    destination = rng.integers(1, 266, n)
+    return pa.table(
+        {
+            "VendorID": pa.array(rng.integers(1, 3, n), pa.int64()),
+            "tpep_pickup_datetime": pa.array(pickup),
+            "tpep_dropoff_datetime": pa.array(dropoff),
+            "passenger_count": pa.array(rng.integers(1, 5, n), pa.int64()),
+            "trip_distance": pa.array(np.round(minutes * rng.uniform(0.1, 0.4, n), 2)),
+            "PULocationID": pa.array(origin, pa.int64()),
+            "DOLocationID": pa.array(destination, pa.int64()),
+        }
+    )
+
+
+def write_trips(path: Path, rows: int, fmt: str, seed: int = 0) -> Path:
+    """``rows`` generated records as CSV or Parquet, written a million at a time."""
+    rng = np.random.default_rng(seed)
+    if fmt == "csv":
+        with open(path, "wb") as f:
+            f.write((TLC_HEADER + "\n").encode())
+            for done in range(0, rows, CHUNK):
+                table = _chunk(rng, min(CHUNK, rows - done))
+                pa_csv.write_csv(table, f, pa_csv.WriteOptions(include_header=False))
+    else:
+        writer = None
+        for done in range(0, rows, CHUNK):
+            table = _chunk(rng, min(CHUNK, rows - done))
+            if writer is None:
+                writer = pq.ParquetWriter(path, table.schema)
+            writer.write_table(table)
+        if writer is not None:
+            writer.close()
+    return path
+
+
+_CHILD = """
+import json, os, resource, sys, time
+if hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+import pyarrow as pa
+pa.set_cpu_count(1)
+pa.set_io_thread_count(1)
+from savmarl.scenario.importer import import_trips
+def rss():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+baseline = rss()
+start = time.perf_counter()
+scenario, report = import_trips(sys.argv[1], sys.argv[2])
+seconds = time.perf_counter() - start
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"seconds": seconds, "records": report.records, "used": report.used,
+                  "bad": report.bad_total, "peak_mb": peak, "baseline_mb": baseline}))
+"""
+
+
+def time_import(trips: Path, zones: Path, fmt: str, rows: int) -> ImportTiming:
+    """Import ``trips`` in a fresh process on one core: its time and peak memory."""
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(trips), str(zones)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise RuntimeError(f"the import of {trips} failed: {done.stderr.strip()[-2000:]}")
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    return ImportTiming(
+        format=fmt,
+        rows=rows,
+        file_mb=trips.stat().st_size / 2**20,
+        seconds=out["seconds"],
+        records_per_s=out["records"] / out["seconds"],
+        peak_mb=out["peak_mb"],
+        baseline_mb=out["baseline_mb"],
+        used=out["used"],
+        set_aside=out["bad"],
+    )
+
+
+def run_import_bench(
+    rows: int, formats: tuple[str, ...] = FORMATS, folder: str | None = None
+) -> list[ImportTiming]:
+    """Generate ``rows`` records in each format (in ``folder``, or a temporary one that is
+    removed afterwards) and time their import."""
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        zones = write_zone_table(Path(tmp) / "zones.csv")
+        timings = []
+        for fmt in formats:
+            trips = write_trips(Path(tmp) / f"trips.{fmt}", rows, fmt)
+            timings.append(time_import(trips, zones, fmt, rows))
+            os.remove(trips)
+        return timings
+
+
+def format_import_bench(timings: list[ImportTiming]) -> str:
+    """A table of the timings."""
+    lines = [
+        f"import of generated TLC records, one core ({platform.processor() or platform.machine()})",
+        f"{'format':<8} {'rows':>12} {'file MB':>9} {'seconds':>8} {'records/s':>12} "
+        f"{'peak MB':>8} {'of which at start':>18}",
+    ]
+    for t in timings:
+        lines.append(
+            f"{t.format:<8} {t.rows:>12,} {t.file_mb:>9,.0f} {t.seconds:>8.1f} "
+            f"{t.records_per_s:>12,.0f} {t.peak_mb:>8,.0f} {t.baseline_mb:>18,.0f}"
+        )
+    return "\n".join(lines)
+
+
+def import_bench_dict(timings: list[ImportTiming]) -> dict:
+    """JSON-ready."""
+    return {"machine": platform.platform(), "imports": [asdict(t) for t in timings]}
+
+
+if __name__ == "__main__":  # pragma: no cover
+    start = time.perf_counter()
+    print(format_import_bench(run_import_bench(int(sys.argv[1]) if len(sys.argv) > 1 else 10**6)))
+    print(f"{time.perf_counter() - start:.0f} s in all")
