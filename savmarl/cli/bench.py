@@ -1,4 +1,4 @@
-"""``savmarl bench``: simulation speed and memory."""
+"""``savmarl bench``: simulation speed and memory; ``savmarl bench --import``: import speed."""
 
 from __future__ import annotations
 
@@ -14,17 +14,46 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     """Add ``bench`` to the ``savmarl`` command."""
     bench = commands.add_parser(
         "bench",
-        help="measure simulation speed and memory",
+        help="measure simulation or import speed and memory",
         description="Simulate weeks of a scenario under the stay and random policies and print "
-        "trips per second, seconds per simulated week and peak memory.",
+        "trips per second, seconds per simulated week and peak memory. With --import, generate "
+        "--rows synthetic TLC trip records as CSV and as Parquet and print the records per "
+        "second and peak memory of `savmarl scenario import` on one core.",
     )
     add_scenario_option(bench)
     bench.add_argument("--weeks", type=positive_int, default=1, help="weeks per policy")
+    bench.add_argument(
+        "--import", dest="import_", action="store_true", help="measure importing trip records"
+    )
+    bench.add_argument(
+        "--rows", type=positive_int, default=5_000_000, help="records to generate (--import)"
+    )
+    bench.add_argument(
+        "--formats",
+        nargs="+",
+        choices=("csv", "parquet"),
+        default=["csv", "parquet"],
+        help="forms to generate and import (--import)",
+    )
+    bench.add_argument(
+        "--dir", metavar="DIR", help="where to write the generated files (--import; default: temp)"
+    )
     bench.add_argument("--json", action="store_true", help="print machine-readable JSON")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``savmarl bench``."""
+    if args.import_:
+        from savmarl.experiments.import_bench import (
+            format_import_bench,
+            import_bench_dict,
+            run_import_bench,
+        )
+
+        timings = run_import_bench(args.rows, tuple(args.formats), args.dir)
+        text = json.dumps(import_bench_dict(timings), indent=2)
+        print(text if args.json else format_import_bench(timings))
+        return 0
     result = run_bench(load_scenario(args.scenario), weeks=args.weeks)
     print(json.dumps(bench_dict(result), indent=2) if args.json else format_bench(result))
     return 0

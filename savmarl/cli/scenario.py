@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import time
 from pathlib import Path
 
 from savmarl.cli.args import Parser, add_json_option, number_arg, scenario_arg
@@ -51,7 +53,14 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
         "reason and reported. Fleet, parking and costs come from the options, a --config TOML "
         "file, or the defaults in docs/importing.md; options override the file.",
     )
-    imp.add_argument("--trips", required=True, nargs="+", metavar="FILE", help="trip records")
+    imp.add_argument(
+        "--trips",
+        required=True,
+        nargs="+",
+        metavar="PATH",
+        help="trip-record files, folders (every file in them) or quoted glob patterns such as "
+        "'2024/*.parquet'; CSV and Parquet may be mixed",
+    )
     imp.add_argument("--zones", required=True, metavar="FILE", help="zone table (CSV)")
     imp.add_argument("--out", required=True, metavar="DIR", help="scenario folder to write")
     imp.add_argument(
@@ -72,6 +81,9 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
     )
     imp.add_argument("--detour-factor", type=number_arg(1), help="road / straight-line distance")
     imp.add_argument("--arrays", default="npz", choices=("npz", "csv"), help="array file form")
+    imp.add_argument(
+        "--quiet", action="store_true", help="no progress bar (shown on a terminal otherwise)"
+    )
     add_json_option(imp, "print the report as JSON")
 
     plot = commands.add_parser(
@@ -148,19 +160,52 @@ def _import(args: argparse.Namespace) -> int:
     else:
         options = ImportOptions(**{k: v for k, v in overrides.items() if v is not None})
         source = "command-line options"
-    scenario, report = import_to_folder(
-        args.trips,
-        args.zones,
-        args.out,
-        schema=args.schema,
-        strict=args.strict,
-        options=options,
-        options_source=source,
-        arrays=args.arrays,
-    )
+    bar = _ProgressBar(enabled=not args.quiet and sys.stderr.isatty())
+    try:
+        scenario, report = import_to_folder(
+            args.trips,
+            args.zones,
+            args.out,
+            schema=args.schema,
+            strict=args.strict,
+            options=options,
+            options_source=source,
+            arrays=args.arrays,
+            progress=bar.update,
+        )
+    finally:
+        bar.close()
     if args.json:
         print(json.dumps({"out": str(Path(args.out)), "report": report.to_dict()}, indent=2))
     else:
         print(report.format())
         print(f"wrote {args.out}: {_one_line(scenario)}")
     return 0
+
+
+class _ProgressBar:
+    """A tqdm bar over the bytes of the trip files, with records per second; started on the
+    first batch, so that an error before any record is read prints nothing else."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.bar = None
+        self.start = time.perf_counter()
+
+    def update(self, records: int, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=total, unit="B", unit_scale=True, unit_divisor=1024, desc="reading trips",
+                file=sys.stderr, dynamic_ncols=True, leave=False,
+            )  # fmt: skip
+        seconds = max(time.perf_counter() - self.start, 1e-9)
+        self.bar.set_postfix_str(f"{records:,} records, {records / seconds:,.0f} records/s", False)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -352,8 +352,8 @@ def import_trips(
     options = options or ImportOptions()
     options.check(options_source)
     items = [trips] if isinstance(trips, (str, os.PathLike)) else list(trips)
-    files = check_trip_files(expand_trip_paths(items), schema)
     table = read_zone_table(zones)
+    files = check_trip_files(expand_trip_paths(items), schema)
     tally = TripReader(table.ids, schema, strict, progress).read(files)
     return build_scenario(tally, table, options, options_source, str(files[0].path))
 

@@ -146,3 +146,31 @@ def test_import_errors_are_one_line_in_process(tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "zones.csv" in err[0]  # tiny3's zones.csv is no import zone table
+
+
+def test_import_takes_a_glob_and_quiet(tmp_path, capsys):
+    zones = tmp_path / "zones.csv"
+    zones.write_text("id,name,x_km,y_km\n10,Harbour,0,0\n11,Hill,1,1\n")
+    for day in (6, 13):  # two Mondays, one file each
+        (tmp_path / f"2024-05-{day:02}.csv").write_text(
+            "departure_time,origin_zone,destination_zone\n"
+            + "".join(f"2024-05-{day:02} 0{h}:30:00,10,11\n" for h in range(4))
+        )
+    args = ["scenario", "import", "--trips", str(tmp_path / "2024-*.csv"), "--zones", str(zones),
+            "--schema", "generic", "--quiet", "--json"]  # fmt: skip
+    assert main([*args, "--out", str(tmp_path / "city")]) == 0
+    report = json.loads(capsys.readouterr().out)["report"]
+    assert report["records"] == 8 and report["days_per_weekday"][0] == 2
+    code = main([*args[:3], str(tmp_path / "2023-*.csv"), *args[4:], "--out", str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "2023-*.csv" in err[0] and "matching" in err[0]
+
+
+def test_bench_import_reports_records_per_second_and_memory(capsys):
+    assert main(["bench", "--import", "--rows", "2000", "--formats", "parquet", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    (timing,) = result["imports"]
+    assert timing["format"] == "parquet" and timing["rows"] == 2000
+    assert timing["used"] + timing["set_aside"] == 2000
+    assert timing["records_per_s"] > 0 and timing["peak_mb"] > timing["baseline_mb"] > 0

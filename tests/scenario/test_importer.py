@@ -4,14 +4,17 @@ with a documented fallback, and every unusable record counted by reason."""
 from __future__ import annotations
 
 import datetime as dt
+import gzip
 import math
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from savmarl.errors import ScenarioError
-from savmarl.scenario import load_scenario
+from savmarl.scenario import load_scenario, trip_records
 from savmarl.scenario.importer import (
     KM_PER_MILE,
     REASONS,
@@ -20,6 +23,7 @@ from savmarl.scenario.importer import (
     import_trips,
     read_zone_table,
 )
+from tests.scenario.reference_importer import reference_import_trips
 
 ZONES = "id,name,x_km,y_km\n1,North,0,2\n2,Centre,0,0\n3,South,0,-2\n"
 TLC_HEADER = (
@@ -239,3 +243,188 @@ def test_import_writes_a_loadable_scenario_folder(tmp_path, files):
     assert scenario.name == "springfield"
     assert "trips.csv" in scenario.description
     assert load_scenario(out) == scenario
+
+
+# ============================================================ streaming: the same as row by row
+# Values the fast paths parse, values they leave to Python, and records of every reason.
+EDGE_TLC = [
+    "1,01/05/2018 12:21:05 AM,01/05/2018 12:41:05 PM,1,0,3,1",  # NYC Open Data form; zero km
+    "1,01/05/2018 12:21:05 PM,01/05/2018 01:41:05 PM,1,0.0,3,1",
+    "1,2018-01-04T10:00:00.5,2018-01-04 10:20:00,1, 2.5,3, 2",  # fractions, spaces
+    "1,2018-01-04T10:00:00+05:00,2018-01-04T10:20:00+04:00,1,2.675,3,2",  # offsets
+    "1,2018-01-04T10:00:00+05:00,2018-01-04T10:20:00,1,1e1,3,2",  # one offset: unparsable
+    "1,2018-02-30 10:00:00,2018-03-01 10:20:00,1,1,3,2",  # no such day
+    "1,2018-01-31 24:00:00,2018-02-01 10:20:00,1,1,3,2",
+    "1,2018-01-04 10:00:00,2018-01-04 10:20:00,1,nan,3,2",
+    "1,2018-01-04 10:00:00,2018-01-04 10:20:00,1,0.1,003,+2",  # ids int() reads
+    "1,2018-01-04 10:00:00,2018-01-04 10:20:00,1,0.1,3.0,2.5",
+    "1,2018-01-04 10:00:00,2018-01-04 10:20:00,1,12345678901234567.123,1,2",
+    "1,2018-01-04,2018-01-04 10:20:00,1,0.1,1,2",  # a date alone
+    "1,2000-02-29 10:00:00,2000-02-29 10:20:00,1,3.3,1,3",  # leap days
+    "1,1900-02-29 10:00:00,1900-03-01 10:20:00,1,3.3,1,3",
+    "1,2018-01-04x10:00:00,2018-01-04 10:20:00,1,0.1,1,2",
+    "1,2018-01-04 10:00:00,2018-01-04 10:20:00,1,0.1,1,2,extra",  # malformed
+    "",  # blank lines hold no record but count as lines
+    "   ",
+]
+
+
+def _random_tlc(count: int, seed: int = 0) -> list[str]:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(count):
+        start = dt.datetime(2018, 1, 1) + dt.timedelta(seconds=int(rng.integers(0, 60 * 86400)))
+        end = start + dt.timedelta(seconds=int(rng.integers(-100, 4000)))
+        origin, destination = rng.integers(0, 5, 2)  # 0 and 4: not in the zone table
+        km = rng.choice(["", f"{rng.random() * 9:.2f}", "0", f"{rng.random() * 9:.7f}", "-0.5"])
+        rows.append(f"1,{start:%Y-%m-%d %H:%M:%S},{end:%Y-%m-%d %H:%M:%S},1,{km},{origin},"
+                    f"{destination}")  # fmt: skip
+    return rows
+
+
+def _assert_same_as_reference(trips, zones, **kwargs) -> None:
+    try:
+        expected = reference_import_trips(trips, zones, **kwargs)
+    except ScenarioError as error:
+        with pytest.raises(ScenarioError) as caught:
+            import_trips(trips, zones, **kwargs)
+        assert str(caught.value) == str(error)
+        return
+    scenario, report = import_trips(trips, zones, **kwargs)
+    assert report == expected[1]
+    assert scenario == expected[0]  # every array equal, bit for bit
+
+
+@pytest.mark.parametrize("block", [1 << 20, 300])  # one block, and many (lines cut across)
+def test_streaming_gives_what_the_row_by_row_reader_gave(tmp_path, files, monkeypatch, block):
+    monkeypatch.setattr(trip_records, "CSV_BLOCK", block)
+    rows = [*GOOD_TLC, *BAD_TLC.values(), *EDGE_TLC, *_random_tlc(1500)]
+    text = "\n".join([TLC_HEADER, *rows]) + "\n"
+    quoted = (
+        rows[:1000] + ['1,"2018-01-01 08:10:00",2018-01-01 08:22:00,1,"1\n.5",1,2'] + rows[1000:]
+    )
+    variants = {
+        "plain.csv": text,
+        "crlf.csv": text.replace("\n", "\r\n"),
+        "bom.csv": "\ufeff" + text.rstrip("\n"),  # no newline at the end either
+        "quoted.csv": "\n".join([TLC_HEADER, *quoted]) + "\n",  # csv module from the quote on
+        "cr.csv": text.replace("\n", "\r"),
+    }
+    for name, content in variants.items():
+        path = tmp_path / name
+        path.write_text(content, newline="")
+        _assert_same_as_reference(path, files["zones"])
+        _assert_same_as_reference(path, files["zones"], strict=True)
+    gz = tmp_path / "trips.csv.gz"
+    gz.write_bytes(gzip.compress(text.encode()))
+    _assert_same_as_reference([gz, tmp_path / "quoted.csv"], files["zones"])
+
+
+def test_streaming_parquet_and_generic_give_what_the_row_by_row_reader_gave(tmp_path, files):
+    rng = np.random.default_rng(1)
+    n = 3000
+    start = np.datetime64("2018-01-01T00:00:00", "ns")
+    pickup = start + rng.integers(0, 40 * 86400 * 10**9, n).astype("timedelta64[ns]")
+    dropoff = pickup + rng.integers(-(10**11), 4 * 10**12, n).astype("timedelta64[ns]")
+    table = pa.table(
+        {
+            "tpep_pickup_datetime": pa.array(pickup, pa.timestamp("ns"), mask=rng.random(n) < 0.02),
+            "tpep_dropoff_datetime": pa.array(dropoff.astype("datetime64[us]")),
+            "trip_distance": pa.array(
+                rng.choice([0.0, 1.5, -1.0, np.nan, 2.25], n), mask=rng.random(n) < 0.05
+            ),  # fmt: skip
+            "PULocationID": pa.array(rng.integers(0, 5, n), pa.int32(), mask=rng.random(n) < 0.02),
+            "DOLocationID": pa.array(rng.integers(0, 5, n).astype(float)),
+        }
+    )
+    plain = tmp_path / "plain.parquet"
+    pq.write_table(table, plain, row_group_size=700)
+    aware = tmp_path / "aware.parquet"  # offsets that vary (DST): Python's datetimes decide
+    zone = pa.timestamp("ns", "America/New_York")
+    pq.write_table(table.set_column(0, "tpep_pickup_datetime", table[0].cast(zone))
+                   .set_column(1, "tpep_dropoff_datetime", table[1].cast(zone)), aware)  # fmt: skip
+    text = tmp_path / "text.parquet"
+    stamps = [
+        None if v is None else str(v)[:19]
+        for v in table[0].cast(pa.timestamp("s"), safe=False).to_pylist()
+    ]
+    pq.write_table(table.set_column(0, "tpep_pickup_datetime", pa.array(stamps))
+                   .set_column(3, "PULocationID", table[3].cast(pa.string())), text)  # fmt: skip
+    _assert_same_as_reference([plain, aware, text, files["mixed"]], files["zones"])
+    _assert_same_as_reference(plain, files["zones"], strict=True)
+    generic = tmp_path / "generic.csv"
+    generic.write_text(
+        "trip_id,departure_time,origin_zone,destination_zone,duration_min,distance_km\n"
+        "a,2024-03-04T07:15:00,1,3,20,5.5\nb,2024-03-04T07:45:00,1,3,10,\n"
+        "c,2024-03-11T07:30:00,3,1,,4.5\na,2024-03-12T07:30:00,3,1,5,4.5\n"
+        "d,2024-03-13T07:30:00,3,1,-5,4.5\ne,2024-03-13T07:30:00,3,1,soon,4.5\n"
+        "f,2024-03-13,3,1,5,4.5\ng,2024-03-13T07:30:00,3,x,5,4.5\n a ,2024-03-13T07:30:00,3,1,5,1\n"
+        ",2024-03-13T07:30:00,3,1,0,4.5\nh,2024-03-13T07:30:00,3,1,inf,4.5\n"
+        "i,2024-03-13T07:30:00,3,1,-0,4.5\nj,2024-03-13T07:30:00,3,1,7,-4.5\n"
+    )
+    again = tmp_path / "again.csv"  # its ids repeat the first file's: duplicates across files
+    again.write_text(generic.read_text())
+    _assert_same_as_reference([generic, again], files["zones"], schema="generic")
+
+
+# ============================================================ many files, folders, globs, errors
+def test_folders_globs_and_mixed_forms_count_days_across_files(tmp_path, files):
+    folder = tmp_path / "months"
+    folder.mkdir()
+    (folder / "a.csv").write_text("\n".join([TLC_HEADER, *GOOD_TLC[:2]]) + "\n")  # a Monday
+    rows = [line.split(",") for line in GOOD_TLC[2:]]  # the next Monday, Tuesday, Saturday
+    pq.write_table(
+        pa.table(
+            {
+                "tpep_pickup_datetime": pa.array([dt.datetime.fromisoformat(r[1]) for r in rows]),
+                "tpep_dropoff_datetime": pa.array([dt.datetime.fromisoformat(r[2]) for r in rows]),
+                "trip_distance": [float(r[4]) if r[4] else None for r in rows],
+                "PULocationID": [int(r[5]) for r in rows],
+                "DOLocationID": [int(r[6]) for r in rows],
+            }
+        ),
+        folder / "b.parquet",
+    )
+    whole, _ = import_trips(files["good"], files["zones"])
+    for trips in (folder, str(folder / "*"), [folder / "a.csv", folder / "b.parquet"]):
+        scenario, report = import_trips(trips, files["zones"])
+        assert report.days_per_weekday == (2, 1, 0, 0, 0, 1, 0)  # two Mondays, one per file
+        assert scenario == whole
+
+
+def test_bad_files_are_named_before_any_record_is_read(tmp_path, files):
+    png = tmp_path / "map.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR" + bytes(64))
+    fake = tmp_path / "trips.parquet"
+    fake.write_text(TLC_HEADER + "\n")
+    other = tmp_path / "other.csv"  # another schema: no drop-off time
+    other.write_text("tpep_pickup_datetime,PULocationID,DOLocationID\n")
+    cases = [
+        ([files["good"], png], str(png), "neither CSV nor Parquet"),
+        ([files["good"], fake], str(fake), "Parquet"),
+        ([files["good"], other], str(other), "the first file, good.csv, has tpep_dropoff"),
+        ([files["good"], str(tmp_path / "*.parq")], str(tmp_path / "*.parq"), "matching"),
+        ([files["good"], tmp_path / "none.csv"], str(tmp_path / "none.csv"), "trip-record file"),
+    ]
+    for trips, source, expected in cases:
+        with pytest.raises(ScenarioError, match=expected) as caught:
+            import_trips(trips, files["zones"])
+        assert caught.value.source == source
+    bad_type = tmp_path / "dates.parquet"
+    pq.write_table(
+        pa.table({"tpep_pickup_datetime": [dt.datetime(2018, 1, 1, 8)],
+                  "tpep_dropoff_datetime": [dt.datetime(2018, 1, 1, 9)],
+                  "PULocationID": [dt.datetime(2018, 1, 1)], "DOLocationID": [1]}),
+        bad_type,
+    )  # fmt: skip
+    with pytest.raises(ScenarioError, match="PULocationID.*integer, number or text") as caught:
+        import_trips([files["good"], bad_type], files["zones"])
+    assert caught.value.source == str(bad_type)
+
+
+def test_progress_is_reported_up_to_every_byte(files):
+    calls = []
+    import_trips(files["mixed"], files["zones"], progress=lambda *a: calls.append(a))
+    records, done, total = calls[-1]
+    assert records == len(GOOD_TLC) + len(BAD_TLC)
+    assert done == total == files["mixed"].stat().st_size
