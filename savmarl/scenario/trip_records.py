@@ -26,7 +26,6 @@ import os
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -621,10 +620,10 @@ class TripReader:
             )
         except pa.ArrowInvalid:
             return None
-        n_lines = block.count(b"\n") + (not block.endswith(b"\n"))
         blank = block.startswith((b"\n", b"\r\n")) or b"\n\n" in block or b"\n\r\n" in block
         malformed = fields = None
         if not blank and not skipped[0]:  # the usual case: a record on every line
+            n_lines = table.num_rows
             record_lines = np.arange(line + 1, line + 1 + n_lines, dtype=np.int64)
         else:  # count lines with numpy: blank ones hold no record, malformed ones are set aside
             b = np.frombuffer(block, dtype=np.uint8)
@@ -640,6 +639,7 @@ class TripReader:
             content_end -= has_cr
             nonempty = content_end > starts
             record_lines = (line + 1 + np.flatnonzero(nonempty)).astype(np.int64)
+            n_lines = len(ends)
             if skipped[0]:
                 commas = np.flatnonzero(b == 44)
                 per_line = np.bincount(np.searchsorted(ends, commas), minlength=len(ends)) + 1
@@ -878,8 +878,9 @@ def _needs_python(block: bytes) -> bool:
     """A block pyarrow's parser might split otherwise than the csv module."""
     if b'"' in block or b"\0" in block:
         return True
-    carriage = block.count(b"\r")
-    return carriage > 0 and carriage != block.count(b"\r\n")
+    if b"\r" not in block:
+        return False
+    return block.count(b"\r") != block.count(b"\r\n")
 
 
 # ====================================================================================== columns
@@ -939,20 +940,6 @@ del _year, _month
 """Days since 1970 by (year - 1900, month, day): dates of 1900-2199 looked up, not computed."""
 
 
-def _civil(year, month, day, hour, minute, second) -> tuple[np.ndarray, np.ndarray]:
-    """Microseconds since 1970-01-01 of valid dates and times, and which are valid."""
-    inside = (year >= _LUT_YEARS[0]) & (year < _LUT_YEARS[1]) & (month <= 12) & (day <= 31)
-    key = ((year - _LUT_YEARS[0]) * 13 + month) * 32 + day
-    key = np.where(inside, key, 0)
-    days, ok = _DAYS_LUT[key], _DAYS_OK[key] & inside
-    if not inside.all():
-        out = ~inside
-        days[out], ok[out] = _civil_days(year[out], month[out], day[out])
-    ok &= (hour <= 23) & (minute <= 59) & (second <= 59)
-    seconds = days * 86400 + hour * 3600 + minute * 60 + second
-    return seconds * 1_000_000, ok
-
-
 @dataclass
 class _Times:
     ok: np.ndarray
@@ -964,31 +951,80 @@ class _Times:
 
 @dataclass(frozen=True)
 class _Layout:
-    """Where a fixed-width time form writes year, month, day, hour, minute and second."""
+    """A fixed-width time form: where it writes each field, and its other characters."""
 
-    fields: tuple[tuple[int, ...], ...]
     width: int
-
-    @cached_property
-    def digits(self) -> list[int]:
-        return [c for columns in self.fields for c in columns]
-
-    @cached_property
-    def weights(self) -> np.ndarray:
-        """(width, 6): each field's digits' place values."""
-        weights = np.zeros((self.width, len(self.fields)))
-        for k, columns in enumerate(self.fields):
-            for place, column in enumerate(reversed(columns)):
-                weights[column, k] = 10.0**place
-        return weights
+    year: tuple[int, ...]
+    month: tuple[int, ...]
+    day: tuple[int, ...]
+    hour: tuple[int, ...]
+    minute: tuple[int, ...]
+    second: tuple[int, ...]
+    separators: tuple[tuple[int, str], ...]
 
 
-_ISO = _Layout(((0, 1, 2, 3), (5, 6), (8, 9), (11, 12), (14, 15), (17, 18)), 19)
-_US_FORM = _Layout(((6, 7, 8, 9), (0, 1), (3, 4), (11, 12), (14, 15), (17, 18)), 22)
 _TEXT_TIMES = (
-    (19, _ISO, ((4, "-"), (7, "-"), (13, ":"), (16, ":"))),  # 2018-01-01 08:10:00
-    (22, _US_FORM, ((2, "/"), (5, "/"), (10, " "), (13, ":"), (16, ":"), (19, " "))),
-)  # 01/01/2018 08:10:00 AM
+    _Layout(  # 2018-01-01 08:10:00 (or T for the space)
+        19, (0, 1, 2, 3), (5, 6), (8, 9), (11, 12), (14, 15), (17, 18),
+        ((4, "-"), (7, "-"), (13, ":"), (16, ":")),
+    ),
+    _Layout(  # 01/01/2018 08:10:00 AM
+        22, (6, 7, 8, 9), (0, 1), (3, 4), (11, 12), (14, 15), (17, 18),
+        ((2, "/"), (5, "/"), (10, " "), (13, ":"), (16, ":"), (19, " "), (21, "M")),
+    ),
+)  # fmt: skip
+
+
+def _text_times(block: np.ndarray, form: _Layout) -> tuple[np.ndarray, np.ndarray]:
+    """Microseconds since 1970 of a fixed-width form's times (one a row), and which are
+    valid: as strictly as ``datetime.fromisoformat`` and ``strptime`` read them."""
+    chars = np.ascontiguousarray(block.T)  # a row per character: contiguous, fast columns
+    fine = np.ones(len(block), dtype=bool)
+    for column, char in form.separators:
+        fine &= chars[column] == ord(char)
+    digit = chars - np.uint8(48)  # wraps around below '0': > 9 unless a digit
+    if form.width == 19:
+        fine &= (chars[10] == ord(" ")) | (chars[10] == ord("T"))
+        digit[10] = 0
+        pm = None
+    else:
+        am, pm = chars[20] == ord("A"), chars[20] == ord("P")
+        fine &= am | pm
+        digit[20:] = 0
+    for column, _ in form.separators:
+        digit[column] = 0
+    fine &= ~np.logical_or.reduce(digit > 9, axis=0)
+    d = digit.astype(np.int32)
+
+    def number(columns: tuple[int, ...]) -> np.ndarray:
+        value = d[columns[0]].copy()
+        for column in columns[1:]:
+            value *= 10
+            value += d[column]
+        return value
+
+    year, month, day = number(form.year), number(form.month), number(form.day)
+    hour = number(form.hour).astype(np.int64)
+    minute_second = number(form.minute) * 60 + number(form.second)
+    key = (year * 13 + month) * 32 + day
+    fine &= (month <= 12) & (day <= 31)
+    fine &= (digit[form.minute[0]] <= 5) & (digit[form.second[0]] <= 5)
+    if pm is None:
+        fine &= hour <= 23
+    else:  # 12:05:00 AM is 00:05
+        fine &= (hour >= 1) & (hour <= 12)
+        hour = hour % 12 + 12 * pm
+    index = key - _LUT_YEARS[0] * 13 * 32
+    inside = (index >= 0) & (index < len(_DAYS_LUT))
+    index = np.where(inside, index, 0)
+    days, valid = _DAYS_LUT[index], _DAYS_OK[index] & inside
+    if not inside.all():  # years the table does not hold
+        out = ~inside
+        days[out], valid[out] = _civil_days(
+            year[out].astype(np.int64), month[out].astype(np.int64), day[out].astype(np.int64)
+        )
+    fine &= valid
+    return (days * 86_400 + hour * 3600 + minute_second) * 1_000_000, fine
 
 
 def _times(values: pa.Array) -> _Times:
@@ -1006,29 +1042,14 @@ def _times(values: pa.Array) -> _Times:
         values = _text(values)
         starts, lengths, chars = _parts(values)
         valid = _not_null(values)
-        for width, positions, separators in _TEXT_TIMES:
-            form = (lengths == width) & valid
-            if not form.any():
+        for form in _TEXT_TIMES:
+            rows = (lengths == form.width) & valid
+            if not rows.any():
                 continue
-            every = bool(form.all())  # the usual case: one form throughout
-            rows = np.arange(n) if every else np.flatnonzero(form)
-            block = _fixed(starts if every else starts[rows], chars, width)
-            digit = block - np.uint8(48)  # wraps around below '0': > 9 unless a digit
-            fine = (digit[:, positions.digits] <= 9).all(axis=1)
-            for column, char in separators:
-                fine &= block[:, column] == ord(char)
-            # the fields at once: digits times their place values, summed by BLAS (exact)
-            parts = (digit.astype(np.float64) @ positions.weights).astype(np.int64)
-            year, month, day, hour, minute, second = parts.T
-            if width == 19:
-                fine &= (block[:, 10] == ord(" ")) | (block[:, 10] == ord("T"))
-            else:  # 12:05:00 AM is 00:05
-                am = (block[:, 20] == ord("A")) & (block[:, 21] == ord("M"))
-                pm = (block[:, 20] == ord("P")) & (block[:, 21] == ord("M"))
-                fine &= (am | pm) & (hour >= 1) & (hour <= 12)
-                hour = hour % 12 + 12 * pm
-            micros, valid_time = _civil(year, month, day, hour, minute, second)
-            fine &= valid_time
+            every = bool(rows.all())  # the usual case: one form throughout
+            rows = np.arange(n) if every else np.flatnonzero(rows)
+            block = _fixed(starts if every else starts[rows], chars, form.width)
+            micros, fine = _text_times(block, form)
             if every and fine.all():
                 wall, ok, slow = micros, fine, ~fine
                 break
