@@ -503,8 +503,17 @@ class TripReader:
         row = 0
         start = self.done_bytes
         try:
-            parquet = pq.ParquetFile(trip_file.path)
-            for record_batch in parquet.iter_batches(batch_size=BATCH, columns=names):
+            # a row group at a time, its pages read as needed: pyarrow's default pre-buffers
+            # the column chunks of every row group, so memory would grow with the file
+            parquet = pq.ParquetFile(trip_file.path, pre_buffer=False, buffer_size=8 << 20)
+            batches = (
+                record_batch
+                for group in range(parquet.num_row_groups)
+                for record_batch in parquet.iter_batches(
+                    batch_size=BATCH, columns=names, row_groups=[group]
+                )
+            )
+            for record_batch in batches:
                 columns = {}
                 for name in names:
                     column = record_batch.column(name)
