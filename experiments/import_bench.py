@@ -41,7 +41,11 @@ class ImportTiming:
     rows: int
     file_mb: float
     seconds: float
+    """The whole `import_trips` call: zone table, checks, records and building the scenario."""
     records_per_s: float
+    """Records / ``seconds``."""
+    read_records_per_s: float
+    """Records / the time until the last record was added (building the scenario left out)."""
     peak_mb: float
     """Peak resident memory of the importing process (Python, numpy and pyarrow included)."""
     baseline_mb: float
@@ -120,11 +124,14 @@ def rss():
                 return int(line.split()[1]) / 1024
     return float("nan")
 baseline = rss()
+last = []
 start = time.perf_counter()
-scenario, report = import_trips(sys.argv[1], sys.argv[2])
+scenario, report = import_trips(sys.argv[1], sys.argv[2],
+                                progress=lambda *_: last.append(time.perf_counter()))
 seconds = time.perf_counter() - start
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"seconds": seconds, "records": report.records, "used": report.used,
+print(json.dumps({"seconds": seconds, "read_seconds": last[-1] - start,
+                  "records": report.records, "used": report.used,
                   "bad": report.bad_total, "peak_mb": peak, "baseline_mb": baseline}))
 """
 
@@ -146,6 +153,7 @@ def time_import(trips: Path, zones: Path, fmt: str, rows: int) -> ImportTiming:
         file_mb=trips.stat().st_size / 2**20,
         seconds=out["seconds"],
         records_per_s=out["records"] / out["seconds"],
+        read_records_per_s=out["records"] / out["read_seconds"],
         peak_mb=out["peak_mb"],
         baseline_mb=out["baseline_mb"],
         used=out["used"],
@@ -173,13 +181,19 @@ def format_import_bench(timings: list[ImportTiming]) -> str:
     lines = [
         f"import of generated TLC records, one core ({platform.processor() or platform.machine()})",
         f"{'format':<8} {'rows':>12} {'file MB':>9} {'seconds':>8} {'records/s':>12} "
-        f"{'peak MB':>8} {'of which at start':>18}",
+        f"{'reading/s':>12} {'peak MB':>8} {'at start':>9}",
     ]
     for t in timings:
         lines.append(
             f"{t.format:<8} {t.rows:>12,} {t.file_mb:>9,.0f} {t.seconds:>8.1f} "
-            f"{t.records_per_s:>12,.0f} {t.peak_mb:>8,.0f} {t.baseline_mb:>18,.0f}"
+            f"{t.records_per_s:>12,.0f} {t.read_records_per_s:>12,.0f} {t.peak_mb:>8,.0f} "
+            f"{t.baseline_mb:>9,.0f}"
         )
+    lines.append(
+        "records/s: the whole import; reading/s: until the last record was added (without "
+        "building the scenario); peak MB: the importing process's peak RSS; at start: its RSS "
+        "before reading"
+    )
     return "\n".join(lines)
 
 

@@ -1161,6 +1161,9 @@ def _floats(values: pa.Array) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         slow &= _not_null(values)
         plain = pc.match_substring_regex(values, r"^[0-9]{1,15}(\.[0-9]{1,15})?$")
         plain = plain.to_numpy(zero_copy_only=False) & slow
+        if plain.all():  # the usual case
+            number = values.cast(pa.float64()).to_numpy(zero_copy_only=False)
+            return number, plain, np.isfinite(number)
         rows = np.flatnonzero(plain)
         if len(rows):
             number[rows] = values.take(rows).cast(pa.float64()).to_numpy(zero_copy_only=False)
