@@ -676,8 +676,8 @@ def _write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
             np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
             info.external_attr = 0o644 << 16
-            archive.writestr(
-                info, buffer.getvalue(), compress_type=zipfile.ZIP_DEFLATED, compresslevel=9
+            archive.writestr(  # the buffer itself, not a copy: a city's demand is large
+                info, buffer.getbuffer(), compress_type=zipfile.ZIP_DEFLATED, compresslevel=9
             )
 
 

@@ -495,6 +495,8 @@ class TripReader:
                 self._add(batch, trip_file)
                 if self.progress is not None:
                     self.progress(self.tally.records, self.done_bytes, self.total_bytes)
+        # pyarrow keeps freed batches for reuse; the scenario is built next and needs the room
+        pa.default_memory_pool().release_unused()
         return self.tally
 
     def _parquet_batches(self, trip_file: TripFile) -> Iterator[_Batch]:
