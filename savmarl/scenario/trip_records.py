@@ -231,7 +231,7 @@ def expand_trip_paths(trips: Sequence[str | os.PathLike[str]]) -> list[Path]:
                     "trips", text, "a folder holding trip-record files", source=text
                 )
             paths += files
-        elif path.exists() or not glob.has_magic(text):
+        elif path.exists() or not any(char in text for char in "*?["):
             paths.append(path)
         else:
             matches = sorted(Path(p) for p in glob.glob(text, recursive=True))
@@ -275,16 +275,19 @@ def _kind(path: Path) -> str:
         raise ScenarioError("file", "no gzip magic bytes", "a gzip file", source=source)
     else:
         kind = "csv"
-    try:  # text, or binary data of some other form (a zip, a spreadsheet, an image)
-        codecs.getincrementaldecoder("utf-8")().decode(head, final=False)
-        text = b"\0" not in head
-    except UnicodeDecodeError:
-        text = False
-    if not text:
+    # text, or binary data of some other form (a zip, a spreadsheet, an image)
+    expected = "trip records as CSV (UTF-8 text), CSV.gz or Parquet"
+    if b"\0" in head:
         raise ScenarioError(
-            "file", "binary data that is neither CSV nor Parquet",
-            "trip records as CSV (UTF-8 text), CSV.gz or Parquet", source=source,
-        )  # fmt: skip
+            "file", "binary data that is neither CSV nor Parquet", expected, source=source
+        )
+    try:
+        codecs.getincrementaldecoder("utf-8")().decode(head, final=False)
+    except UnicodeDecodeError as error:
+        raise ScenarioError(
+            "file", f"bytes that are not UTF-8 at offset {error.start} (binary data, or text "
+            "in another encoding)", expected, source=source,
+        ) from None  # fmt: skip
     return kind
 
 
