@@ -1164,6 +1164,14 @@ def _floats(values: pa.Array) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         _, lengths, _ = _parts(values)
         slow = lengths > 0  # "" is not given
         slow &= _not_null(values)
+        if slow.all():
+            # every number pyarrow's parser takes, float() takes too, and reads the same (both
+            # round correctly); a column with anything else goes the way below
+            try:
+                number = values.cast(pa.float64()).to_numpy(zero_copy_only=False)
+                return number, slow, np.isfinite(number)
+            except pa.ArrowInvalid:
+                pass
         plain = pc.match_substring_regex(values, r"^[0-9]{1,15}(\.[0-9]{1,15})?$")
         plain = plain.to_numpy(zero_copy_only=False) & slow
         if plain.all():  # the usual case

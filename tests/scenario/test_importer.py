@@ -428,3 +428,48 @@ def test_progress_is_reported_up_to_every_byte(files):
     records, done, total = calls[-1]
     assert records == len(GOOD_TLC) + len(BAD_TLC)
     assert done == total == files["mixed"].stat().st_size
+
+
+NUMBER_TEXTS = ["1.", ".5", "+1", "-1", "1e5", "1E5", "1e-5", "inf", "-inf", "nan", "NaN",
+                "Infinity", "00.5", "0.1", "2.675", "1e400", "-0", "4.9e-324", "1.5", "7",
+                "12345678901234567890123", " 1", "1 ", "0x10", "1_0", "1e", "", " ", "-", ".",
+                "1,5", "\u0661", "1d5", "TRUE"]  # fmt: skip
+TIME_TEXTS = ["2018-01-01 08:10:00", "2018-01-01T08:10:00", "2018-12-31 23:59:59",
+              "2016-02-29 00:00:00", "2017-02-29 00:00:00", "2018-13-01 00:00:00",
+              "2018-01-32 00:00:00", "2018-01-01 24:00:00", "2018-01-01 23:60:00",
+              "2018-01-01 23:59:60", "0000-01-01 00:00:00", "0001-01-01 00:00:00",
+              "9999-12-31 23:59:59", "1899-12-31 12:00:00", "2200-01-01 00:00:00",
+              "2018-01-01x08:10:00", "2018-01-01 08:10:0a", "01/01/2018 12:21:05 AM",
+              "01/01/2018 12:21:05 PM", "01/01/2018 00:21:05 AM", "01/01/2018 13:21:05 PM",
+              "02/30/2018 01:21:05 AM", "01/01/2018 01:21:05 am", "2018-01-01 08:10:00.5",
+              "2018-01-01 08:10", "2018-01-01", " 2018-01-01 08:10:00"]  # fmt: skip
+
+
+@pytest.mark.parametrize("values", [NUMBER_TEXTS, ["1.5", "7", "nan", "1e5", "-0", ".5"]])
+def test_vectorised_numbers_and_ids_read_as_float_and_int_do(values):
+    number, given, finite = trip_records._floats(pa.array(values))
+    for k, text in enumerate(values):
+        expected = trip_records.parse_float(text) if trip_records.present(text) else None
+        assert given[k] == trip_records.present(text), text
+        if expected is not None:
+            assert (math.isnan(expected) and math.isnan(number[k])) or number[k] == expected
+            assert math.copysign(1, number[k]) == math.copysign(1, expected), text
+        assert finite[k] == (expected is not None and math.isfinite(expected)), text
+    ids, ok = trip_records._ints(pa.array(values + ["12", "007", "+3", "3.0"]))
+    for k, text in enumerate(values + ["12", "007", "+3", "3.0"]):
+        expected = trip_records.parse_int(text)
+        if expected is not None and abs(expected) >= 2**63:
+            expected = None  # no zone's id: unknown either way
+        assert ok[k] == (expected is not None), text
+        assert not ok[k] or ids[k] == expected, text
+
+
+def test_vectorised_times_read_as_parse_time_does():
+    for values in (TIME_TEXTS, TIME_TEXTS[:15], TIME_TEXTS[17:23]):  # mixed, and one form
+        times = trip_records._times(pa.array(values))
+        for k, text in enumerate(values):
+            expected = trip_records.parse_time(text)
+            assert times.ok[k] == (expected is not None), text
+            if expected is not None:
+                micros = (expected - dt.datetime(1970, 1, 1)) // dt.timedelta(microseconds=1)
+                assert times.wall[k] == micros, text
