@@ -274,8 +274,10 @@ def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
     seen: dict[int, int] = {}
     for line, row in rows:
         zone_id = parse_int(row["id"])
-        if zone_id is None or zone_id < 0:
-            raise ScenarioError("id", row["id"], "an integer zone id >= 0", source=source, row=line)
+        if zone_id is None or not 0 <= zone_id < 2**63:  # ids are looked up as int64
+            raise ScenarioError(
+                "id", row["id"], "an integer zone id >= 0 and < 2**63", source=source, row=line
+            )
         if zone_id in seen:
             raise ScenarioError(
                 "id", zone_id, f"unique zone ids (also on line {seen[zone_id]})",
