@@ -225,6 +225,12 @@ def expand_trip_paths(trips: Sequence[str | os.PathLike[str]]) -> list[Path]:
         path = Path(text)
         if path.is_dir():
             inside = sorted(p for p in path.iterdir() if not p.name.startswith("."))
+            for sub in inside:
+                if sub.is_dir():  # not read, and not to be skipped silently
+                    raise ScenarioError(
+                        "trips", str(sub), f"only files in {text}: give the folder inside "
+                        f"too, or a pattern such as '{text}/**/*.parquet'", source=text,
+                    )  # fmt: skip
             files = [p for p in inside if p.is_file()]
             if not files:
                 raise ScenarioError(

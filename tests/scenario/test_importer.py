@@ -406,6 +406,9 @@ def test_bad_files_are_named_before_any_record_is_read(tmp_path, files):
         ([files["good"], str(tmp_path / "*.parq")], str(tmp_path / "*.parq"), "matching"),
         ([files["good"], tmp_path / "none.csv"], str(tmp_path / "none.csv"), "trip-record file"),
     ]
+    nested = tmp_path / "nested"
+    (nested / "2018").mkdir(parents=True)
+    cases.append(([nested], str(nested), "only files in"))
     for trips, source, expected in cases:
         with pytest.raises(ScenarioError, match=expected) as caught:
             import_trips(trips, files["zones"])
