@@ -4,7 +4,6 @@ reference the streaming reader must agree with (record by record, bit by bit).
 `reference_import_trips` is `import_trips` with this reader in place of the streaming one.
 """
 
-# ruff: noqa: E501
 from __future__ import annotations
 
 import csv
