@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all bench lint clean manhattan61
+.PHONY: demo test test-all bench bench-import lint clean manhattan61
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/savmarl bench
+
+# import speed and memory on 5 million generated TLC records, as CSV and as Parquet
+bench-import: $(STAMP)
+	$(BIN)/savmarl bench --import --rows 5000000
 
 # Rebuild the shipped manhattan61 scenario from the TLC data beside the repository.
 manhattan61: $(STAMP)
