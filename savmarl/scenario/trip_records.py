@@ -380,6 +380,8 @@ def check_trip_files(paths: Sequence[Path], schema: str) -> list[TripFile]:
                 if role not in _KINDS:
                     continue
                 column_type = schema_arrow.field(name).type
+                if pa.types.is_dictionary(column_type):  # categorical: read as its values
+                    column_type = column_type.value_type
                 what, usable = _KINDS[role]
                 if not usable(column_type) and not pa.types.is_null(column_type):
                     seen = types.get(role)
@@ -528,6 +530,8 @@ class TripReader:
                 columns = {}
                 for name in names:
                     column = record_batch.column(name)
+                    if pa.types.is_dictionary(column.type):  # categorical: its values
+                        column = column.dictionary_decode()
                     if pa.types.is_timestamp(column.type):
                         # as the row-by-row reader did: to microseconds, as Python's datetime
                         column = column.cast(pa.timestamp("us", column.type.tz), safe=False)

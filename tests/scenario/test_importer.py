@@ -350,7 +350,13 @@ def test_streaming_parquet_and_generic_give_what_the_row_by_row_reader_gave(tmp_
     ]
     pq.write_table(table.set_column(0, "tpep_pickup_datetime", pa.array(stamps))
                    .set_column(3, "PULocationID", table[3].cast(pa.string())), text)  # fmt: skip
-    _assert_same_as_reference([plain, aware, text, files["mixed"]], files["zones"])
+    categorical = tmp_path / "categorical.parquet"  # as pandas writes a category column
+    as_text = pq.read_table(text)
+    pq.write_table(
+        as_text.set_column(3, "PULocationID", as_text[3].dictionary_encode()), categorical
+    )
+    assert pa.types.is_dictionary(pq.ParquetFile(categorical).schema_arrow[3].type)
+    _assert_same_as_reference([plain, aware, text, categorical, files["mixed"]], files["zones"])
     _assert_same_as_reference(plain, files["zones"], strict=True)
     generic = tmp_path / "generic.csv"
     generic.write_text(
