@@ -1,9 +1,10 @@
 """``savmarl bench --import``: how fast `import_trips` reads trip records, and in how much memory.
 
 Generates ``rows`` synthetic NYC-TLC-like records (7 columns, as the yellow-taxi files of
-2018; about 1% of them set aside as in real files: TLC's unknown zones 264 and 265, zero
+2018; about 1.7% of them set aside as in real files: TLC's unknown zones 264 and 265, zero
 durations) as CSV and as Parquet, then imports each in a fresh Python process pinned to one
-core, and reports records per second and that process's peak resident memory.
+core (the least busy one, on a shared machine), and reports records per second and that
+process's peak resident memory.
 """
 
 from __future__ import annotations
@@ -111,8 +112,18 @@ def write_trips(path: Path, rows: int, fmt: str, seed: int = 0) -> Path:
 
 _CHILD = """
 import json, os, resource, sys, time
-if hasattr(os, "sched_setaffinity"):
-    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+def idle():  # idle time of each CPU so far, where Linux says
+    with open("/proc/stat") as f:
+        rows = [line.split() for line in f if line[:3] == "cpu" and line[3].isdigit()]
+    return {int(r[0][3:]): int(r[4]) for r in rows}
+if hasattr(os, "sched_setaffinity"):  # one core: the one the machine's other work uses least
+    cpus = os.sched_getaffinity(0)
+    try:
+        before = idle(); time.sleep(0.5); after = idle()
+        cpu = max(cpus, key=lambda c: after.get(c, 0) - before.get(c, 0))
+    except OSError:
+        cpu = min(cpus)
+    os.sched_setaffinity(0, {cpu})
 import pyarrow as pa
 pa.set_cpu_count(1)
 pa.set_io_thread_count(1)
