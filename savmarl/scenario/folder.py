@@ -615,6 +615,7 @@ def save_scenario(
     arrays: str = "npz",
     polygons: Mapping[int, Sequence[np.ndarray]] | None = None,
     extra_files: Mapping[str, str] | None = None,
+    keep: Sequence[str | os.PathLike[str]] = (),
 ) -> Path:
     """Write ``scenario`` as a scenario folder at ``path``; reading it back gives an equal one.
 
@@ -625,7 +626,9 @@ def save_scenario(
 
     The folder is built beside ``path`` and moved into place, so a failed save leaves nothing
     half-written. An existing folder is replaced only when it holds nothing but scenario files
-    (and the named extra files).
+    (and the named extra files), each a plain file, and none of the files in ``keep`` (say,
+    the inputs the scenario was built from): replacing the folder would delete them. A
+    symlink is never replaced.
     """
     if arrays not in ARRAY_FORMS:
         raise ConfigError("arrays", arrays, "'npz' or 'csv'")
@@ -637,6 +640,7 @@ def save_scenario(
             raise ConfigError("extra_files", name, "a plain file name that is not a scenario file")
     target = Path(path)
     _check_replaceable(target, set(extra))
+    check_not_inside(target, keep)
     make_folder(target.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     try:
@@ -651,14 +655,47 @@ def save_scenario(
     return target
 
 
+def check_not_inside(
+    target: str | os.PathLike[str], keep: Sequence[str | os.PathLike[str]]
+) -> None:
+    """Refuse a ``target`` folder that holds (or is) one of the files in ``keep``.
+
+    Paths are compared resolved and by file identity, so a symlink or a hard link to an
+    input is caught as the input itself.
+    """
+    target = Path(target)
+    if target.is_symlink():
+        raise ConfigError("path", str(target), "a folder, not a symlink: saving replaces it")
+    if not target.is_dir():
+        return
+    inside = {(p.stat().st_dev, p.stat().st_ino) for p in target.iterdir() if p.exists()}
+    root = target.resolve()
+    for path in map(Path, keep):
+        if not path.exists():
+            continue
+        identity = (path.stat().st_dev, path.stat().st_ino)
+        resolved = path.resolve()
+        if identity in inside or resolved == root or root in resolved.parents:
+            raise ConfigError(
+                "path", str(target), f"a folder that does not hold the input {path}, which "
+                "saving would delete",
+            )  # fmt: skip
+
+
 def _check_replaceable(target: Path, extra: set[str]) -> None:
+    if target.is_symlink():
+        raise ConfigError("path", str(target), "a folder, not a symlink: saving replaces it")
     if not target.exists():
         return
     if not target.is_dir():
         raise ConfigError(
             "path", str(target), "a folder to write the scenario into (a file is there)"
         )
-    foreign = sorted(p.name for p in target.iterdir() if p.name not in FORMAT_FILES | extra)
+    # a folder or a link under one of our names would be deleted with the old folder
+    foreign = sorted(
+        p.name for p in target.iterdir()
+        if p.name not in FORMAT_FILES | extra or p.is_symlink() or not p.is_file()
+    )  # fmt: skip
     if foreign:
         raise ConfigError(
             "path",

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ScenarioError
-from savmarl.scenario.folder import save_scenario
+from savmarl.scenario.folder import check_not_inside, save_scenario
 from savmarl.scenario.model import (
     DAY_NAMES,
     HOURS_PER_DAY,
@@ -520,8 +520,13 @@ def import_to_folder(
     if options.name is None:
         options = ImportOptions(**{**asdict(options), "name": Path(out).resolve().name})
     items = [trips] if isinstance(trips, (str, os.PathLike)) else list(trips)
+    trip_paths = expand_trip_paths(items)
+    inputs = [*trip_paths, Path(zones)]
+    if Path(options_source).is_file():
+        inputs.append(Path(options_source))
+    check_not_inside(out, inputs)  # before reading: an import may take minutes
     if not options.description:
-        names = [p.name for p in expand_trip_paths(items)]
+        names = [p.name for p in trip_paths]
         if len(names) > 4:  # a year of monthly files: the first, the last and how many
             names = [names[0], "...", f"{names[-1]} ({len(names)} files)"]
         options = ImportOptions(
@@ -535,5 +540,5 @@ def import_to_folder(
         items, zones, schema=schema, strict=strict, options=options,
         options_source=options_source, progress=progress,
     )  # fmt: skip
-    save_scenario(scenario, out, arrays=arrays)
+    save_scenario(scenario, out, arrays=arrays, keep=inputs)
     return scenario, report

@@ -679,25 +679,33 @@ class TripReader:
     def _python_batches(
         self, raw: io.RawIOBase, source: str, wanted: dict[str, int], line: int, width: int | None
     ) -> Iterator[_Batch]:
-        """Records read by the csv module, as the row-by-row reader read them; from the header
-        on where ``width`` (the header's fields) is None."""
+        """Records read by the csv module; from the header on where ``width`` (the header's
+        fields) is None.
+
+        A quoted field may span lines, as CSV allows, but not past the end of the file nor over
+        more than `MAX_RECORD_LINES` lines: a quote left open is a malformed record at its first
+        line (``fields`` -1), and reading goes on from the next line. A lenient reader would
+        swallow every line after a stray quote into one field.
+        """
         encoding = "utf-8-sig" if width is None else "utf-8"
         text = io.TextIOWrapper(io.BufferedReader(raw, 1 << 20), encoding=encoding, newline="")
-        reader = csv.reader(text)
+        number = 0
         try:
             if width is None:
-                width = len(next(reader))
+                number = 1
+                width = len(next(csv.reader([next(text, "")])))
+            start = number
             lines: list[int] = []
             malformed: list[bool] = []
             fields: list[int] = []
             values: dict[str, list[str]] = {role: [] for role in wanted}
-            for row in reader:
-                if not row:
+            for number, row in _csv_records(text, start):  # noqa: B020 - the error names it
+                if row is not None and not row:
                     continue
-                lines.append(line + reader.line_num)
-                bad = len(row) != width
+                lines.append(line + number)
+                bad = row is None or len(row) != width
                 malformed.append(bad)
-                fields.append(len(row))
+                fields.append(-1 if row is None else len(row))
                 if not bad:
                     for role, i in wanted.items():
                         values[role].append(row[i])
@@ -709,7 +717,7 @@ class TripReader:
                 yield _python_batch(lines, malformed, fields, values)
         except (csv.Error, UnicodeDecodeError, EOFError, OSError, zlib.error) as error:
             raise ScenarioError(
-                "file", str(error), "readable CSV", source=source, row=line + reader.line_num
+                "file", str(error), "readable CSV", source=source, row=line + number
             ) from None
 
     # ------------------------------------------------------------------ records
@@ -798,6 +806,8 @@ class TripReader:
             if k < 0:
                 fields = int(batch.fields[position])  # type: ignore[index]
                 width = len(trip_file.header)
+                if fields < 0:
+                    return "malformed_row", "row", "a quote left open (a stray quote)"
                 return "malformed_row", "row", f"{fields} fields for {width} columns"
             reason, role, _ = checks[k]
             i = position if valid_position is None else int(valid_position[position])
@@ -884,6 +894,48 @@ class TripReader:
         else:
             present_days = np.unique(day)
         tally.days.update(present_days.tolist())
+
+
+MAX_RECORD_LINES = 100
+"""The most lines one record's quoted field may span before its opening quote is taken as stray."""
+
+
+def _csv_records(text: Iterator[str], number: int) -> Iterator[tuple[int, list[str] | None]]:
+    """(line, fields) per record after line ``number``; fields None for a malformed record.
+
+    A record ends on the line where its quotes balance. Its line is its last one, as the csv
+    module counts; a record whose quote stays open to the end of the file or past
+    `MAX_RECORD_LINES` lines is malformed at its first line, and its other lines are read again.
+    """
+    pending: list[str] = []  # lines read again after a stray quote, next one last
+    source = iter(text)
+    while True:
+        if pending:
+            first = pending.pop()
+        else:
+            first = next(source, None)
+            if first is None:
+                return
+        number += 1
+        record, taken, open_quote = [first], [], first.count('"') % 2 == 1
+        while open_quote and len(record) < MAX_RECORD_LINES:
+            more = pending.pop() if pending else next(source, None)
+            if more is None:
+                break
+            record.append(more)
+            taken.append(more)
+            open_quote = (sum(part.count('"') for part in record) % 2) == 1
+        if open_quote:
+            pending.extend(reversed(taken))
+            yield number, None
+            continue
+        number += len(taken)
+        try:
+            rows = list(csv.reader(io.StringIO("".join(record), newline=""), strict=True))
+        except csv.Error:
+            yield number, None
+            continue
+        yield number, rows[0] if rows else []
 
 
 def _python_batch(

@@ -6,6 +6,7 @@ from __future__ import annotations
 import datetime as dt
 import gzip
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +14,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from savmarl.errors import ScenarioError
-from savmarl.scenario import load_scenario, trip_records
+from savmarl.errors import ConfigError, ScenarioError
+from savmarl.scenario import load_scenario, save_scenario, trip_records
 from savmarl.scenario.importer import (
     KM_PER_MILE,
     REASONS,
@@ -482,3 +483,57 @@ def test_vectorised_times_read_as_parse_time_does():
             if expected is not None:
                 micros = (expected - dt.datetime(1970, 1, 1)) // dt.timedelta(microseconds=1)
                 assert times.wall[k] == micros, text
+
+
+def test_a_stray_quote_sets_aside_its_record_and_no_other(tmp_path, files):
+    # 1,502 records; the second has a quote that never closes. A lenient CSV reader reads every
+    # line after it into one field: 2 records read, 1,500 gone without a reason.
+    rows = [
+        f"1,2018-01-01 08:{i % 60:02}:00,2018-01-01 09:{i % 60:02}:00,1,1.5,1,2"
+        for i in range(1502)
+    ]
+    rows[1] = '1,2018-01-01 08:01:00,"2018-01-01 09:01:00,1,1.5,1,2'
+    trips = tmp_path / "stray.csv"
+    trips.write_text("\n".join([TLC_HEADER, *rows]) + "\n")
+    scenario, report = import_trips(trips, files["zones"])
+    assert report.records == 1502 and report.used == 1501
+    assert {reason: n for reason, n in report.bad.items() if n} == {"malformed_row": 1}
+    assert report.examples["malformed_row"] == [
+        "stray.csv row 3: row = 'a quote left open (a stray quote)'"
+    ]
+    with pytest.raises(ScenarioError) as error:
+        import_trips(trips, files["zones"], strict=True)
+    assert error.value.row == 3 and "stray quote" in str(error.value)
+
+
+def test_the_import_never_writes_over_its_own_input(tmp_path, files):
+    city = tmp_path / "city"
+    city.mkdir()
+    zones = city / "zones.csv"  # the zone table inside the folder to be written
+    zones.write_text(files["zones"].read_text())
+    before = zones.read_bytes()
+    with pytest.raises(ConfigError, match="saving would delete"):
+        import_to_folder(files["good"], zones, city)
+    assert zones.read_bytes() == before  # untouched, and the rerun still works
+    # a hard link to the input inside the folder is the input too
+    other = tmp_path / "other"
+    other.mkdir()
+    os.link(files["good"], other / "demand.csv")
+    with pytest.raises(ConfigError, match="saving would delete"):
+        import_to_folder(files["good"], files["zones"], other)
+
+
+def test_saving_refuses_a_symlinked_folder_and_a_subfolder_named_like_ours(tmp_path, files):
+    scenario, _ = import_trips(files["good"], files["zones"])
+    real = tmp_path / "real"
+    save_scenario(scenario, real)
+    link = tmp_path / "link"
+    link.symlink_to(real, target_is_directory=True)
+    with pytest.raises(ConfigError, match="symlink"):
+        save_scenario(scenario, link)
+    odd = tmp_path / "odd"
+    (odd / "zones.csv").mkdir(parents=True)
+    (odd / "zones.csv" / "notes.txt").write_text("mine")
+    with pytest.raises(ConfigError, match="saving would delete"):
+        save_scenario(scenario, odd)
+    assert (odd / "zones.csv" / "notes.txt").read_text() == "mine"
