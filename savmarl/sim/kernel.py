@@ -297,9 +297,22 @@ def _assign(s, v, request_time, vot, origin, destination, accounted_until, stamp
 
 # ---------------------------------------------------------------- the queue
 @_jit
+def _append_to_zone(s, o, j):
+    """Queue row j becomes the newest client of zone o's queue."""
+    qi, zi = s.queue_int, s.zone_int
+    qi[j, Q_NEXT] = -1
+    if zi[o, QZ_LEN] == 0:
+        zi[o, QZ_HEAD] = j
+    else:
+        qi[zi[o, QZ_TAIL], Q_NEXT] = j
+    zi[o, QZ_TAIL] = j
+    zi[o, QZ_LEN] += 1
+
+
+@_jit
 def _enqueue(s, t, vot, o, d):
     """Append a client to the ring and to the queue of their origin zone."""
-    qf, qi, zi = s.queue_float, s.queue_int, s.zone_int
+    qf, qi = s.queue_float, s.queue_int
     j = (s.counters[QUEUE_HEAD] + s.counters[QUEUE_LEN]) % len(qf)
     qf[j, Q_REQUEST_TIME] = t
     qf[j, Q_VOT] = vot
@@ -307,16 +320,10 @@ def _enqueue(s, t, vot, o, d):
     qi[j, Q_ORIGIN] = o
     qi[j, Q_DESTINATION] = d
     qi[j, Q_STAMP] = -1
-    qi[j, Q_NEXT] = -1
     qi[j, Q_ALIVE] = 1
     s.counters[QUEUE_LEN] += 1
     s.counters[QUEUE_ALIVE] += 1
-    if zi[o, QZ_LEN] == 0:
-        zi[o, QZ_HEAD] = j
-    else:
-        qi[zi[o, QZ_TAIL], Q_NEXT] = j
-    zi[o, QZ_TAIL] = j
-    zi[o, QZ_LEN] += 1
+    _append_to_zone(s, o, j)
 
 
 @_jit
@@ -525,14 +532,7 @@ def _close_hour(s, t_end, hour, fee, out):
             for c in range(N_QUEUE_INT):
                 qi[k, c] = qi[j, c]
             qi[j, Q_ALIVE] = 0
-        qi[k, Q_NEXT] = -1
-        o = qi[k, Q_ORIGIN]
-        if zi[o, QZ_LEN] == 0:
-            zi[o, QZ_HEAD] = k
-        else:
-            qi[zi[o, QZ_TAIL], Q_NEXT] = k
-        zi[o, QZ_TAIL] = k
-        zi[o, QZ_LEN] += 1
+        _append_to_zone(s, qi[k, Q_ORIGIN], k)
         kept += 1
     s.counters[QUEUE_LEN] = kept
     queued = s.counters[QUEUE_ALIVE]

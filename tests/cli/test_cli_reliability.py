@@ -18,6 +18,7 @@ from savmarl.envs.planner import action_table
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.training import make_learner, run_meta, save_checkpoint
 from savmarl.scenario import load_scenario
+from tests.payloads import Payload
 
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
 
@@ -143,12 +144,6 @@ def test_a_demand_beyond_the_limit_is_one_line_naming_the_file(capsys, tmp_path)
 
 
 # ------------------------------------------------------------------------- checkpoints
-class Payload:
-    def __init__(self, marker) -> None:
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
 
 
 @pytest.fixture(scope="module")

@@ -21,21 +21,12 @@ from savmarl.policies.training import (
     restore_learner,
     train,
 )
+from tests.payloads import Payload
 from tests.policies.test_learners import one_way_city
 
 ALL_ZONES = EnvConfig(actions="all")
 CONFIG = LearnerConfig(weeks=1, episode_hours=4, learning_starts=1, batch_size=2)
 TWO_WEEKS = dataclasses.replace(CONFIG, weeks=2)
-
-
-class Payload:
-    """Unpickling this creates ``marker``: the stand-in for any code a planted pickle runs."""
-
-    def __init__(self, marker) -> None:
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
 
 
 @pytest.fixture(scope="module")
