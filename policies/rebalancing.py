@@ -26,18 +26,11 @@ from typing import Any
 import numpy as np
 
 from savmarl.envs.core import ZONES_KEY
-from savmarl.envs.decisions import FixedLP
+from savmarl.envs.decisions import FixedLP, allowed_moves, as_moves, incidence
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.scenario import HOURS_PER_WEEK
 from savmarl.validation import check_integer
-
-
-def allowed_moves(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The (source, target) zone pairs a zone may send to (its table row, itself excluded)."""
-    n = table.shape[0]
-    pairs = sorted({(i, int(j)) for i in range(n) for j in table[i] if int(j) != i})
-    return (np.array([i for i, _ in pairs], np.int64), np.array([j for _, j in pairs], np.int64))
 
 
 def shares_after(idle: np.ndarray, moves: np.ndarray) -> np.ndarray:
@@ -62,18 +55,12 @@ class BalanceLP:
         from scipy.sparse import coo_array, hstack, identity, vstack
 
         self.n, self.sources, self.targets = n, sources, targets
-        m = len(sources)
-        columns = np.arange(m)
-        net = coo_array(
-            (np.concatenate([np.ones(m), -np.ones(m)]),
-             (np.concatenate([sources, targets]), np.concatenate([columns, columns]))),
-            shape=(n, m),
-        )  # fmt: skip
-        out = coo_array((np.ones(m), (sources, columns)), shape=(n, m))
+        leaving, entering = incidence(n, sources, targets)
+        net = leaving - entering
         eye, zero = identity(n, format="coo"), coo_array((n, n))
         matrix = vstack(
             [hstack([net, eye, -eye]),  # out - in + w - u = excess
-             hstack([out, zero, zero]),  # out <= idle
+             hstack([leaving, zero, zero]),  # out <= idle
              hstack([-net, zero, zero])]  # in - out <= free
         )  # fmt: skip
         penalty = 10.0 * (float(cost.max(initial=0.0)) + 1.0)
@@ -81,22 +68,13 @@ class BalanceLP:
 
     def solve(self, excess: np.ndarray, idle: np.ndarray, free: np.ndarray) -> np.ndarray:
         """(n, n) whole vehicles to move."""
-        moves = np.zeros((self.n, self.n), np.int64)
         if len(self.sources) == 0:
-            return moves
+            return np.zeros((self.n, self.n), np.int64)
         excess = np.asarray(excess, dtype=float)
         lower = np.concatenate([excess, np.full(2 * self.n, -np.inf)])
         upper = np.concatenate([excess, idle, free]).astype(float)
         x = self.lp.solve(lower, upper)
-        np.add.at(
-            moves, (self.sources, self.targets), np.rint(x[: len(self.sources)]).astype(np.int64)
-        )
-        return moves
-
-
-def balance_flows(excess, idle, free, sources, targets, cost) -> np.ndarray:
-    """`BalanceLP` solved once: the moves (n, n) that send each zone's excess."""
-    return BalanceLP(len(idle), sources, targets, cost).solve(excess, idle, free)
+        return as_moves(self.n, self.sources, self.targets, x[: len(self.sources)])
 
 
 class TransportLP:
@@ -108,26 +86,19 @@ class TransportLP:
     """
 
     def __init__(self, n: int, sources: np.ndarray, targets: np.ndarray, cost: np.ndarray):
-        from scipy.sparse import coo_array, vstack
+        from scipy.sparse import vstack
 
         self.n, self.sources, self.targets = n, sources, targets
-        m = len(sources)
-        columns = np.arange(m)
-        matrix = vstack(
-            [coo_array((np.ones(m), (sources, columns)), shape=(n, m)),
-             coo_array((np.ones(m), (targets, columns)), shape=(n, m))]
-        )  # fmt: skip
+        matrix = vstack(incidence(n, sources, targets))  # out <= surplus; in <= shortage
         reward = 10.0 * (float(cost.max(initial=0.0)) + 1.0)
         self.lp = FixedLP(cost - reward, matrix)
 
     def solve(self, surplus: np.ndarray, shortage: np.ndarray) -> np.ndarray:
         """(n, n) whole vehicles to move."""
-        moves = np.zeros((self.n, self.n), np.int64)
         if not ((surplus[self.sources] > 0) & (shortage[self.targets] > 0)).any():
-            return moves
+            return np.zeros((self.n, self.n), np.int64)
         x = self.lp.solve(None, np.concatenate([surplus, shortage]))
-        np.add.at(moves, (self.sources, self.targets), np.rint(x).astype(np.int64))
-        return moves
+        return as_moves(self.n, self.sources, self.targets, x)
 
 
 class _CountPolicy(Policy):
@@ -179,7 +150,7 @@ class FluidLPPolicy(_CountPolicy):
     the free parking. Over the hour, zone i gains ``excess_i = arrivals_i - departures_i``
     expected vehicles; the LP sends that excess (rounded to whole vehicles) from zones that
     gain to zones that lose, at least empty km, moving only idle vehicles and never more into
-    a zone than it can park (`balance_flows`).
+    a zone than it can park (`BalanceLP`).
     """
 
     name = "lp"
@@ -361,5 +332,4 @@ __all__ = [
     "SurplusLPPolicy",
     "BalanceLP",
     "TransportLP",
-    "balance_flows",
 ]

@@ -114,10 +114,6 @@ class EnvConfig:
         default = EnvConfig()
         return {k: v for k, v in self.as_dict().items() if getattr(default, k) != v}
 
-    def check(self, scenario: Scenario) -> None:
-        """Check the options that depend on the scenario (``k`` against its zones)."""
-        action_table(scenario, self.actions, self.k)
-
 
 def _as_index(value: Any, n_actions: int) -> int:
     """An action index, or -1 (applied as "stay") for anything that is not a valid index."""
@@ -270,10 +266,6 @@ class FleetCore:
                 "free_parking": sim.free_parking(),
             },
         }
-
-    def upcoming_requests(self, hours: int) -> list:
-        """The actual clients of the coming hours (`Simulator.upcoming_requests`): for oracles."""
-        return self.sim.upcoming_requests(hours)
 
     def what_if(
         self, plans: list[np.ndarray], hours: int, rng: np.random.Generator | None = None

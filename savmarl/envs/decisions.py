@@ -20,7 +20,7 @@ import os
 import sys
 
 import numpy as np
-from scipy.sparse import coo_array, vstack
+from scipy.sparse import coo_array, hstack, identity, vstack
 
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import SavmarlError
@@ -96,6 +96,29 @@ def _quiet_highs():
     return solver
 
 
+def allowed_moves(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (source, target) zone pairs a zone may send to: its table row, itself excluded."""
+    n = table.shape[0]
+    pairs = sorted({(i, int(j)) for i in range(n) for j in table[i] if int(j) != i})
+    return (np.array([i for i, _ in pairs], np.int64), np.array([j for _, j in pairs], np.int64))
+
+
+def incidence(n: int, sources: np.ndarray, targets: np.ndarray) -> tuple[coo_array, coo_array]:
+    """(n, m) 0/1 matrices: move e leaves zone ``sources[e]`` and enters ``targets[e]``."""
+    m = len(sources)
+    columns = np.arange(m)
+    leaving = coo_array((np.ones(m), (sources, columns)), shape=(n, m))
+    entering = coo_array((np.ones(m), (targets, columns)), shape=(n, m))
+    return leaving, entering
+
+
+def as_moves(n: int, sources: np.ndarray, targets: np.ndarray, flows: np.ndarray) -> np.ndarray:
+    """(n, n) int64 whole vehicles from an LP's flows along the moves (float dust rounded)."""
+    moves = np.zeros((n, n), np.int64)
+    np.add.at(moves, (sources, targets), np.rint(flows).astype(np.int64))
+    return moves
+
+
 class FixedLP:
     """``min c x`` subject to ``row_lower <= A x <= row_upper`` and ``x >= 0``, with ``c`` and
     ``A`` fixed and the row bounds given at each `solve`.
@@ -167,33 +190,26 @@ class RebalanceFlow:
     """
 
     def __init__(self, table: np.ndarray, distance_km: np.ndarray) -> None:
-        n, _ = table.shape
-        edges = sorted({(i, int(j)) for i in range(n) for j in table[i] if int(j) != i})
+        n = table.shape[0]
         self.n = n
-        self.sources = np.array([i for i, _ in edges], np.int64)
-        self.targets = np.array([j for _, j in edges], np.int64)
-        m = len(edges)
+        self.sources, self.targets = allowed_moves(table)
         cost = distance_km[self.sources, self.targets]
         penalty = 10.0 * (float(distance_km.max()) + 1.0)
-        columns = np.arange(m)
+        leaving, entering = incidence(n, self.sources, self.targets)
+        shortfall = identity(n, format="coo")
         # ending count: idle - out + in + shortfall >= desired, i.e. out - in - shortfall <=
         # idle - desired; and out <= idle
-        rows = np.concatenate([self.sources, self.targets, np.arange(n)])
-        cols = np.concatenate([columns, columns, m + np.arange(n)])
-        values = np.concatenate([np.ones(m), -np.ones(m), -np.ones(n)])
-        balance = coo_array((values, (rows, cols)), shape=(n, m + n))
-        supply = coo_array((np.ones(m), (self.sources, columns)), shape=(n, m + n))
-        self.lp = FixedLP(np.concatenate([cost, np.full(n, penalty)]), vstack([balance, supply]))
+        matrix = vstack(
+            [hstack([leaving - entering, -shortfall]), hstack([leaving, coo_array((n, n))])]
+        )
+        self.lp = FixedLP(np.concatenate([cost, np.full(n, penalty)]), matrix)
 
     def solve(self, idle: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """(n, n) int64 moves: ``moves[i, j]`` idle vehicles from zone i to zone j."""
-        moves = np.zeros((self.n, self.n), np.int64)
         if len(self.sources) == 0 or np.array_equal(idle, desired):
-            return moves
+            return np.zeros((self.n, self.n), np.int64)
         try:
             x = self.lp.solve(None, np.concatenate([idle - desired, idle]))
         except SavmarlError as error:
             raise SavmarlError(f"rebalancing flow: {error}") from None
-        flows = np.rint(x[: len(self.sources)]).astype(np.int64)
-        np.add.at(moves, (self.sources, self.targets), flows)
-        return moves
+        return as_moves(self.n, self.sources, self.targets, x[: len(self.sources)])

@@ -76,10 +76,10 @@ def run_seeds(seed: int | None) -> tuple[int, int]:
 
 
 def policy_env_config(
-    policy: PlannerPolicy, config: EnvConfig | None, episode_hours: int, **options: Any
+    policy: PlannerPolicy | type, config: EnvConfig | None, episode_hours: int, **options: Any
 ) -> EnvConfig:
-    """The planner env a policy runs on: ``config`` with ``options``, the policy's decision,
-    the mask in the info and ``episode_hours`` steps."""
+    """The planner env a policy (or its class) runs on: ``config`` with ``options``, the
+    policy's decision, the mask in the info and ``episode_hours`` steps."""
     decision = getattr(policy, "decision", "destination")
     env_config = EnvConfig.build(config, **options)
     if env_config.decision not in ("destination", decision):

@@ -268,11 +268,14 @@ class Simulator:
             raise ConfigError(
                 "route", route, f"{n} destination zones, or an ({n}, {n}) matrix of probabilities"
             )
-        for i, row in enumerate(route):
-            if not np.all(np.isfinite(row)) or row.min() < 0:
-                raise ConfigError(f"route[{i}]", row, "finite probabilities >= 0")
-            if abs(row.sum() - 1.0) > 1e-6:
-                raise ConfigError(f"route[{i}]", row, "probabilities summing to 1")
+        # checked row by row in one pass: the first bad row is named, as a loop would
+        unusable = ~np.isfinite(route).all(axis=1) | (np.nan_to_num(route).min(axis=1) < 0)
+        unsummed = np.abs(route.sum(axis=1) - 1.0) > 1e-6
+        bad = np.flatnonzero(unusable | unsummed)
+        if bad.size:
+            i = int(bad[0])
+            expected = "finite probabilities >= 0" if unusable[i] else "probabilities summing to 1"
+            raise ConfigError(f"route[{i}]", route[i], expected)
         positive = route > 0
         single = positive.sum(axis=1) == 1
         route_dest = np.where(single, positive.argmax(axis=1), -1).astype(np.int64)

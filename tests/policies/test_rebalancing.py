@@ -10,7 +10,7 @@ from savmarl import ConfigError, fleet_v0
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, make_policy
-from savmarl.policies.rebalancing import balance_flows, shares_after
+from savmarl.policies.rebalancing import BalanceLP, shares_after
 from savmarl.scenario import get_builtin
 from tests.cities import line_city
 
@@ -68,13 +68,12 @@ def test_imbalance_pulls_until_the_balances_are_within_two():
 def test_the_flow_lp_balances_exactly_when_it_can():
     excess = np.array([-3.0, 0.0, 3.0])
     sources, targets = np.array([0, 1, 1, 2]), np.array([1, 0, 2, 1])  # neighbours only
-    flows = balance_flows(excess, np.array([0, 0, 5]), np.full(3, 9), sources, targets,
-                          np.array([5.0, 5.0, 5.0, 5.0]))  # fmt: skip
+    lp = BalanceLP(3, sources, targets, np.full(4, 5.0))  # 5 km a move
+    flows = lp.solve(excess, np.array([0, 0, 5]), np.full(3, 9))
     # zone 1 has no idle vehicle to relay, so nothing reaches zone 0: the LP keeps slack
     # rather than park 3 in zone 1 for no gain
     assert flows.tolist() == [[0, 0, 0], [0, 0, 0], [0, 0, 0]]
-    flows = balance_flows(excess, np.array([0, 3, 5]), np.full(3, 9), sources, targets,
-                          np.array([5.0, 5.0, 5.0, 5.0]))  # fmt: skip
+    flows = lp.solve(excess, np.array([0, 3, 5]), np.full(3, 9))
     assert flows.tolist() == [[0, 0, 0], [3, 0, 0], [0, 3, 0]]  # relayed: 2 -> 1 -> 0
     assert shares_after(np.array([0, 3, 5]), flows).tolist() == pytest.approx([3 / 8, 3 / 8, 2 / 8])
 
