@@ -28,7 +28,7 @@ from savmarl.scenario import HOURS_PER_DAY, Scenario
 from savmarl.sim import HourMetrics
 from savmarl.validation import check_integer
 
-POLICIES = ("stay", "imbalance", "lp", "lp_surplus", "mpc", "oracle")
+POLICIES = ("stay", "imbalance", "lp", "lp_surplus", "lp_parking", "mpc", "oracle")
 COMPONENTS = ("wait_cost", "empty_cost", "parking_cost")
 PEAK_QUANTILE = 0.75
 

@@ -36,7 +36,7 @@ from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
 from savmarl.policies import POLICIES, PolicyContext, make_policy, policy_class
-from savmarl.scenario import HOURS_PER_WEEK, list_scenarios, load_scenario
+from savmarl.scenario import HOURS_PER_WEEK, get_builtin, list_scenarios, load_scenario
 from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
@@ -75,9 +75,9 @@ class RunSpec:
     checkpoint_sha256: str | None = None
     """The checkpoint file's digest: the run id follows the weights, not the path."""
     scenario_sha256: str | None = None
-    """A scenario folder's content digest (`Scenario.content_digest`), computed when left
-    None: the run id follows what the folder holds, not its path, so an edited folder gives a
-    new run. Always None for a built-in scenario, whose name fixes its content."""
+    """The scenario's content digest (`Scenario.content_digest`), computed when left None:
+    the run id follows what the scenario holds, not its name or path, so an edited folder or
+    a recalibrated built-in gives a new run."""
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, KINDS)
@@ -102,10 +102,7 @@ class RunSpec:
             check_integer("fleet_size", self.fleet_size, 1)
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ConfigError("scenario", self.scenario, "a built-in name or a path")
-        if self.scenario in list_scenarios():
-            if self.scenario_sha256 is not None:
-                raise ConfigError("scenario_sha256", self.scenario_sha256, "None for a built-in")
-        elif self.scenario_sha256 is None:
+        if self.scenario_sha256 is None:
             object.__setattr__(self, "scenario_sha256", scenario_digest(self.scenario))
 
     @property
@@ -142,8 +139,6 @@ class RunSpec:
         extra = {n: v for n, v in self.env.changed().items() if n not in ("actions", "k")}
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         fields.pop("env")
-        if fields["scenario_sha256"] is None:  # built-in scenarios keep the ids they had
-            fields.pop("scenario_sha256")
         head = {name: fields.pop(name) for name in ("kind", "method", "sharing")}
         return {**head, "actions": self.actions, "k": self.k, **extra, **fields}
 
@@ -160,8 +155,10 @@ class Arm:
 
 
 def scenario_digest(path: str) -> str:
-    """The content digest of the scenario folder at ``path`` (cached while its files are
-    unchanged: an experiment makes many specs of one scenario)."""
+    """The content digest of a built-in scenario, or of the scenario folder at ``path``
+    (cached while its files are unchanged: an experiment makes many specs of one scenario)."""
+    if path in list_scenarios():
+        return get_builtin(path).content_digest()  # built once and cached
     folder = Path(path)
     folder = folder.parent if folder.suffix == ".toml" else folder
     signature = []

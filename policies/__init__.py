@@ -54,6 +54,10 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
             "savmarl.policies.rebalancing:SurplusLPPolicy",
             summary="idle surplus over the coming hour's need sent to zones short of it",
         ),
+        "lp_parking": PolicyEntry(
+            "savmarl.policies.rebalancing:ParkingLPPolicy",
+            summary="lp_surplus, then the surplus left parks where the fee saved beats the drive",
+        ),
         "lp_destination": PolicyEntry(
             "savmarl.policies.lp:LPPolicy",
             summary="the movable fleet shared out by need, one destination per zone",

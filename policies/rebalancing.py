@@ -9,6 +9,8 @@ fleet per zone. The env's min-cost flow carries it out along the action table's 
 * `FluidLPPolicy` (``lp``): Pavone et al.'s rate-balancing fluid LP for the coming hour.
 * `SurplusLPPolicy` (``lp_surplus``): idle surplus over the coming hour's need, sent to zones
   short of theirs.
+* `ParkingLPPolicy` (``lp_parking``): ``lp_surplus``, then what surplus is left parks where
+  the fee saved beats the drive.
 * `BlockBalancePolicy` (``imbalance``): Fagnant & Kockelman's block balance on idle vehicles.
 * `LookaheadPolicy` (``mpc``): receding-horizon planning that simulates the candidate plans
   over the next H hours against the demand model; `OraclePolicy` (``oracle``): the same,
@@ -187,6 +189,66 @@ class SurplusLPPolicy(_CountPolicy):
         return self._lp.solve(surplus, shortage)
 
 
+class ParkingLP:
+    """Send surplus idle vehicles to cheaper parking where the fees saved beat the drive.
+
+    ``min sum (c_e - s_e) x_e`` over the allowed moves, where ``c_e`` is the move's energy
+    cost and ``s_e`` the parking fee it saves over the hours it is expected to stay parked;
+    ``out_i <= surplus_i`` and ``in_i - out_i <= free_i``. Only moves that save (``s_e >
+    c_e``) are ever used; built once and re-solved each hour (`FixedLP`).
+    """
+
+    def __init__(self, n: int, sources: np.ndarray, targets: np.ndarray, gain: np.ndarray):
+        self.n, self.sources, self.targets = n, sources, targets
+        leaving, entering = incidence(n, sources, targets)
+        from scipy.sparse import vstack
+
+        self.useful = gain > 0
+        self.lp = FixedLP(-gain, vstack([leaving, entering - leaving]))
+
+    def solve(self, surplus: np.ndarray, free: np.ndarray) -> np.ndarray:
+        """(n, n) whole vehicles to move."""
+        if not (self.useful & (surplus[self.sources] > 0)).any():
+            return np.zeros((self.n, self.n), np.int64)
+        x = self.lp.solve(None, np.concatenate([surplus, free]).astype(float))
+        return as_moves(self.n, self.sources, self.targets, x)
+
+
+class ParkingLPPolicy(SurplusLPPolicy):
+    """`SurplusLPPolicy`, then the surplus left over parks where it is cheaper (``lp_parking``).
+
+    A zone keeps at home its expected requests over the coming ``hours`` (default 3) plus its
+    queue; the surplus first goes to the zones short of theirs (`TransportLP`), and what is
+    left moves to a reachable zone with free parking where the fee saved over ``hours`` hours
+    exceeds the move's energy cost (`ParkingLP`). Under ``stay`` a vehicle that drops its
+    client where parking is dear stays there, paying, until it is called; this is the simplest
+    plan that weighs the fee against the drive.
+    """
+
+    name = "lp_parking"
+
+    def __init__(self, context: PolicyContext, *, hours: int = 3) -> None:
+        super().__init__(context)
+        self.hours = check_integer("hours", hours, 1)
+        scenario = context.scenario
+        fee = scenario.parking_fee_per_hour
+        saved = (fee[self.sources] - fee[self.targets]) * self.hours
+        energy = scenario.energy_cost_per_km * self._km
+        self._parking = ParkingLP(scenario.n_zones, self.sources, self.targets, saved - energy)
+
+    def moves(self, hour, idle, queued, free):
+        coming = [
+            self._requests[(hour + t) % HOURS_PER_WEEK].sum(axis=1) for t in range(self.hours)
+        ]
+        need = np.ceil(np.sum(coming, axis=0) - 1e-9) + queued
+        surplus = np.maximum(idle - need, 0)
+        shortage = np.minimum(np.maximum(need - idle, 0), free)
+        moves = self._lp.solve(surplus, shortage)
+        left = surplus - moves.sum(axis=1)
+        room = free - moves.sum(axis=0) + moves.sum(axis=1)
+        return moves + self._parking.solve(left, room)
+
+
 class BlockBalancePolicy(_CountPolicy):
     """Fagnant & Kockelman's block balance on idle vehicles, as counts (``imbalance``).
 
@@ -265,9 +327,10 @@ class LookaheadPolicy(_CountPolicy):
     """Receding-horizon planning against the scenario's demand model (``mpc``).
 
     Each hour it weighs candidate plans of hour-start moves: none, and those of ``lp``,
-    ``lp_surplus`` and ``imbalance``. It simulates the next ``horizon`` hours (default 3)
-    under each, from a copy of the current state, against clients drawn from the scenario's
-    rates with the policy's own generator, and carries out the plan of least total cost. This
+    ``lp_surplus``, ``imbalance`` and ``lp_parking``. It simulates the next ``horizon`` hours
+    (default 3) under each, from a copy of the current state, against clients drawn from the
+    scenario's rates with the policy's own generator, and carries out the plan of least total
+    cost. This
     is what an operator who knows the demand model, and can simulate it, can do.
 
     A fluid LP over the horizon, serving clients only from their own zone, was tried first:
@@ -288,6 +351,7 @@ class LookaheadPolicy(_CountPolicy):
             FluidLPPolicy(context),
             SurplusLPPolicy(context),
             BlockBalancePolicy(context),
+            ParkingLPPolicy(context),
         ]
         self.last_costs: list[float] = []
         """The candidate plans' simulated costs at the last decision, "no moves" first."""
@@ -329,6 +393,8 @@ __all__ = [
     "FluidLPPolicy",
     "LookaheadPolicy",
     "OraclePolicy",
+    "ParkingLP",
+    "ParkingLPPolicy",
     "SurplusLPPolicy",
     "BalanceLP",
     "TransportLP",

@@ -120,10 +120,11 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
     headroom = commands.add_parser(
         "headroom",
         help="what relocation could gain: stay, the baselines, mpc and the oracle",
-        description="Run stay, imbalance, lp, lp_surplus, mpc and the perfect-information "
-        "oracle on the same weeks and report each one's weekly cost, wait, served share and "
-        "empty km, the share of stay's cost each saves (by cost component, and in peak and "
-        "off-peak hours), and stay's off-peak wait against the intra-zone floor.",
+        description="Run stay, imbalance, lp, lp_surplus, lp_parking, mpc and the "
+        "perfect-information oracle on the same weeks and report each one's weekly cost, "
+        "wait, served share and empty km, the share of stay's cost each saves (by cost "
+        "component, and in peak and off-peak hours), and stay's off-peak wait against the "
+        "intra-zone floor.",
     )
     headroom.add_argument("name", metavar="NAME_OR_PATH", type=scenario_arg)
     headroom.add_argument("--weeks", type=weeks_arg, default=1, help="weeks per run")

@@ -76,7 +76,7 @@ REQUIRED_KEYS = (
     "units",
     "value_of_time",
 )
-OPTIONAL_KEYS = ("description", "max_pickup_min")
+OPTIONAL_KEYS = ("description", "max_pickup_min", "version")
 DEFAULT_MAX_PICKUP_MIN = math.inf
 """The pick-up radius of a scenario file that predates the field: any distance, as before."""
 VALUE_OF_TIME_KEYS = ("distribution", "median", "sigma")
@@ -597,6 +597,7 @@ def _build(
             max_wait_min=manifest["max_wait_min"],
             max_pickup_min=manifest.get("max_pickup_min", DEFAULT_MAX_PICKUP_MIN),
             description=manifest.get("description", ""),
+            version=manifest.get("version", ""),
         )
     except ScenarioError as error:
         origin = origins.get(error.field)
@@ -852,6 +853,7 @@ def _manifest_text(scenario: Scenario, arrays: str) -> str:
         "format_version": FORMAT_VERSION,
         "name": scenario.name,
         "description": scenario.description,
+        "version": scenario.version,
         "arrays": arrays,
         "fleet_size": scenario.fleet_size,
         "energy_cost_per_km": scenario.energy_cost_per_km,

@@ -199,6 +199,9 @@ class Scenario:
     scenario file without the field) is any distance."""
     description: str = ""
     """Free text: where the scenario comes from and what it assumes."""
+    version: str = ""
+    """The calibration's version, such as ``"2"``: a built-in scenario whose numbers change
+    gets a new version, named in its docs and by ``savmarl scenario show``."""
 
     def __post_init__(self) -> None:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -288,6 +291,8 @@ class Scenario:
         set_("max_pickup_min", float(radius))
         if not isinstance(self.description, str):
             raise ScenarioError("description", self.description, "a string")
+        if not isinstance(self.version, str) or len(self.version) > 40:
+            raise ScenarioError("version", self.version, "a string of at most 40 characters")
 
     # ------------------------------------------------------------------ derived facts
     @property
@@ -339,7 +344,8 @@ class Scenario:
         return self.replace(fleet_size=int(fleet_size), initial_vehicles=placement)
 
     def content_digest(self) -> str:
-        """A SHA-256 hex digest of what the simulator sees: every field but ``description``.
+        """A SHA-256 hex digest of what the simulator sees: every field but the ``description``
+        and the ``version``, which label the content rather than make it.
 
         Arrays are hashed in a canonical form (little-endian float64 or int64 with their
         shape), so equal scenarios have equal digests whichever file form they came from. Run
@@ -350,7 +356,7 @@ class Scenario:
             return cached
         digest = hashlib.sha256(b"savmarl.scenario.content/1")
         for f in dataclasses.fields(self):
-            if f.name == "description":
+            if f.name in ("description", "version"):
                 continue
             value = getattr(self, f.name)
             if isinstance(value, np.ndarray):

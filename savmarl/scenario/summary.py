@@ -38,6 +38,7 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
     vot = scenario.value_of_time
     return {
         "name": scenario.name,
+        "version": scenario.version,
         "description": scenario.description,
         "zones": scenario.n_zones,
         "fleet_size": scenario.fleet_size,
@@ -73,8 +74,9 @@ def format_summary(summary: dict[str, Any]) -> str:
     fee = summary["parking_fee_per_hour"]
     vot = summary["value_of_time"]
     peak = summary["peak_hour"]
+    version = f" version {summary['version']}" if summary["version"] else ""
     lines = [
-        f"{summary['name']}: {summary['zones']} zones, {summary['fleet_size']:,} SAVs, "
+        f"{summary['name']}{version}: {summary['zones']} zones, {summary['fleet_size']:,} SAVs, "
         f"{summary['parking_spaces']:,} parking spaces (${fee['min']:.2f}-${fee['max']:.2f}/h)",
         f"trips per day: {days}",
         f"peak hour: {peak['label']} with {peak['trips']:,.0f} trips",

@@ -24,8 +24,6 @@ from savmarl.io import atomic_output, locked_folder
 
 K2 = EnvConfig(k=2)  # tiny3 has 3 zones
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
-BUILTIN_RUN_ID = "dqn-centralised-nearest4-seed3-7bc731e9b0"
-"""A built-in scenario's run id, as every earlier savmarl made it: run stores stay valid."""
 
 
 def _city(tmp_path: Path) -> Path:
@@ -43,10 +41,17 @@ def _triple_demand(folder: Path) -> None:
     demand.write_text("\n".join(lines) + "\n")
 
 
-def test_built_in_scenarios_keep_their_run_ids():
+def test_a_built_in_scenario_s_run_id_follows_its_content(monkeypatch):
+    from savmarl.experiments import runs
+    from savmarl.scenario import get_builtin
+
     spec = RunSpec("train", "dqn", seed=3, weeks=10)
-    assert spec.scenario_sha256 is None and "scenario_sha256" not in spec.as_dict()
-    assert spec.run_id == BUILTIN_RUN_ID
+    atlanta21 = get_builtin("atlanta21")
+    assert spec.scenario_sha256 == atlanta21.content_digest()
+    recalibrated = atlanta21.replace(energy_cost_per_km=0.12)
+    monkeypatch.setattr(runs, "get_builtin", lambda name: recalibrated)
+    again = RunSpec("train", "dqn", seed=3, weeks=10)
+    assert again.scenario == spec.scenario and again.run_id != spec.run_id
 
 
 def test_an_edited_scenario_folder_gives_a_new_run_and_fresh_results(tmp_path):

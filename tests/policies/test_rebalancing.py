@@ -9,7 +9,7 @@ import pytest
 from savmarl import ConfigError, fleet_v0
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
-from savmarl.policies import PolicyContext, make_policy
+from savmarl.policies import PolicyContext, make_policy, policy_class
 from savmarl.policies.rebalancing import BalanceLP, shares_after
 from savmarl.scenario import get_builtin
 from tests.cities import line_city
@@ -133,3 +133,48 @@ def test_a_horizon_below_one_is_refused():
 
     with pytest.raises(ConfigError, match="horizon"):
         LookaheadPolicy(tidal(), horizon=0)
+
+
+def dear_and_cheap(fees=(6.0, 0.5), spaces=(20, 20)) -> PolicyContext:
+    """Two zones 5 km apart; one request an hour inside zone 0, where parking is dear."""
+    demand = np.zeros((168, 2, 2))
+    demand[:, 0, 0] = 1.0
+    scenario = line_city(spaces=spaces, initial=(10, 0), fees=fees)
+    return PolicyContext(scenario.replace(demand_per_hour=demand), action_table(scenario, "all"))
+
+
+def test_lp_parking_sends_the_surplus_where_the_fee_saved_beats_the_drive():
+    # zone 0 keeps its 3 expected requests of the next 3 hours; its other 7 idle vehicles save
+    # (6 - 0.5) $/h x 3 h = $16.50 each against a 5 km drive, so all 7 go to zone 1
+    assert moves("lp_parking", dear_and_cheap(), [10, 0]) == [[0, 7], [0, 0]]
+    # ... as many as zone 1 can park
+    assert moves("lp_parking", dear_and_cheap(), [10, 0], free=[10, 4]) == [[0, 4], [0, 0]]
+    # a saving of (1.0 - 0.9) x 3 = $0.30 does not pay for the 5 km drive ($0.50): no move
+    assert moves("lp_parking", dear_and_cheap(fees=(1.0, 0.9)), [10, 0]) == [[0, 0], [0, 0]]
+    # and vehicles never leave for dearer parking
+    assert moves("lp_parking", dear_and_cheap(fees=(0.5, 6.0)), [10, 0]) == [[0, 0], [0, 0]]
+
+
+def test_mpc_picks_the_plan_whose_simulated_cost_is_least():
+    # the tidal city: zone 0 loses 2 vehicles an hour and starts with none idle; sending
+    # vehicles back at the hour's start is the obvious right plan, and mpc must pick it
+    context = tidal(rate=2.0, initial=(0, 6))
+    policy = make_policy("mpc", context)
+    env = fleet_v0.parallel_env(
+        scenario=context.scenario, centralised=True, decision="rebalance", actions="all",
+        mask_mode="info", episode_hours=6,
+    )  # fmt: skip
+    _, infos = env.reset(seed=0)
+    policy.reset(0)
+    policy.what_if = env.core.what_if
+    policy.act(None, None, infos["planner"])
+    costs = policy.last_costs
+    assert len(costs) == 1 + len(policy.planners)
+    assert min(costs) < costs[0]  # some plan beats standing still...
+    assert policy.last_moves[1, 0] > 0  # ...and the one taken sends vehicles back to zone 0
+    assert costs[int(np.argmin(costs))] == min(costs)
+
+
+def test_lp_parking_needs_an_hour_at_least():
+    with pytest.raises(ConfigError, match="hours"):
+        policy_class("lp_parking")(tidal(), hours=0)

@@ -70,7 +70,7 @@ def test_weekday_has_morning_and_evening_peaks(scenario):
     hourly = weekday_hours(scenario)
     midday, night = hourly[12], hourly[3]
     for peak_hour in (7, 8, 17):
-        assert hourly[peak_hour] > 1.3 * midday
+        assert hourly[peak_hour] > 1.2 * midday
         assert hourly[peak_hour] > 10 * night
     assert hourly[12] > hourly[3]
 
@@ -83,11 +83,13 @@ def test_weekend_is_lighter_and_shaped_differently(scenario):
     weekday_shape = hours[:24] / hours[:24].sum()
     saturday_shape = hours[120:144] / hours[120:144].sum()
     assert not np.allclose(weekday_shape, saturday_shape, atol=0.01)
-    # Later and midday-centred: the weekend peak falls between 11:00 and 16:00, and the
-    # weekend's morning-peak hour carries a smaller share than a weekday's.
+    # Later and midday-centred: the weekend peak falls between 11:00 and 16:00, the
+    # weekend's morning-peak hour carries a smaller share than a weekday's, and the night
+    # is livelier.
     assert 11 <= int(saturday_shape.argmax()) <= 15
     assert saturday_shape[7] < weekday_shape[7]
-    assert saturday_shape.max() < weekday_shape.max()
+    # flatter: a livelier night against its peak than a weekday's
+    assert saturday_shape.max() / saturday_shape.min() < weekday_shape.max() / weekday_shape.min()
 
 
 def test_commute_asymmetry(scenario):
@@ -99,6 +101,35 @@ def test_commute_asymmetry(scenario):
     # Suburbs send more to the core in the morning than they get back from it.
     assert demand[8, OUTER, CORE].sum() > demand[8, CORE, OUTER].sum()
     assert demand[17, CORE, OUTER].sum() > demand[17, OUTER, CORE].sum()
+
+
+def test_jobs_and_residents_follow_the_sources():
+    from savmarl.scenario.builtins import atlanta21 as brief
+
+    _, ring, _ = brief._zones()
+    residents, jobs = brief.residents_and_jobs(ring)
+    assert residents.sum() == pytest.approx(1) and jobs.sum() == pytest.approx(1)
+    intown, suburbs = jobs[ring < 2].sum(), jobs[ring == 2].sum()
+    assert intown / suburbs == pytest.approx(brief.JOBS_WITHIN_3_MI_PCT / brief.JOBS_3_TO_10_MI_PCT)
+    assert jobs[CORE] == pytest.approx(brief.CORE_SHARE_OF_INTOWN_JOBS * intown)
+
+
+def test_trips_leave_home_in_the_morning_and_return_in_the_evening(scenario):
+    demand = scenario.demand_per_hour
+    net_out = demand.sum(axis=2) - demand.sum(axis=1)  # (168, n) departures - arrivals
+    # the intown districts house more people than jobs: they empty at 8:00 and fill at 18:00
+    assert np.all(net_out[8, INNER] > 0) and np.all(net_out[18, INNER] < 0)
+    assert net_out[8, CORE] < 0 < net_out[18, CORE]
+    # each day balances: every zone receives what it sends
+    daily = net_out.reshape(7, 24, -1).sum(axis=1)
+    assert np.allclose(daily, 0, atol=1e-6)
+
+
+def test_the_calibration_has_a_version(scenario):
+    from savmarl.scenario.summary import format_summary, scenario_summary
+
+    assert scenario.version == "2"
+    assert format_summary(scenario_summary(scenario)).startswith("atlanta21 version 2:")
 
 
 def test_some_intra_zone_trips(scenario):

@@ -50,24 +50,42 @@ CORE_STREET_KM = 3.0  # a leg to or from the core drives its last or first 3 km 
 ACCESS_EGRESS_MIN = 2.0  # kerbside pick-up and drop-off added to every trip
 
 # ---------------------------------------------------------------------------------- demand
+VERSION = "2"
+"""The calibration's version, shown by ``savmarl scenario show`` and in its docs. Version 1
+(savmarl 0.1) had symmetric non-commute trips and a job-heavy core; version 2 takes trip
+purposes, their timing and the location of jobs from the sources named below."""
 WEEKDAY_TRIPS = 30_000.0  # expected requests per weekday; the rates are scaled to it exactly
 WEEKEND_TRIP_RATIO = 0.75  # a weekend day carries ~75% of a weekday's trips
-# Gravity weights per zone by ring (core, inner, outer): where trips start from home and where
-# work and other activities pull them. The core is job-heavy, the suburbs residential and lighter.
-HOME_WEIGHT = (1.0, 3.0, 2.0)
-WORK_WEIGHT = (8.0, 3.0, 0.8)
+# Trip purposes (BTS, Journal of Transportation and Statistics 6(1), paper 2, table 1, from
+# NHTS person trips): 73.4% of trips have one end at home; work is the attraction of 12.0% of
+# intrazonal and 22.3% of interzonal trips, about 20% at this city's mix.
+HOME_BASED_SHARE = 0.734
+COMMUTE_SHARE = 0.20  # home-based work: half to work in the morning, half home in the evening
+# Where people live, per km2 by ring (core, inner, outer). Assumed: the City of Atlanta averages
+# about 1,440 residents/km2 (2020 census: 498,715 on 347 km2); intown districts are denser,
+# the suburbs inside and around I-285 lighter.
+RESIDENTS_PER_KM2 = (2500.0, 2000.0, 1000.0)
+# Where jobs are (Brookings, Kneebone 2013, "Job Sprawl Stalls"): 9.9% of metro Atlanta's jobs
+# lie within 3 miles of downtown and 25.5% between 3 and 10 miles (64.6% beyond, outside this
+# city). The core and the inner ring stand for the first band, the suburbs for the second.
+JOBS_WITHIN_3_MI_PCT = 9.9
+JOBS_3_TO_10_MI_PCT = 25.5
+CORE_SHARE_OF_INTOWN_JOBS = 0.5  # assumed: Downtown holds half of the jobs within 3 miles
 DETERRENCE_KM = 4.0  # gravity deterrence exp(-d / 4 km): most trips are local or intown
 INTRA_ZONE_FACTOR = 1.0  # trips inside a zone follow the same gravity law as the others
-COMMUTE_SHARE = 0.2  # share of weekday trips that are directional commutes (half each way)
 # Hour-of-day shares (hour, share) of the commute to work and the commute home.
 TO_WORK_HOURS = ((6, 0.15), (7, 0.40), (8, 0.35), (9, 0.10))
 TO_HOME_HOURS = ((15, 0.10), (16, 0.25), (17, 0.35), (18, 0.25), (19, 0.05))
-# Non-commute weekday trips follow the NHTS all-purpose departure profile (% of trips by hour).
+# Home-based other trips (errands, shopping, leisure) leave home by the NHTS all-purpose
+# departure profile and come back after a dwell; Fagnant & Kockelman (2014) schedule a return
+# for 78% of outbound trips. The dwell's hour shares are assumed (a mean of 2.2 hours).
+DWELL_HOURS = ((1, 0.35), (2, 0.30), (3, 0.20), (4, 0.15))
 NHTS_PROFILE_PCT = (
     0.25, 0.10, 0.06, 0.09, 0.40, 1.14, 3.12, 7.22, 7.02, 7.91, 8.45, 8.76,
     8.36, 7.34, 7.25, 7.48, 7.25, 6.50, 4.64, 2.91, 2.08, 0.98, 0.46, 0.25,
 )  # fmt: skip
-# Weekend trips: a later, flatter day centred on early afternoon, non-directional.
+# Weekend trips: a later, flatter day centred on early afternoon, home-based as on weekdays
+# but with no commute.
 WEEKEND_CENTRE_H = 14.0  # clock time of the weekend peak
 WEEKEND_SPREAD_H = 4.0  # standard deviation of the bell, hours
 WEEKEND_FLOOR = 0.03  # night-time floor relative to the peak hour (late-night outings)
@@ -148,27 +166,60 @@ def _hour_shares(pairs: tuple[tuple[int, float], ...]) -> np.ndarray:
     return shares / shares.sum()
 
 
+def _returns(outbound: np.ndarray) -> np.ndarray:
+    """(24,) hour shares of the trips home that follow ``outbound`` after the dwell."""
+    back = np.zeros(HOURS_PER_DAY)
+    for hours, share in DWELL_HOURS:
+        back += share * np.roll(outbound, hours)  # the latest returns wrap past midnight
+    return back / back.sum()
+
+
+def residents_and_jobs(ring: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) residents and jobs per zone, each as a share of the city's total."""
+    residents = np.array(RESIDENTS_PER_KM2)[ring] * np.array(ZONE_AREA_KM2)[ring]
+    intown = JOBS_WITHIN_3_MI_PCT
+    per_ring = (
+        intown * CORE_SHARE_OF_INTOWN_JOBS,
+        intown * (1 - CORE_SHARE_OF_INTOWN_JOBS),
+        JOBS_3_TO_10_MI_PCT,
+    )
+    jobs = np.array(per_ring)[ring] / np.bincount(ring)[ring]  # a ring's jobs, shared equally
+    return residents / residents.sum(), jobs / jobs.sum()
+
+
 def _demand_per_hour(distance: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    """(168, n, n) request rates: weekday commute + other trips, weekend other trips."""
-    home = np.array(HOME_WEIGHT)[ring]
-    work = np.array(WORK_WEIGHT)[ring]
+    """(168, n, n) request rates by purpose: commutes, trips from home and back, the rest."""
+    home, jobs = residents_and_jobs(ring)
+    activity = 0.5 * (home + jobs)  # errands and leisure go where people work and live
     deterrence = np.exp(-distance / DETERRENCE_KM)
     np.fill_diagonal(deterrence, INTRA_ZONE_FACTOR * np.diag(deterrence))
-    to_work = _gravity(home, work, deterrence)  # morning: suburbs and intown into the core
-    to_home = _gravity(work, home, deterrence)  # evening: the reverse
-    other = _gravity(home + work, home + work, deterrence)  # errands, leisure: symmetric
+    to_work = _gravity(home, jobs, deterrence)  # morning: from where people live to their jobs
+    from_home = _gravity(home, activity, deterrence)  # errands and leisure from home...
+    # ...and each matrix's transpose is the way back
+    other = _gravity(activity, activity, deterrence)  # trips with neither end at home
 
     nhts = np.array(NHTS_PROFILE_PCT) / sum(NHTS_PROFILE_PCT)
+    home_other = HOME_BASED_SHARE - COMMUTE_SHARE
     weekday = WEEKDAY_TRIPS * (
-        (1 - COMMUTE_SHARE) * nhts[:, None, None] * other
-        + 0.5 * COMMUTE_SHARE * _hour_shares(TO_WORK_HOURS)[:, None, None] * to_work
-        + 0.5 * COMMUTE_SHARE * _hour_shares(TO_HOME_HOURS)[:, None, None] * to_home
+        0.5 * COMMUTE_SHARE * _hour_shares(TO_WORK_HOURS)[:, None, None] * to_work
+        + 0.5 * COMMUTE_SHARE * _hour_shares(TO_HOME_HOURS)[:, None, None] * to_work.T
+        + 0.5 * home_other * nhts[:, None, None] * from_home
+        + 0.5 * home_other * _returns(nhts)[:, None, None] * from_home.T
+        + (1 - HOME_BASED_SHARE) * nhts[:, None, None] * other
     )
     clock = np.arange(HOURS_PER_DAY) + 0.5  # mid-hour
     bell = np.exp(-0.5 * ((clock - WEEKEND_CENTRE_H) / WEEKEND_SPREAD_H) ** 2)
     weekend_shape = WEEKEND_FLOOR + (1 - WEEKEND_FLOOR) * bell
     weekend_shape /= weekend_shape.sum()
-    weekend = WEEKDAY_TRIPS * WEEKEND_TRIP_RATIO * weekend_shape[:, None, None] * other
+    weekend = (
+        WEEKDAY_TRIPS
+        * WEEKEND_TRIP_RATIO
+        * (
+            0.5 * HOME_BASED_SHARE * weekend_shape[:, None, None] * from_home
+            + 0.5 * HOME_BASED_SHARE * _returns(weekend_shape)[:, None, None] * from_home.T
+            + (1 - HOME_BASED_SHARE) * weekend_shape[:, None, None] * other
+        )
+    )
     return np.concatenate([weekday] * 5 + [weekend] * 2)
 
 
@@ -199,4 +250,5 @@ def build_atlanta21() -> Scenario:
         max_wait_min=MAX_WAIT_MIN,
         max_pickup_min=MAX_PICKUP_MIN,
         description=DESCRIPTION,
+        version=VERSION,
     )
