@@ -153,7 +153,15 @@ def test_headroom_reports_every_policy_against_stay(capsys):
     assert main(["scenario", "headroom", str(TINY3), "--seeds", "2", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     policies = report["policies"]
-    assert list(policies) == ["stay", "imbalance", "lp", "lp_surplus", "mpc", "oracle"]
+    assert list(policies) == [
+        "stay",
+        "imbalance",
+        "lp",
+        "lp_surplus",
+        "lp_parking",
+        "mpc",
+        "oracle",
+    ]
     stay = np.array(policies["stay"]["weekly_total_cost_per_seed"])
     for name, row in policies.items():
         saved = row["saving_share_of_stay"]

@@ -1,8 +1,9 @@
 """The built-in ``atlanta21`` scenario: a synthetic 21-zone Atlanta-like metro.
 
 The study this stands in for ("Deep Reinforcement Learning for Shared Autonomous Vehicles (SAV)
-Fleet Management") used a 21-zone Atlanta layout whose data is not public. Everything here is an
-assumption, built in closed form (no randomness), and documented in ``docs/scenarios/atlanta21.md``.
+Fleet Management") used a 21-zone Atlanta layout whose data is not public. It is built in closed
+form (no randomness); each figure is a named constant below, taken from a named source where one
+exists and otherwise an assumption, all documented in ``docs/scenarios/atlanta21.md``.
 
 Layout: one downtown core zone, an inner ring of 6 zones at 4.5 km and an outer suburban ring of
 14 zones at alternately 10 and 12 km, about 1,000 km2 in all. Zones are numbered core first, then
@@ -111,9 +112,10 @@ DESCRIPTION = (
     "for Shared Autonomous Vehicles (SAV) Fleet Management', whose zone data is not public. One "
     "downtown core, 6 intown zones at 4.5 km and 14 suburbs at 10-12 km; road distance is 1.3 x "
     "straight line; hourly speeds slow in the 7-9 and 16-19 peaks and on core streets; demand is "
-    "a gravity model scaled to 30,000 trips per weekday, commuting into the core in the morning "
-    "and out in the evening, with flatter weekends at 75% of a weekday; 1,000 SAVs; parking "
-    "scarce and dear downtown, cheap in the suburbs. Every number is an assumption: see "
+    "a gravity model scaled to 30,000 trips per weekday, with trip purposes and departure times "
+    "from NHTS, jobs placed by Brookings' figures for Atlanta, commutes and trips from home that "
+    "return in the evening, and flatter weekends at 75% of a weekday; 1,000 SAVs; parking scarce "
+    "and dear downtown, cheap in the suburbs. Version 2; sources and assumptions in "
     "docs/scenarios/atlanta21.md."
 )
 
