@@ -155,3 +155,15 @@ def test_registry():
 def test_unknown_name_raises_scenario_error(name):
     with pytest.raises(ScenarioError, match="one of: atlanta21"):
         get_builtin(name)
+
+
+def test_version_1_can_still_be_built():
+    v1, v2 = build_atlanta21(version="1"), build_atlanta21()
+    assert v1.version == "1" and v2.version == "2"
+    assert np.array_equal(v1.distance_km, v2.distance_km)
+    assert not np.array_equal(v1.demand_per_hour, v2.demand_per_hour)
+    assert v1.content_digest() != v2.content_digest()
+    # version 1's core: a job-heavy weight of 8 drew 5,851 weekday trips, version 2's 3,099
+    assert v1.demand_per_hour[:24, 0].sum() == pytest.approx(5851, abs=1)
+    with pytest.raises(ScenarioError, match="version"):
+        build_atlanta21(version="3")

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from savmarl.scenario import Scenario, ValueOfTime, get_builtin
+from savmarl.scenario.builtins.atlanta21 import build_atlanta21
 from savmarl.sim import Requests, Simulator
 
 TESTS = Path(__file__).resolve().parent
@@ -136,7 +137,8 @@ def assert_same_requests(a: Requests, b: Requests) -> None:
 
 @pytest.fixture(scope="module")
 def atlanta_sim() -> Simulator:
-    return Simulator(get_builtin("atlanta21"))
+    # version 1's morning peak outgrows the queue's initial ring buffer within 30 hours
+    return Simulator(build_atlanta21(version="1"))
 
 
 def test_different_seeds_give_different_clients(atlanta_sim):

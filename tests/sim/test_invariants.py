@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from savmarl.scenario import Scenario, ValueOfTime, get_builtin, proportional_placement
+from savmarl.scenario.builtins.atlanta21 import build_atlanta21
 from savmarl.sim import HourMetrics, InvariantError, Simulator, check_invariants
 from savmarl.sim.state import (
     CRUISING,
@@ -163,7 +164,7 @@ def test_atlanta21_keeps_invariants_for_a_week_of_random_decisions():
 @pytest.fixture(scope="module")
 def running_sim() -> Simulator:
     """atlanta21 early on Monday under random decisions, once every vehicle state is present."""
-    sim = Simulator(get_builtin("atlanta21"))
+    sim = Simulator(build_atlanta21(version="1"))  # its peaks bring every state in a day
     sim.reset(seed=5)
     rng = np.random.default_rng(6)
     while not all(count > 0 for count in sim.vehicles_by_state().values()):

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from savmarl.errors import ScenarioError
 from savmarl.scenario.model import HOURS_PER_DAY, Scenario, ValueOfTime, proportional_placement
 
 NAME = "atlanta21"
@@ -52,9 +53,11 @@ ACCESS_EGRESS_MIN = 2.0  # kerbside pick-up and drop-off added to every trip
 
 # ---------------------------------------------------------------------------------- demand
 VERSION = "2"
-"""The calibration's version, shown by ``savmarl scenario show`` and in its docs. Version 1
-(savmarl 0.1) had symmetric non-commute trips and a job-heavy core; version 2 takes trip
-purposes, their timing and the location of jobs from the sources named below."""
+"""The calibration's version, shown by ``savmarl scenario show`` and in its docs. Version 1 had
+symmetric non-commute trips and a job-heavy core; version 2 takes trip purposes, their timing
+and the location of jobs from the sources named below. ``build_atlanta21(version="1")`` still
+builds version 1, so its results can be reproduced."""
+VERSIONS = ("1", "2")
 WEEKDAY_TRIPS = 30_000.0  # expected requests per weekday; the rates are scaled to it exactly
 WEEKEND_TRIP_RATIO = 0.75  # a weekend day carries ~75% of a weekday's trips
 # Trip purposes (BTS, Journal of Transportation and Statistics 6(1), paper 2, table 1, from
@@ -225,16 +228,51 @@ def _demand_per_hour(distance: np.ndarray, ring: np.ndarray) -> np.ndarray:
     return np.concatenate([weekday] * 5 + [weekend] * 2)
 
 
-def build_atlanta21() -> Scenario:
+# Version 1's demand: home and work weights per zone by ring, 20% commutes and the other 80%
+# symmetric within each hour.
+V1_HOME_WEIGHT = (1.0, 3.0, 2.0)
+V1_WORK_WEIGHT = (8.0, 3.0, 0.8)
+
+
+def _demand_v1(distance: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """(168, n, n) version 1's rates: weekday commutes + symmetric other trips."""
+    home = np.array(V1_HOME_WEIGHT)[ring]
+    work = np.array(V1_WORK_WEIGHT)[ring]
+    deterrence = np.exp(-distance / DETERRENCE_KM)
+    np.fill_diagonal(deterrence, INTRA_ZONE_FACTOR * np.diag(deterrence))
+    to_work = _gravity(home, work, deterrence)
+    other = _gravity(home + work, home + work, deterrence)
+    nhts = np.array(NHTS_PROFILE_PCT) / sum(NHTS_PROFILE_PCT)
+    weekday = WEEKDAY_TRIPS * (
+        (1 - COMMUTE_SHARE) * nhts[:, None, None] * other
+        + 0.5 * COMMUTE_SHARE * _hour_shares(TO_WORK_HOURS)[:, None, None] * to_work
+        + 0.5
+        * COMMUTE_SHARE
+        * _hour_shares(TO_HOME_HOURS)[:, None, None]
+        * _gravity(work, home, deterrence)
+    )
+    clock = np.arange(HOURS_PER_DAY) + 0.5
+    bell = np.exp(-0.5 * ((clock - WEEKEND_CENTRE_H) / WEEKEND_SPREAD_H) ** 2)
+    weekend_shape = WEEKEND_FLOOR + (1 - WEEKEND_FLOOR) * bell
+    weekend_shape /= weekend_shape.sum()
+    weekend = WEEKDAY_TRIPS * WEEKEND_TRIP_RATIO * weekend_shape[:, None, None] * other
+    return np.concatenate([weekday] * 5 + [weekend] * 2)
+
+
+def build_atlanta21(version: str = VERSION) -> Scenario:
     """Build the synthetic ``atlanta21`` scenario (deterministic; see docs/scenarios/atlanta21.md).
 
-    The fleet starts parked in proportion to each zone's daily trip origins, capped at its
-    parking spaces, so an episode does not open with the fleet stranded in the suburbs.
+    ``version`` picks the calibration (`VERSIONS`); the default is the current one, which
+    ``get_builtin("atlanta21")`` returns. The fleet starts parked in proportion to each zone's
+    daily trip origins, capped at its parking spaces, so an episode does not open with the fleet
+    stranded in the suburbs.
     """
+    if version not in VERSIONS:
+        raise ScenarioError("version", version, "one of " + ", ".join(VERSIONS))
     names, ring, centroids = _zones()
     distance = _distance_km(centroids, ring)
     spaces = np.array(PARKING_SPACES)[ring]
-    demand = _demand_per_hour(distance, ring)
+    demand = _demand_per_hour(distance, ring) if version == "2" else _demand_v1(distance, ring)
     return Scenario(
         name=NAME,
         zone_ids=tuple(range(len(names))),
@@ -252,5 +290,5 @@ def build_atlanta21() -> Scenario:
         max_wait_min=MAX_WAIT_MIN,
         max_pickup_min=MAX_PICKUP_MIN,
         description=DESCRIPTION,
-        version=VERSION,
+        version=version,
     )

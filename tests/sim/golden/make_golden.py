@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from savmarl.scenario import get_builtin
+from savmarl.scenario.builtins.atlanta21 import build_atlanta21
 from savmarl.sim import Simulator
 
 GOLDEN = Path(__file__).with_name("atlanta21_random_seed7_48h.json")
@@ -24,11 +24,12 @@ HOURS = 48
 
 
 def golden_run(legacy: bool = False) -> list[dict]:
-    """48 hours of atlanta21, seed 7, destinations drawn uniformly from all zones.
+    """48 hours of atlanta21 version 1 (the calibration both runs were recorded on), seed 7,
+    destinations drawn uniformly from all zones.
 
     ``legacy``: no pick-up radius, and parked vehicles leave with their zone's decision.
     """
-    scenario = get_builtin("atlanta21")
+    scenario = build_atlanta21(version="1")
     if legacy:
         scenario = scenario.replace(max_pickup_min=math.inf)
     sim = Simulator(scenario)
