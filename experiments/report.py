@@ -257,7 +257,7 @@ def _pyplot():
     try:
         import matplotlib
     except ImportError:
-        raise SavmarlError("the figures need matplotlib: pip install 'savmarl[plot]'") from None
+        raise SavmarlError("the figures need matplotlib, a dependency of savmarl") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

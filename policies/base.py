@@ -27,8 +27,9 @@ class Policy(ABC):
     """Maps the planner's view of an hour to one action index per zone.
 
     ``observation`` is the study's (3n,) state, ``action_mask`` the (n, A) int8 mask and
-    ``info`` the env's info of the previous step (``info["zones"]`` holds per-zone counts; see
-    docs/envs.md). Policies draw randomness only from the generator made in `reset`.
+    ``info`` the env's info of the previous step (flat: ``info["zone_movable"]`` and the other
+    per-zone counts, ``info["hour_of_week"]``; see docs/envs.md). Policies draw randomness only
+    from the generator made in `reset`.
     """
 
     name: str = ""

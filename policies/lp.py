@@ -3,11 +3,11 @@
 Each hour the policy solves a transportation problem with HiGHS (`scipy.optimize.linprog`):
 
 * **supply** ``s_i``: the vehicles the coming decision can move in zone i,
-  ``info["zones"]["movable"]`` (parked there now, plus those dropping a client there within
+  ``info["zone_movable"]`` (parked there now, plus those dropping a client there within
   the hour);
 * **need** ``d_j``: the coming hour's expected requests originating in zone j (the scenario's
   demand rates at that hour of week) plus the clients waiting there now,
-  ``info["zones"]["waiting"]``;
+  ``info["zone_waiting"]``;
 * **target** ``t_j = d_j * sum(s) / sum(d)``: the movable vehicles shared out in proportion to
   need, so that targets and supply have the same total. The fleet is rarely the size of the
   coming hour's demand, so absolute needs could not all be met, or would leave vehicles
@@ -32,8 +32,8 @@ reach can meet the target. The shortfall is never hidden: `last_unmet` holds the
 target in vehicles and `total_unmet` its sum since `reset`. A solver failure raises
 `RuntimeError`; it is never replaced by a silent "stay".
 
-**Hour of week.** The policy reads the hour it decides for from the info of the previous step,
-``info["metrics"]["hour_of_week"] + 1``. At reset there are no metrics yet, so it takes the
+**Hour of week.** The policy reads the hour it decides for from the info,
+``info["hour_of_week"]``, at reset as after every step. Given an info without it, it takes the
 hour whose demand shares match the observation's, hour 0 (Monday 00:00) when that matches.
 
 **From flows to destinations.** The env gives each zone one destination an hour, which all its
@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from savmarl.envs.core import METRICS_KEY, ZONES_KEY
+from savmarl.envs.core import ZONE_PREFIX
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
@@ -157,10 +157,9 @@ class LPPolicy(Policy):
 
     def hour_of_week(self, observation: np.ndarray, info: Mapping[str, Any]) -> int:
         """The hour of week the coming decision is for."""
-        metrics = info.get(METRICS_KEY)
-        if metrics is not None:
-            return (int(metrics["hour_of_week"]) + 1) % HOURS_PER_WEEK
-        # at reset: the hour whose expected demand shares are the observation's, hour 0 first
+        if "hour_of_week" in info:
+            return int(info["hour_of_week"]) % HOURS_PER_WEEK
+        # no clock in the info: the hour whose demand shares are the observation's, 0 first
         n = self.context.scenario.n_zones
         error = np.abs(self._shares - np.asarray(observation[:n], dtype=float)).max(axis=1)
         return 0 if error[0] <= _SHARE_TOLERANCE else int(np.argmin(error))
@@ -178,9 +177,8 @@ class LPPolicy(Policy):
     ) -> np.ndarray:
         table = self.context.action_table
         n = table.shape[0]
-        zones = info[ZONES_KEY]
-        movable = np.asarray(zones["movable"], dtype=float)
-        waiting = np.asarray(zones["waiting"], dtype=float)
+        movable = np.asarray(info[ZONE_PREFIX + "movable"], dtype=float)
+        waiting = np.asarray(info[ZONE_PREFIX + "waiting"], dtype=float)
         hour = self.hour_of_week(observation, info)
         target = self.targets(hour, movable, waiting)
         if movable.sum() <= 0 or target.sum() <= 0:

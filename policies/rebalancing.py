@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from savmarl.envs.core import ZONES_KEY
+from savmarl.envs.core import ZONE_PREFIX
 from savmarl.envs.decisions import FixedLP, allowed_moves, as_moves, incidence
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
@@ -119,12 +119,11 @@ class _CountPolicy(Policy):
     def state(info: Mapping[str, Any]) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
         """The hour, and per zone the idle vehicles, the queued clients and free spaces."""
         try:
-            zones = info[ZONES_KEY]
             return (
                 int(info["hour_of_week"]),
-                np.asarray(zones["parked"], np.int64),
-                np.asarray(zones["queued"], np.int64),
-                np.asarray(zones["free_parking"], np.int64),
+                np.asarray(info[ZONE_PREFIX + "parked"], np.int64),
+                np.asarray(info[ZONE_PREFIX + "queued"], np.int64),
+                np.asarray(info[ZONE_PREFIX + "free_parking"], np.int64),
             )
         except KeyError as missing:
             raise ConfigError("info", f"no {missing}", "the info of a savmarl env") from None

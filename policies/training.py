@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from savmarl.envs.core import METRICS_KEY, EnvConfig
+from savmarl.envs.core import EnvConfig, metrics_from_info
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import atomic_output, make_folder, write_csv_atomic
@@ -171,7 +171,7 @@ def train(
             next_state, next_mask, hour_reward, over, info = view.step(chosen)
             check_finite(hour_reward, "the reward", learner.steps)
             learner.observe(state, mask, chosen, hour_reward, next_state, next_mask, over)
-            hours.append(HourMetrics.from_dict(info[METRICS_KEY]))
+            hours.append(metrics_from_info(info))
             total += hour_reward
             state, mask = next_state, next_mask
         summary = summarize(hours, scenario.fleet_size)

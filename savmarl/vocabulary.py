@@ -32,3 +32,6 @@ zone index is an input), or one network per zone."""
 
 BACKENDS = ("local", "ray")
 """Where an experiment's runs execute: local processes or a Ray cluster."""
+
+PLANNER_ID = "savmarl/FleetPlanner-v0"
+"""The Gymnasium id of the one-planner env, registered on ``import savmarl``."""

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -36,6 +38,12 @@ FORBIDDEN_BELOW = {
     "envs": ("torch",),
 }
 """Third-party packages a layer and every layer under it must not import."""
+FRONT_DOOR = {"savmarl": ("gymnasium",)}
+"""The one exception, by module: ``savmarl/__init__.py`` registers the Gymnasium planner id, so
+that ``import savmarl`` is all ``gymnasium.make``, ``make_vec`` and ``register_envs(savmarl)``
+need. Gymnasium 1.x dropped entry-point plugins, so the registration must run at import. It
+imports gymnasium and nothing of the envs: the id's entry point is a string, and savmarl.envs,
+PettingZoo and torch load only when an env is made (`test_import_savmarl_registers_only`)."""
 
 
 def module_files() -> dict[str, Path]:
@@ -119,8 +127,21 @@ def test_lower_layers_import_no_rl_library(layer):
         if layer_of(module) <= top
         for imported, line in imports_of(path, module)
         if imported.split(".")[0] in forbidden
+        and imported.split(".")[0] not in FRONT_DOOR.get(module, ())
     ]
     assert not bad, "\n".join(bad)
+
+
+def test_import_savmarl_registers_only():
+    """``import savmarl`` registers the planner, and loads no env, PettingZoo nor torch."""
+    code = (
+        "import sys, savmarl, gymnasium\n"
+        "assert 'savmarl/FleetPlanner-v0' in gymnasium.registry\n"
+        "print(sorted(m for m in ('savmarl.envs', 'pettingzoo', 'torch', 'supersuit')"
+        " if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
 
 
 BARE = re.compile(r"^(policies|experiments)(\.\w+)*(:\w+)?$")

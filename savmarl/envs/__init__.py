@@ -1,24 +1,32 @@
 """Thin adapters over the simulator: the PettingZoo parallel env and the one-agent planner.
 
-Importing this package registers the planner with Gymnasium as ``savmarl/FleetPlanner-v0``.
+``import savmarl`` registers the planner with Gymnasium as ``savmarl/FleetPlanner-v0``.
 """
 
 from __future__ import annotations
 
-import gymnasium
-
-from savmarl.envs.core import METRICS_KEY, EnvConfig, FleetCore
+from savmarl.envs.core import (
+    METRIC_NAMES,
+    METRIC_PREFIX,
+    ZONE_COUNTS,
+    ZONE_PREFIX,
+    EnvConfig,
+    FleetCore,
+    metrics_from_info,
+)
 from savmarl.envs.gym_planner import FleetPlannerEnv
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
-
-PLANNER_ID = "savmarl/FleetPlanner-v0"
-
-if PLANNER_ID not in gymnasium.registry:
-    gymnasium.register(id=PLANNER_ID, entry_point="savmarl.envs.gym_planner:FleetPlannerEnv")
+from savmarl.envs.wrappers import RLlibMaskLayout
+from savmarl.vocabulary import PLANNER_ID
 
 __all__ = [
-    "METRICS_KEY",
+    "METRIC_NAMES",
+    "METRIC_PREFIX",
     "PLANNER_ID",
+    "ZONE_COUNTS",
+    "ZONE_PREFIX",
+    "RLlibMaskLayout",
+    "metrics_from_info",
     "EnvConfig",
     "FleetCore",
     "FleetParallelEnv",

@@ -7,6 +7,7 @@ which the same observations, masks and rewards are handed out.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,10 +27,41 @@ from savmarl.sim import HourMetrics, Simulator, sample_hours
 from savmarl.validation import check_choice, check_flag, check_integer, is_integer
 from savmarl.vocabulary import ACTION_KINDS, DECISIONS, MASK_MODES, RENDER_MODES, REWARDS
 
-METRICS_KEY = "metrics"
-"""``info[METRICS_KEY]`` holds the hour's `HourMetrics.as_dict()`."""
-ZONES_KEY = "zones"
-"""``info[ZONES_KEY]`` holds per-zone counts an operator knows at the decision time."""
+METRIC_PREFIX = "metric_"
+"""``info[METRIC_PREFIX + name]`` is the last simulated hour's `HourMetrics` entry ``name``."""
+METRIC_NAMES: tuple[str, ...] = (
+    *(f.name for f in dataclasses.fields(HourMetrics)),
+    "paper_reward",
+    "total_cost",
+)
+"""The entries of `HourMetrics.as_dict`, each under ``METRIC_PREFIX + name`` in every info."""
+ZONE_PREFIX = "zone_"
+"""``info[ZONE_PREFIX + name]`` is an (n,) int64 array of per-zone counts (`ZONE_COUNTS`)."""
+ZONE_COUNTS = ("parked", "movable", "queued", "waiting", "vehicles", "free_parking")
+"""The per-zone counts an operator knows when it decides, each under ``ZONE_PREFIX + name``."""
+_METRIC_ZEROS = {
+    METRIC_PREFIX + f.name: (0 if f.type in (int, "int") else 0.0)
+    for f in dataclasses.fields(HourMetrics)
+} | {METRIC_PREFIX + "paper_reward": 0.0, METRIC_PREFIX + "total_cost": 0.0}
+"""The metric entries before any hour is simulated, with the types a step gives them."""
+
+
+def metric_entries(metrics: HourMetrics | None) -> dict[str, int | float]:
+    """The flat ``metric_*`` info entries of an hour's metrics (all 0 before the first hour).
+
+    Every value is a Python ``int`` or ``float`` of the field's own type, at reset as at every
+    step, so clients that build tensor specs from the reset info see fixed dtypes.
+    """
+    if metrics is None:
+        return dict(_METRIC_ZEROS)
+    values = metrics.as_dict()
+    start = len(METRIC_PREFIX)
+    return {key: type(zero)(values[key[start:]]) for key, zero in _METRIC_ZEROS.items()}
+
+
+def metrics_from_info(info: Mapping[str, Any]) -> HourMetrics:
+    """The `HourMetrics` of the hour an info reports, rebuilt from its ``metric_*`` entries."""
+    return HourMetrics.from_dict({name: info[METRIC_PREFIX + name] for name in METRIC_NAMES})
 
 
 def resolve_scenario(scenario: str | Scenario) -> Scenario:
@@ -209,13 +241,25 @@ class FleetCore:
         self.last_metrics = None
         self._mask = action_mask(self.sim, self.table, self._parked_move)
 
+    def require_reset(self, what: str) -> None:
+        """Raise a clear error if ``what`` is asked of an env that was never reset."""
+        if self._mask is None:
+            raise RuntimeError(f"{what} before reset(): call reset() first")
+
     def global_observation(self) -> np.ndarray:
         """The study's (3n,) state: demand share, fleet share, free-parking share per zone."""
+        self.require_reset("state()")
         return planner_observation(self.sim)
 
     def mask(self) -> np.ndarray:
         """(n, A) int8 action mask of the coming hour."""
+        self.require_reset("the action mask")
         return self._mask
+
+    def flat_mask(self) -> np.ndarray:
+        """(n * A,) bool: the mask flattened zone by zone, the form sb3-contrib's
+        ``MaskablePPO`` takes for a ``MultiDiscrete`` action."""
+        return self.mask().astype(bool).reshape(-1)
 
     def step(self, actions: np.ndarray) -> tuple[float, dict[str, Any], bool]:
         """Simulate one hour under the zones' joint action (see `savmarl.envs.decisions`).
@@ -224,6 +268,7 @@ class FleetCore:
         ``"distribution"``: (n, A) weights; ``"rebalance"``: (n,) desired shares.
         Returns the reward, the info shared by every agent and whether the episode is over.
         """
+        self.require_reset("step()")
         sim = self.sim
         decision = self.config.decision
         if decision == "destination":
@@ -240,32 +285,45 @@ class FleetCore:
             metrics = sim.step(np.arange(self.n_zones), rebalance=moves)
         self.last_metrics = metrics
         self._mask = action_mask(sim, self.table, self._parked_move)
-        info = {**self.reset_info(), METRICS_KEY: metrics.as_dict(), "illegal_actions": illegal}
+        info = self.info(illegal)
         return metrics.reward(self.config.reward), info, self.sim.hour >= self.episode_hours
 
-    def reset_info(self) -> dict[str, Any]:
-        """The info every step carries, also given at reset: per-zone counts, no metrics yet.
+    def info(self, illegal_actions: int = 0) -> dict[str, Any]:
+        """The flat, numeric info of the coming decision: the same keys at reset and every step.
 
-        ``info["hour_of_week"]`` is the hour the coming decision is for. ``info["zones"]`` maps
-        ``parked``, ``movable`` (what the coming decision could move:
-        vehicles due to drop off, and parked ones where the decision moves them), ``queued``
-        (clients waiting unassigned, by origin),
-        ``waiting`` (clients by origin), ``vehicles`` (busy or not) and ``free_parking`` to
-        (n,) integer arrays.
+        * ``hour_of_week``: the hour the coming decision is for (0 = Monday 00:00);
+        * ``elapsed_hours``: hours simulated in the episode (0 at reset);
+        * ``illegal_actions``: actions of the last step applied as "stay" (0 at reset);
+        * ``zone_parked``, ``zone_movable`` (what the coming decision could move: vehicles due
+          to drop off, and parked ones where the decision moves them), ``zone_queued`` (clients
+          waiting unassigned, by origin), ``zone_waiting`` (clients by origin),
+          ``zone_vehicles`` (busy or not), ``zone_free_parking``: (n,) int64 arrays;
+        * ``metric_<name>`` for every entry of the last hour's `HourMetrics.as_dict`
+          (`METRIC_NAMES`), all 0 at reset.
+
+        Every call returns new arrays; the envs copy them again for each agent.
         """
+        self.require_reset("info()")
         sim = self.sim
-        return {
-            "illegal_actions": 0,
-            "hour_of_week": sim.hour_of_week,
-            ZONES_KEY: {
-                "parked": sim.parked_per_zone(),
-                "movable": sim.movable_vehicles(parked=self._parked_move),
-                "queued": sim.queued_per_zone(),
-                "waiting": sim.waiting_per_zone(),
-                "vehicles": sim.vehicles_per_zone(),
-                "free_parking": sim.free_parking(),
-            },
+        counts = {
+            "parked": sim.parked_per_zone(),
+            "movable": sim.movable_vehicles(parked=self._parked_move),
+            "queued": sim.queued_per_zone(),
+            "waiting": sim.waiting_per_zone(),
+            "vehicles": sim.vehicles_per_zone(),
+            "free_parking": sim.free_parking(),
         }
+        return {
+            "hour_of_week": int(sim.hour_of_week),
+            "elapsed_hours": int(sim.hour),
+            "illegal_actions": int(illegal_actions),
+            **{ZONE_PREFIX + name: np.array(counts[name], np.int64) for name in ZONE_COUNTS},
+            **metric_entries(self.last_metrics),
+        }
+
+    def reset_info(self) -> dict[str, Any]:
+        """The info at reset: `info` with no illegal action and every metric 0."""
+        return self.info()
 
     def what_if(
         self, plans: list[np.ndarray], hours: int, rng: np.random.Generator | None = None

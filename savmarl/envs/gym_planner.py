@@ -19,9 +19,13 @@ class FleetPlannerEnv(gym.Env):
     The Gymnasium form of `savmarl.envs.parallel.FleetPlannerParallelEnv`: same core, same
     dynamics, reward and info. Takes a scenario, and an `EnvConfig` or its fields as keyword
     arguments (``mask_mode`` is always ``"info"``). Observation ``Box(0, 1, (3n,), float32)``;
-    action ``MultiDiscrete([A] * n)``; ``info["action_mask"]`` holds one (A,) int8 mask per
-    zone, the tuple ``action_space.sample(mask=...)`` takes; the hour's metrics are
-    ``info["metrics"]``. Episodes end by truncation after ``episode_hours`` steps.
+    action ``MultiDiscrete([A] * n)``. The mask comes in three forms: ``info["action_mask"]``
+    holds one (A,) int8 mask per zone, the tuple ``action_space.sample(mask=...)`` takes;
+    ``info["action_mask_array"]`` is the same as one (n, A) int8 array, which vector envs batch;
+    `action_masks` returns it flattened to (n * A,) bool for sb3-contrib's ``MaskablePPO``.
+    The rest of the info is flat and numeric, with the same keys at reset and every step
+    (`savmarl.envs.core.FleetCore.info`; the hour's metrics are ``info["metric_<name>"]``).
+    Episodes end by truncation after ``episode_hours`` steps.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
@@ -48,14 +52,22 @@ class FleetPlannerEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.core.reset(self.np_random, self.config.episode_hours)
-        info = self.core.reset_info()
-        info[self.core.mask_key] = tuple(self.core.mask().copy())
-        return self.core.global_observation(), info
+        return self.core.global_observation(), self._with_mask(self.core.reset_info())
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         reward, info, done = self.core.step(self.core.planner_actions(action))
-        info[self.core.mask_key] = tuple(self.core.mask().copy())
-        return self.core.global_observation(), float(reward), False, bool(done), info
+        observation = self.core.global_observation()
+        return observation, float(reward), False, bool(done), self._with_mask(info)
+
+    def action_masks(self) -> np.ndarray:
+        """(n * A,) bool mask of the coming hour, zone by zone: what ``MaskablePPO`` reads."""
+        return self.core.flat_mask()
+
+    def _with_mask(self, info: dict[str, Any]) -> dict[str, Any]:
+        mask = self.core.mask()
+        info[self.core.mask_key] = tuple(mask.copy())
+        info[self.core.mask_key + "_array"] = mask.copy()
+        return info
 
     def render(self) -> np.ndarray | None:
         return self.core.render()

@@ -39,7 +39,7 @@ class _FleetEnvBase(ParallelEnv):
         return self._action_spaces[agent]
 
     def state(self) -> np.ndarray:
-        """The study's global (3n,) state, for centralised critics."""
+        """The study's global (3n,) state, for centralised critics; an error before `reset`."""
         return self.core.global_observation()
 
     def reset(
@@ -47,10 +47,11 @@ class _FleetEnvBase(ParallelEnv):
     ) -> tuple[dict[str, Any], dict[str, dict]]:
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
+        if seed is not None:
+            self._seed_action_spaces(seed)
         self.core.reset(self._np_random, int(self.max_cycles))
         self.agents = list(self.possible_agents)
-        info = self.core.reset_info()
-        infos = {agent: dict(info) for agent in self.agents}
+        infos = self._infos(self.core.reset_info())
         return self._observations(infos), infos
 
     def step(self, actions: dict[str, Any]):
@@ -67,7 +68,7 @@ class _FleetEnvBase(ParallelEnv):
         rewards = dict.fromkeys(agents, float(reward))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, bool(done))
-        infos = {agent: dict(info) for agent in agents}
+        infos = self._infos(info)
         observations = self._observations(infos)
         if done:
             self.agents = []
@@ -75,6 +76,20 @@ class _FleetEnvBase(ParallelEnv):
 
     def render(self) -> np.ndarray | None:
         return self.core.render()
+
+    def _infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
+        """One info per live agent, none sharing a dict or an array with another."""
+        return {
+            agent: {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in info.items()}
+            for agent in self.agents
+        }
+
+    def _seed_action_spaces(self, seed: int) -> None:
+        """Seed each agent's action space from the reset seed, apart from the env's streams."""
+        # entropy (seed, 1) is not the env's SeedSequence(seed) nor one of its children
+        children = np.random.SeedSequence([seed, 1]).spawn(len(self.possible_agents))
+        for agent, child in zip(self.possible_agents, children, strict=True):
+            self._action_spaces[agent].seed(int(child.generate_state(1)[0]))
 
     def close(self) -> None:
         self.core.close()
@@ -131,8 +146,11 @@ class FleetParallelEnv(_FleetEnvBase):
     ``start_hour``, ``render_mode`` (see `savmarl.envs.core.EnvConfig`).
 
     ## Info
-    ``info["metrics"]``: the hour's `HourMetrics.as_dict()` (waits, km, costs, counts);
-    ``info["illegal_actions"]``: actions applied as "stay" this hour.
+    Flat and numeric, with the same keys at reset and at every step (`FleetCore.info`):
+    ``hour_of_week``, ``elapsed_hours``, ``illegal_actions`` (actions applied as "stay" this
+    hour), the (n,) per-zone counts ``zone_parked`` ... ``zone_free_parking`` and the hour's
+    metrics ``metric_<name>`` (`HourMetrics.as_dict()`: waits, km, costs, counts; 0 at reset).
+    Each agent gets its own dict and arrays.
 
     ## Version History
     * v0: initial release.
@@ -152,7 +170,8 @@ class FleetParallelEnv(_FleetEnvBase):
                 }
             )
         self._observation_spaces = dict.fromkeys(self.possible_agents, observation)
-        self._action_spaces = dict.fromkeys(self.possible_agents, self.core.zone_action_space())
+        # one space object per agent, so that each is seeded on its own
+        self._action_spaces = {a: self.core.zone_action_space() for a in self.possible_agents}
         self.state_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
         self._identity = np.eye(n, dtype=np.float32)
 
@@ -188,8 +207,8 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
     * Observation: the study's ``Box(0, 1, (3n,), float32)``. With ``mask_mode="dict"``,
       ``Dict(observation=..., action_mask=Tuple(n x Box(0, 1, (A,), int8)))``, the per-zone
       masks in the tuple form that ``MultiDiscrete.sample(mask=...)`` takes; with
-      ``mask_mode="info"``, ``info["action_mask"]`` is the same tuple
-      (``np.stack`` makes it an (n, A) array).
+      ``mask_mode="info"``, ``info["action_mask"]`` is the same tuple and
+      ``info["action_mask_array"]`` the same masks as one (n, A) int8 array.
     * Action: every zone's, stacked: ``MultiDiscrete([A] * n)`` for ``"destination"``,
       ``Box(0, 1, (n, A))`` for ``"distribution"``, ``Box(0, 1, (n,))`` for ``"rebalance"``.
     """
@@ -217,5 +236,7 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
         if self.config.mask_mode == "dict":
             key = self.core.mask_key
             return {"planner": {"observation": observation, key: tuple(mask.copy())}}
-        infos["planner"][self.core.mask_key] = tuple(mask.copy())
+        key = self.core.mask_key
+        infos["planner"][key] = tuple(mask.copy())
+        infos["planner"][key + "_array"] = mask.copy()
         return {"planner": observation}

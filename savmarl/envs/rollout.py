@@ -8,7 +8,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from savmarl.envs.core import METRICS_KEY, EnvConfig
+from savmarl.envs.core import EnvConfig, metrics_from_info
 from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario
@@ -65,7 +65,7 @@ def play_episode(
         observations, rewards, _, _, infos = env.step({"planner": action})
         reward += rewards["planner"]
         illegal += infos["planner"]["illegal_actions"]
-        hours.append(HourMetrics.from_dict(infos["planner"][METRICS_KEY]))
+        hours.append(metrics_from_info(infos["planner"]))
     return Episode(hours, reward, illegal)
 
 

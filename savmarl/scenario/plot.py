@@ -45,7 +45,7 @@ def draw_map(
         from matplotlib.figure import Figure
     except ImportError:
         raise ConfigError(
-            "plot", "matplotlib is not installed", "pip install 'savmarl[plot]'"
+            "plot", "matplotlib is not installed", "matplotlib, a dependency of savmarl"
         ) from None
     from savmarl.io import write_atomic
 

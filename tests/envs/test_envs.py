@@ -16,7 +16,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import savmarl.envs
 from savmarl import ConfigError, fleet_v0
-from savmarl.envs import METRICS_KEY, EnvConfig
+from savmarl.envs import EnvConfig, metrics_from_info
 from savmarl.envs.planner import nearest_zones
 from savmarl.scenario import get_builtin
 from tests.cities import line_city
@@ -69,7 +69,7 @@ def test_a_distribution_routes_freed_vehicles_and_leaves_parked_ones():
     for _ in range(8):
         parked = env.core.sim.parked_per_zone()
         _, _, _, _, infos = env.step({"planner": everywhere})
-        relocations += infos["planner"][METRICS_KEY]["relocations"]
+        relocations += infos["planner"]["metric_relocations"]
         # weight on a masked choice counts as illegal; nothing else here is
         assert infos["planner"]["illegal_actions"] <= n
     assert relocations > 0  # freed vehicles drew other zones
@@ -87,7 +87,7 @@ def test_rebalance_moves_idle_vehicles_towards_the_desired_shares():
     info = infos["planner"]
     assert info["illegal_actions"] == 0
     # every idle vehicle outside zone 0 leaves for it (those that find it full cruise on)
-    assert info[METRICS_KEY]["relocations"] == idle.sum() - idle[0] > 0
+    assert info["metric_relocations"] == idle.sum() - idle[0] > 0
 
 
 def test_the_rebalancing_flow_is_minimal_on_a_line():
@@ -166,9 +166,9 @@ def test_shared_reward_info_and_truncation():
         actions = {agent: 0 for agent in env.agents}
         _, rewards, terminations, truncations, infos = env.step(actions)
         steps += 1
-        metrics = infos["zone_0"][METRICS_KEY]
+        metrics = metrics_from_info(infos["zone_0"])
         assert len(set(rewards.values())) == 1
-        assert rewards["zone_3"] == pytest.approx(metrics["paper_reward"])
+        assert rewards["zone_3"] == pytest.approx(metrics.paper_reward)
         assert not any(terminations.values())
         assert all(type(flag) is bool for flag in truncations.values())
         assert all(truncations.values()) == (steps == 168)
@@ -182,7 +182,7 @@ def test_total_cost_reward():
     env.reset(seed=0)
     for _ in range(10):
         _, rewards, _, _, infos = env.step({agent: 0 for agent in env.agents})
-        assert rewards["zone_0"] == pytest.approx(-infos["zone_0"][METRICS_KEY]["total_cost"])
+        assert rewards["zone_0"] == pytest.approx(-infos["zone_0"]["metric_total_cost"])
 
 
 def test_episode_length_and_start_day_are_configurable():
@@ -191,7 +191,7 @@ def test_episode_length_and_start_day_are_configurable():
     hours = []
     while env.agents:
         *_, infos = env.step({})
-        hours.append(infos["zone_0"][METRICS_KEY]["hour_of_week"])
+        hours.append(infos["zone_0"]["metric_hour_of_week"])
     assert hours == [120, 121, 122, 123, 124]
 
 
@@ -212,7 +212,7 @@ def test_a_zone_without_movable_vehicles_may_only_stay():
     # zone 1's illegal choice falls back to stay; zone 0 stays: nothing moves
     _, _, _, _, infos = env.step({"zone_0": 0, "zone_1": 0})
     assert infos["zone_0"]["illegal_actions"] == 1
-    assert infos["zone_0"][METRICS_KEY]["relocations"] == 0
+    assert infos["zone_0"]["metric_relocations"] == 0
 
 
 def test_missing_and_out_of_range_actions_fall_back_to_stay():
@@ -220,9 +220,9 @@ def test_missing_and_out_of_range_actions_fall_back_to_stay():
     env.reset(seed=0)
     *_, infos = env.step({"zone_0": 7})  # out of range; zone_1 missing
     assert infos["zone_0"]["illegal_actions"] == 2
-    assert infos["zone_0"][METRICS_KEY]["relocations"] == 0
+    assert infos["zone_0"]["metric_relocations"] == 0
     *_, infos = env.step({"zone_0": np.int64(1)})  # a legal move: zone 0 -> zone 1
-    assert infos["zone_0"][METRICS_KEY]["relocations"] == 1
+    assert infos["zone_0"]["metric_relocations"] == 1
 
 
 def test_actions_for_unknown_agents_are_an_error():
@@ -306,7 +306,7 @@ def test_centralised_and_parallel_envs_give_the_same_trajectory():
         observations, rewards, _, _, infos = zones.step(actions)
         planner_obs, planner_rewards, _, _, planner_infos = planner.step({"planner": joint})
         assert planner_rewards["planner"] == rewards["zone_0"]
-        assert planner_infos["planner"][METRICS_KEY] == infos["zone_0"][METRICS_KEY]
+        assert metrics_from_info(planner_infos["planner"]) == metrics_from_info(infos["zone_0"])
     assert planner.agents == []
 
 
@@ -325,7 +325,7 @@ def test_pickle_round_trip_continues_identically():
         observations, infos = step_a[0], step_a[4]
         copy_obs, copy_infos = step_b[0], step_b[4]
         assert step_a[1] == step_b[1]
-        assert step_a[4]["zone_0"][METRICS_KEY] == step_b[4]["zone_0"][METRICS_KEY]
+        assert metrics_from_info(step_a[4]["zone_0"]) == metrics_from_info(step_b[4]["zone_0"])
         for agent in observations:
             np.testing.assert_array_equal(observations[agent], copy_obs[agent])
 
@@ -341,7 +341,8 @@ trace = []
 while env.agents:
     actions = {a: int(rng.choice(np.flatnonzero(infos[a]["action_mask"]))) for a in env.agents}
     observations, rewards, _, _, infos = env.step(actions)
-    trace.append({"reward": rewards["zone_0"], "metrics": infos["zone_0"]["metrics"],
+    metrics = {k: v for k, v in infos["zone_0"].items() if k.startswith("metric_")}
+    trace.append({"reward": rewards["zone_0"], "metrics": metrics,
                   "obs": observations["zone_4"].tolist(), "state": env.state().tolist()})
 print(json.dumps(trace))
 """
@@ -360,7 +361,8 @@ def test_many_steps_repeat_exactly_in_new_processes():
     assert len(first) == 72
     assert first == second
     other = _trace(seed=5)
-    assert [h["metrics"]["requests"] for h in other] != [h["metrics"]["requests"] for h in first]
+    requests = [[h["metrics"]["metric_requests"] for h in trace] for trace in (first, other)]
+    assert requests[0] != requests[1]
 
 
 def test_supersuit_vector_env_runs_a_full_episode():

@@ -176,7 +176,7 @@ def test_lp_finds_the_optimal_flows_worked_out_by_hand():
     # as a policy: zone 0's largest flow is to zone 2 (2 of its 3); zone 1 keeps its vehicle
     ctx = context(shortcut_city())
     policy = LPPolicy(ctx)
-    info = {"zones": {"movable": np.array([3, 1, 0]), "waiting": np.zeros(3, int)}}
+    info = {"zone_movable": np.array([3, 1, 0]), "zone_waiting": np.zeros(3, int)}
     obs = observation([0.25, 0.25, 0.5], [0.75, 0.25, 0])
     assert destinations(policy, ctx, obs, mask_for(ctx, [3, 1, 0]), info) == [2, 1, 2]
     assert policy.last_unmet == pytest.approx(0.0, abs=1e-9)
@@ -189,7 +189,7 @@ def test_lp_targets_scale_need_including_waiting_clients_to_the_supply():
     np.testing.assert_allclose(
         policy.targets(0, np.array([2, 0, 0]), np.array([0, 0, 3])), [0, 0, 2]
     )
-    info = {"zones": {"movable": np.array([2, 0, 0]), "waiting": np.array([0, 0, 3])}}
+    info = {"zone_movable": np.array([2, 0, 0]), "zone_waiting": np.array([0, 0, 3])}
     obs = observation([0, 0, 0], [1, 0, 0])
     assert destinations(policy, ctx, obs, mask_for(ctx, [2, 0, 0]), info) == [2, 1, 2]
 
@@ -198,7 +198,7 @@ def test_lp_respects_the_action_table_and_records_what_it_cannot_reach():
     near = context(city(initial=(4, 0, 0), origins=(0, 0, 4)), NEAREST, k=2)
     policy = LPPolicy(near)
     obs = observation([0, 0, 1], [1, 0, 0])
-    info = {"zones": {"movable": np.array([4, 0, 0]), "waiting": np.zeros(3, int)}}
+    info = {"zone_movable": np.array([4, 0, 0]), "zone_waiting": np.zeros(3, int)}
     # zone 0 reaches only itself and zone 1, which needs nothing: all 4 stay, 4 unmet in zone 2
     assert destinations(policy, near, obs, mask_for(near, [4, 0, 0]), info) == [0, 1, 2]
     assert policy.last_flows[0, 2] == 0
@@ -212,7 +212,7 @@ def test_lp_respects_the_action_table_and_records_what_it_cannot_reach():
 def test_lp_flow_conversion_largest_and_sampled():
     # supply 3 in zone 0; targets (0, 2, 1): flows 0->1 = 2 and 0->2 = 1, nothing stays
     ctx = context(city(origins=(0, 2, 1)))
-    info = {"zones": {"movable": np.array([3, 0, 0]), "waiting": np.zeros(3, int)}}
+    info = {"zone_movable": np.array([3, 0, 0]), "zone_waiting": np.zeros(3, int)}
     obs = observation([0, 2 / 3, 1 / 3], [1, 0, 0])
     mask = mask_for(ctx, [3, 0, 0])
     assert destinations(LPPolicy(ctx), ctx, obs, mask, info)[0] == 1
@@ -230,9 +230,9 @@ def test_lp_reads_the_hour_of_week_from_the_info_and_the_observation():
     demand[7, 1, 0] = 5.0  # only hour 7 (Monday 07:00) has its demand in zone 1
     policy = LPPolicy(context(scenario.replace(demand_per_hour=demand)))
     obs_hour_7 = observation([0, 1, 0], [1, 0, 0])
-    assert policy.hour_of_week(obs_hour_7, {"metrics": {"hour_of_week": 6}}) == 7
-    assert policy.hour_of_week(obs_hour_7, {"metrics": {"hour_of_week": 167}}) == 0
-    assert policy.hour_of_week(obs_hour_7, {}) == 7  # at reset: the matching hour
+    assert policy.hour_of_week(obs_hour_7, {"hour_of_week": 6}) == 6  # the info's clock wins
+    assert policy.hour_of_week(obs_hour_7, {"hour_of_week": 167}) == 167
+    assert policy.hour_of_week(obs_hour_7, {}) == 7  # no clock: the matching hour
     assert policy.hour_of_week(observation([0, 0, 1], [1, 0, 0]), {}) == 0
 
 

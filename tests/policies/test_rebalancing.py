@@ -122,7 +122,9 @@ def test_a_planner_without_an_env_to_simulate_is_a_clear_error():
     policy = make_policy("oracle", tidal())
     info = {
         "hour_of_week": 0,
-        "zones": {"parked": [0, 6], "queued": [0, 0], "free_parking": [10, 4]},
+        "zone_parked": [0, 6],
+        "zone_queued": [0, 0],
+        "zone_free_parking": [10, 4],
     }
     with pytest.raises(ConfigError, match="simulates plans"):
         policy.act(np.zeros(6, np.float32), None, info)
