@@ -79,10 +79,20 @@ class _FleetEnvBase(ParallelEnv):
 
     def _infos(self, info: dict[str, Any]) -> dict[str, dict[str, Any]]:
         """One info per live agent, none sharing a dict or an array with another."""
-        return {
-            agent: {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in info.items()}
-            for agent in self.agents
-        }
+        agents = self.agents
+        # each array copied once for all agents: agent i gets row i of the block
+        rows = [
+            (key, list(np.repeat(value[None], len(agents), axis=0)))
+            for key, value in info.items()
+            if isinstance(value, np.ndarray)
+        ]
+        infos = {}
+        for i, agent in enumerate(agents):
+            own = dict(info)
+            for key, block in rows:
+                own[key] = block[i]
+            infos[agent] = own
+        return infos
 
     def _seed_action_spaces(self, seed: int) -> None:
         """Seed each agent's action space from the reset seed, apart from the env's streams."""
