@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all bench bench-import lint clean manhattan61
+.PHONY: demo test test-all test-clients bench bench-import lint clean manhattan61
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,34 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -m "not clients"
 
+# The RL libraries of examples/, each example trained for a handful of steps (pytest -m clients).
+# Their venvs are apart from .venv: RLlib pins gymnasium==1.2.2 and gets one of its own. torch
+# goes in first, pinned, and examples/constraints.txt holds it there.
+CLIENTS := .venv-clients
+CLIENT_PIP = -m pip install --quiet
+CLIENT_INSTALL = $(PYTHON) -m venv $(CLIENTS)/$(1) \
+	&& $(CLIENTS)/$(1)/bin/python $(CLIENT_PIP) --upgrade pip \
+	&& $(CLIENTS)/$(1)/bin/python $(CLIENT_PIP) torch==2.13.0 \
+	&& $(CLIENTS)/$(1)/bin/python $(CLIENT_PIP) -c examples/constraints.txt -e . \
+		-r examples/requirements-$(1).txt
+
+$(CLIENTS)/torch/.installed: pyproject.toml examples/constraints.txt examples/requirements-torch.txt examples/requirements-benchmarl.txt
+	rm -rf $(CLIENTS)/torch
+	$(call CLIENT_INSTALL,torch)
+	# BenchMARL without its video dependencies (torchvision, av): requirements-torch.txt has the rest
+	$(CLIENTS)/torch/bin/python $(CLIENT_PIP) --no-deps -r examples/requirements-benchmarl.txt
+	touch $@
+
+$(CLIENTS)/rllib/.installed: pyproject.toml examples/constraints.txt examples/requirements-rllib.txt
+	rm -rf $(CLIENTS)/rllib
+	$(call CLIENT_INSTALL,rllib)
+	touch $@
+
+test-clients: $(CLIENTS)/torch/.installed $(CLIENTS)/rllib/.installed
+	SAVMARL_REQUIRE_CLIENTS="torchrl benchmarl sb3_contrib stable_baselines3" \
+		$(CLIENTS)/torch/bin/python -m pytest -m clients tests/clients -q
+	SAVMARL_REQUIRE_CLIENTS="ray.rllib" $(CLIENTS)/rllib/bin/python -m pytest -m clients tests/clients -q
+
 bench: $(STAMP)
 	$(BIN)/savmarl bench
 
@@ -42,5 +70,5 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check savmarl policies experiments tests
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis .ruff_cache
+	rm -rf $(VENV) $(CLIENTS) .pytest_cache .hypothesis .ruff_cache
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
