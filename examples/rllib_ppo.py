@@ -36,11 +36,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a handful of steps only")
     quick = parser.parse_args().quick
-    hours, iterations = (4, 1) if quick else (24, 3)
+    hours, iterations = (4, 1) if quick else (24, 2)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     register_env("savmarl_zones", make_env)
     env_options = {"scenario": "atlanta21", "mask_mode": "dict", "episode_hours": hours}
-    batch = 21 * hours * 2  # agent steps: two episodes of every zone
+    batch = 2 * hours  # env steps (each holds every zone's): two episodes an update
     config = (
         PPOConfig()
         .environment("savmarl_zones", env_config=env_options)
@@ -56,7 +56,7 @@ def main() -> None:
                 }
             )
         )
-        .training(train_batch_size_per_learner=batch, minibatch_size=batch // 2, num_epochs=2)
+        .training(train_batch_size_per_learner=batch, minibatch_size=hours, num_epochs=2)
         .debugging(seed=0)
     )
     algorithm = config.build_algo()
