@@ -66,8 +66,8 @@ manhattan61: $(STAMP)
 		--out savmarl/scenario/builtins/data/manhattan61
 
 lint: $(STAMP)
-	$(BIN)/ruff check savmarl policies experiments tests
-	$(BIN)/ruff format --check savmarl policies experiments tests
+	$(BIN)/ruff check savmarl policies experiments tests examples
+	$(BIN)/ruff format --check savmarl policies experiments tests examples
 
 clean:
 	rm -rf $(VENV) $(CLIENTS) .pytest_cache .hypothesis .ruff_cache
