@@ -19,7 +19,9 @@ TAIL_WEEKS = 10
 """The honest tables also average each run's last 10 weeks: one week is one demand draw."""
 BEST_SEEDS = 2
 """The study's protocol: the best of two seeds, week by week."""
-NAMES = {"dqn": "DQN", "ddqn": "DDQN", "reinforce": "REINFORCE", "lp": "LP"}
+NAMES = {
+    "dqn": "DQN", "ddqn": "DDQN", "reinforce": "REINFORCE", "lp": "LP", "ppo": "PPO", "vdn": "VDN",
+}  # fmt: skip
 """Display names; a policy not listed is shown by its registered name."""
 ACTION_NAMES = {"all": "all zones", "nearest": "{k} nearest"}
 QUICK_BUDGET = {"weeks": 2, "seeds": 2}

@@ -40,7 +40,7 @@ from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.validation import check_choice
-from savmarl.vocabulary import ALGORITHMS
+from savmarl.vocabulary import STUDY_ALGORITHMS as ALGORITHMS
 
 SPACES = ("all", "nearest")
 QUICK = QUICK_BUDGET

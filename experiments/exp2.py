@@ -42,7 +42,7 @@ from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import fixed_policies
 from savmarl.validation import check_choice
-from savmarl.vocabulary import ALGORITHMS
+from savmarl.vocabulary import ALGORITHMS, STUDY_ALGORITHMS
 
 BASELINES = ("imbalance", "lp", "stay")
 REFERENCE = "imbalance"
@@ -59,7 +59,7 @@ DESCRIPTION = (
 class Args(ExperimentArgs):
     """exp2's options."""
 
-    algorithms: tuple[str, ...] = field(default=ALGORITHMS, metadata={"choices": ALGORITHMS})
+    algorithms: tuple[str, ...] = field(default=STUDY_ALGORITHMS, metadata={"choices": ALGORITHMS})
     """The learners."""
     baselines: tuple[str, ...] = field(
         default=BASELINES, metadata={"choices": tuple(fixed_policies())}

@@ -71,6 +71,8 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
         "reinforce": PolicyEntry(
             "savmarl.policies.learned:ReinforcePolicy", True, "a trained REINFORCE policy"
         ),
+        "ppo": PolicyEntry("savmarl.policies.ppo:PPOPolicy", True, "a trained PPO actor"),
+        "vdn": PolicyEntry("savmarl.policies.learned:VDNPolicy", True, "a trained VDN"),
     }
 )
 """Registered name -> `PolicyEntry`."""

@@ -9,7 +9,7 @@ from typing import Any
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK
 from savmarl.validation import check_choice, check_flag, check_integer, check_number
-from savmarl.vocabulary import ALGORITHMS, SHARING
+from savmarl.vocabulary import ALGORITHMS, NETWORKS, SHARING
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,27 @@ class LearnerConfig:
     # REINFORCE
     baseline: bool = True
     """Subtract a per-hour moving-average baseline from the returns (lower variance)."""
+    # PPO (savmarl.policies.ppo); docs/learners.md
+    rollout_hours: int = HOURS_PER_WEEK
+    """PPO: hourly steps per rollout; a rollout also ends with every episode."""
+    ppo_epochs: int = 10
+    """PPO: passes over each rollout."""
+    minibatch_size: int = 42
+    """PPO: steps per gradient step within a pass (4 minibatches of a week's rollout)."""
+    clip_range: float = 0.2
+    """PPO: the ratio's clipping range epsilon."""
+    gae_lambda: float = 0.95
+    """PPO: generalised advantage estimation's lambda."""
+    entropy_coef: float = 0.01
+    """PPO: weight of the policy's entropy bonus."""
+    value_coef: float = 0.5
+    """PPO: weight of the critic's squared error."""
+    network: str = "mlp"
+    """PPO: ``"mlp"`` (fully connected) or ``"graph"`` (message passing over the zone graph)."""
+    graph_layers: int = 2
+    """PPO with ``network="graph"``: graph convolutions, each ``hidden[0]`` wide."""
+    graph_neighbours: int = 4
+    """PPO with ``network="graph"``: a zone's edges go to its nearest zones by travel time."""
 
     def __post_init__(self) -> None:
         check_choice("algorithm", self.algorithm, ALGORITHMS)
@@ -76,6 +97,26 @@ class LearnerConfig:
         check_number("epsilon_fraction", self.epsilon_fraction, 0.0, 1.0)
         check_number("max_grad_norm", self.max_grad_norm, 0.0, open_low=True)
         check_flag("baseline", self.baseline)
+        self._check_beyond_the_study()
+
+    def _check_beyond_the_study(self) -> None:
+        """The fields of PPO, its graph network and VDN."""
+        for name in ("rollout_hours", "ppo_epochs", "minibatch_size", "graph_layers",
+                     "graph_neighbours"):  # fmt: skip
+            check_integer(name, getattr(self, name), 1)
+        check_number("clip_range", self.clip_range, 0.0, open_low=True)
+        check_number("gae_lambda", self.gae_lambda, 0.0, 1.0)
+        check_number("entropy_coef", self.entropy_coef, 0.0)
+        check_number("value_coef", self.value_coef, 0.0, open_low=True)
+        check_choice("network", self.network, NETWORKS)
+        if self.network == "graph":
+            if self.algorithm != "ppo":
+                raise ConfigError("network", self.network, "'mlp' unless algorithm='ppo'")
+            if self.sharing == "independent":
+                raise ConfigError(
+                    "sharing", self.sharing, "'centralised' or 'shared' with network='graph' "
+                    "(one set of weights for every zone)",
+                )  # fmt: skip
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy."""

@@ -67,3 +67,9 @@ class ReinforcePolicy(LearnedPolicy):
     """A trained REINFORCE policy."""
 
     name = algorithm = "reinforce"
+
+
+class VDNPolicy(LearnedPolicy):
+    """A trained VDN: each zone's best allowed action by its own head."""
+
+    name = algorithm = "vdn"

@@ -93,17 +93,20 @@ class _PlannerView:
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, bool, dict]:
         if self.centralised:
             joint = {"planner": actions}
-        else:
+        elif self.env.config.decision == "destination":
             joint = {agent: int(a) for agent, a in zip(self.agents, actions, strict=True)}
+        else:  # weights over a zone's choices, or its desired share
+            joint = dict(zip(self.agents, actions, strict=True))
         _, rewards, _, truncations, infos = self.env.step(joint)
         agent = self.agents[0]
         info = infos[agent]
         return self.env.state(), self._mask(infos), rewards[agent], truncations[agent], info
 
     def _mask(self, infos: dict) -> np.ndarray:
+        key = self.env.core.mask_key  # "choice_mask" under the Box decisions
         if self.centralised:
-            return np.stack(infos["planner"]["action_mask"])
-        return np.stack([infos[agent]["action_mask"] for agent in self.agents])
+            return np.stack(infos["planner"][key])
+        return np.stack([infos[agent][key] for agent in self.agents])
 
 
 def make_env(
@@ -114,20 +117,68 @@ def make_env(
     The learner decides the episode length and reads the mask from the info.
     """
     env_config = EnvConfig.build(env, mask_mode="info", episode_hours=config.episode_hours)
-    if env_config.decision != "destination":
+    if env_config.decision != "destination" and config.algorithm != "ppo":
         raise ConfigError(
-            "decision", env_config.decision, "'destination': the learners pick one choice a zone"
-        )
+            "decision", env_config.decision, "'destination': the learners pick one choice a zone "
+            "(PPO also learns 'distribution' and 'rebalance')",
+        )  # fmt: skip
     view = FleetPlannerParallelEnv if config.sharing == "centralised" else FleetParallelEnv
     return view(scenario, env_config)
 
 
-def make_learner(n_zones: int, n_actions: int, config: LearnerConfig):
-    """A fresh learner for ``config.algorithm``."""
+def make_learner(
+    n_zones: int,
+    n_actions: int,
+    config: LearnerConfig,
+    *,
+    state_dim: int | None = None,
+    decision: str = "destination",
+    scenario: Scenario | None = None,
+):
+    """A fresh learner for ``config.algorithm``.
+
+    PPO needs the length of the env's state (``state_dim``), its ``decision`` and, for its
+    graph network, the ``scenario`` whose zone graph it passes messages over.
+    """
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("device", config.device, "'cpu': no CUDA device is available here")
+    if config.algorithm in ("ppo", "vdn"):
+        return _make_beyond_the_study(n_zones, n_actions, config, state_dim, decision, scenario)
     learner_class = ReinforceLearner if config.algorithm == "reinforce" else DQNLearner
     return learner_class(n_zones, n_actions, config)
+
+
+def _make_beyond_the_study(n_zones, n_actions, config, state_dim, decision, scenario):
+    """PPO (`savmarl.policies.ppo`) and VDN (`savmarl.policies.vdn`)."""
+    if config.algorithm == "vdn":
+        from savmarl.policies.vdn import VDNLearner
+
+        return VDNLearner(n_zones, n_actions, config)
+    from savmarl.policies.ppo import PPOLearner
+
+    if state_dim is None:
+        raise ConfigError("state_dim", None, "the length of the env's state, for PPO")
+    adjacency = None
+    if config.network == "graph":
+        from savmarl.policies.graph import zone_adjacency
+
+        if scenario is None:
+            raise ConfigError("scenario", None, "the scenario whose zone graph PPO runs on")
+        adjacency = zone_adjacency(scenario, config.graph_neighbours)
+    return PPOLearner(
+        n_zones, n_actions, config, state_dim=state_dim, decision=decision, adjacency=adjacency
+    )
+
+
+def learner_for_env(
+    fleet_env: FleetParallelEnv | FleetPlannerParallelEnv, scenario: Scenario, config: LearnerConfig
+):
+    """A fresh learner sized by ``fleet_env``: its zones, choices, state and decision."""
+    return make_learner(
+        fleet_env.core.n_zones, fleet_env.core.n_actions, config,
+        state_dim=int(np.prod(fleet_env.state_space.shape)), decision=fleet_env.config.decision,
+        scenario=scenario,
+    )  # fmt: skip
 
 
 def week_seed(run_seed: int, week: int) -> int:
@@ -151,8 +202,7 @@ def train(
     """
     fleet_env = make_env(scenario, config, env)
     view = _PlannerView(fleet_env)
-    n_zones, n_actions = fleet_env.core.n_zones, fleet_env.core.n_actions
-    learner = make_learner(n_zones, n_actions, config)
+    learner = learner_for_env(fleet_env, scenario, config)
     meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
     path = Path(checkpoint) if checkpoint is not None else None
@@ -351,9 +401,7 @@ def check_resumable(
     saved = load_checkpoint(path)
     fleet_env = make_env(scenario, config, env)
     _check_compatible(path, saved, config, run_meta(scenario, fleet_env.config))
-    restore_learner(
-        path, saved, make_learner(fleet_env.core.n_zones, fleet_env.core.n_actions, config)
-    )
+    restore_learner(path, saved, learner_for_env(fleet_env, scenario, config))
     return saved_weeks(path, saved)
 
 
@@ -370,7 +418,9 @@ def run_meta(scenario: Scenario, env: EnvConfig) -> dict[str, Any]:
 def env_meta(config: EnvConfig) -> dict[str, Any]:
     """The env options a checkpoint records: those that change what is learnt."""
     options = config.as_dict()
-    return {name: options[name] for name in ("actions", "k", "reward", "start_hour")}
+    # "decision" came with PPO; a checkpoint without it was trained on "destination"
+    names = ("actions", "k", "reward", "start_hour", "decision")
+    return {name: options[name] for name in names}
 
 
 def _check_compatible(

@@ -23,8 +23,15 @@ MASK_MODES = ("dict", "info")
 
 RENDER_MODES = ("human", "rgb_array")
 
-ALGORITHMS = ("dqn", "ddqn", "reinforce")
+STUDY_ALGORITHMS = ("dqn", "ddqn", "reinforce")
 """The study's learners: DQN, Double DQN and REINFORCE."""
+
+ALGORITHMS = (*STUDY_ALGORITHMS, "ppo", "vdn")
+"""Every learner: the study's, PPO (clipped actor-critic) and VDN (the DQN whose per-zone values
+sum to the joint value)."""
+
+NETWORKS = ("mlp", "graph")
+"""The PPO actor-critic's network: fully connected, or message passing over the zone graph."""
 
 SHARING = ("centralised", "shared", "independent")
 """How a learner covers the zones: one planner network, one network shared by the zones (the

@@ -36,7 +36,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     )
     simulate.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
     simulate.add_argument(
-        "--checkpoint", default=None, help="trained weights (policies dqn, ddqn, reinforce)"
+        "--checkpoint",
+        default=None,
+        help="trained weights (the policies dqn, ddqn, reinforce, ppo and vdn)",
     )
     simulate.add_argument("--json", action="store_true", help="print machine-readable JSON")
 

@@ -117,7 +117,7 @@ def test_shared_weights_see_the_zone_identity_and_independent_weights_are_separa
 @pytest.mark.parametrize(
     ("field", "value"),
     [
-        ("algorithm", "ppo"),
+        ("algorithm", "a2c"),
         ("sharing", "mixed"),
         ("weeks", 0),
         ("gamma", 1.5),

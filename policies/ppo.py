@@ -1,0 +1,448 @@
+"""PPO: a clipped actor-critic over per-zone heads, for the three decisions of the envs.
+
+The learner collects a rollout of ``rollout_hours`` steps (cut at every episode's end, so a
+checkpoint never holds half a rollout), estimates advantages by GAE against its critic, and
+takes ``ppo_epochs`` passes of minibatch steps on the clipped surrogate, the critic's squared
+error and an entropy bonus (Schulman et al. 2017). The actor has one head per zone:
+
+* ``decision="destination"``: a categorical over the zone's allowed choices (masked logits).
+* ``decision="distribution"``: a Dirichlet over the zone's allowed choices, whose sample is the
+  weights the zone's freed vehicles draw their destinations from.
+* ``decision="rebalance"``: one Dirichlet concentration per zone. Each zone draws its own
+  Gamma(concentration) amount; normalised over the zones these are a Dirichlet sample, the
+  desired distribution of the idle fleet (after Gammelli et al. 2021). The learner hands the
+  env the normalised shares.
+
+Zones draw independently given the state, so the joint log-probability of an hour is the sum
+over zones (over zone groups for the Dirichlet). The critic is one value of the global state
+(a centralised critic: all zones share the hour's reward). ``sharing`` picks the actor's
+weights as for the other learners: one planner network, one network shared by the zones (the
+zone's one-hot is an input: MAPPO-style parameter sharing), or one per zone. ``network="graph"``
+replaces actor and critic by `savmarl.policies.graph.GraphActorCritic`.
+
+The surrogate, GAE and the distributions' densities are plain functions, checked by hand.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from savmarl.errors import ConfigError
+from savmarl.policies.base import Policy, PolicyContext
+from savmarl.policies.config import LearnerConfig
+from savmarl.policies.learners import check_finite
+from savmarl.policies.networks import _mlp, _ZoneLinear, masked
+from savmarl.vocabulary import DECISIONS
+
+MIN_CONCENTRATION = 0.1
+"""The Dirichlet's concentrations are softplus(output) + this: smaller ones draw shares that
+underflow to 0 in float64."""
+
+
+# ---------------------------------------------------------------- advantages and losses
+def gae(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    next_values: np.ndarray,
+    episode_ends: np.ndarray,
+    gamma: float,
+    lam: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised advantage estimates and the critic's targets (returns) of a rollout.
+
+    ``next_values[t]`` is V of the state after step t. Episodes end only by time limit, so
+    every step bootstraps from it; ``episode_ends[t]`` (the last step of an episode) only stops
+    the advantages of one episode from flowing into the one before.
+    """
+    deltas = rewards + gamma * next_values - values
+    advantages = np.zeros(len(rewards))
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        running = deltas[t] + (0.0 if episode_ends[t] else gamma * lam * running)
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+def clipped_surrogate(
+    log_probs: torch.Tensor, old_log_probs: torch.Tensor, advantages: torch.Tensor, clip: float
+) -> torch.Tensor:
+    """PPO's policy loss: ``-mean(min(rho A, clip(rho, 1 - clip, 1 + clip) A))``."""
+    ratio = torch.exp(log_probs - old_log_probs)
+    clipped = torch.clamp(ratio, 1.0 - clip, 1.0 + clip)
+    return -torch.min(ratio * advantages, clipped * advantages).mean()
+
+
+# ---------------------------------------------------------------- distributions
+def categorical_log_prob(
+    logits: torch.Tensor, masks: torch.Tensor, actions: torch.Tensor
+) -> torch.Tensor:
+    """(B,) joint log-probability of per-zone actions (B, n) under masked logits (B, n, A)."""
+    log_probs = torch.log_softmax(masked(logits, masks), dim=2)
+    return log_probs.gather(2, actions.unsqueeze(2)).squeeze(2).sum(dim=1)
+
+
+def categorical_entropy(logits: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """(B,) the sum over zones of each zone's entropy over its allowed actions."""
+    log_probs = torch.log_softmax(masked(logits, masks), dim=2)
+    # masked entries are -inf: zeroed before the product, which would be nan in the gradient
+    safe = log_probs.masked_fill(masks == 0, 0.0)
+    return -(safe.exp() * safe).masked_fill(masks == 0, 0.0).sum(dim=(1, 2))
+
+
+def concentrations(outputs: torch.Tensor) -> torch.Tensor:
+    """Dirichlet concentrations (float64) from a network's outputs."""
+    return torch.nn.functional.softplus(outputs.double()) + MIN_CONCENTRATION
+
+
+def dirichlet_log_prob(
+    alpha: torch.Tensor, masks: torch.Tensor, weights: torch.Tensor
+) -> torch.Tensor:
+    """(B,) the summed log-densities of G Dirichlets (B, G, K) over their allowed entries.
+
+    ``log p(w) = lgamma(sum a) - sum lgamma(a) + sum (a - 1) log w``, every sum over the
+    group's allowed entries. A group with one allowed entry has density 1 (log 0).
+    """
+    allowed = masks == 1
+    zero = torch.zeros_like(alpha)
+    a = torch.where(allowed, alpha, zero)
+    logs = torch.log(torch.clamp(weights.double(), min=1e-300))
+    total = a.sum(dim=2)
+    per_group = (
+        torch.lgamma(total)
+        - torch.where(allowed, torch.lgamma(alpha), zero).sum(dim=2)
+        + torch.where(allowed, (alpha - 1.0) * logs, zero).sum(dim=2)
+    )
+    return per_group.sum(dim=1)
+
+
+def dirichlet_entropy(alpha: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """(B,) the summed differential entropies of G Dirichlets (B, G, K) over allowed entries.
+
+    ``H = sum lgamma(a) - lgamma(a0) + (a0 - K) digamma(a0) - sum (a - 1) digamma(a)``.
+    """
+    allowed = masks == 1
+    zero = torch.zeros_like(alpha)
+    total = torch.where(allowed, alpha, zero).sum(dim=2)
+    count = allowed.sum(dim=2).double()
+    per_group = (
+        torch.where(allowed, torch.lgamma(alpha), zero).sum(dim=2)
+        - torch.lgamma(total)
+        + (total - count) * torch.digamma(total)
+        - torch.where(allowed, (alpha - 1.0) * torch.digamma(alpha), zero).sum(dim=2)
+    )
+    return per_group.sum(dim=1)
+
+
+def sample_dirichlet(alpha: np.ndarray, masks: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(G, K) weights: Gamma(alpha) draws on allowed entries, normalised per group."""
+    draws = np.where(masks == 1, rng.gamma(alpha), 0.0)
+    totals = draws.sum(axis=1, keepdims=True)
+    # a group whose draws all underflow (not seen at the concentrations floor) takes its mean
+    means = np.where(masks == 1, alpha, 0.0)
+    means = means / means.sum(axis=1, keepdims=True)
+    return np.where(totals > 0, draws / np.where(totals > 0, totals, 1.0), means)
+
+
+# ---------------------------------------------------------------- networks
+class ActorCritic(nn.Module):
+    """Per-zone outputs (B, n, width) and values (B,) from global states (B, S), fully connected.
+
+    The actor shares its weights as ``sharing`` says (see `savmarl.policies.networks`); the
+    critic is one network of the global state.
+    """
+
+    def __init__(
+        self, n_zones: int, state_dim: int, width: int, sharing: str, hidden: tuple[int, ...]
+    ) -> None:
+        super().__init__()
+        self.n_zones, self.width, self.sharing = n_zones, width, sharing
+        n = n_zones
+        if sharing == "centralised":
+            self.actor = _mlp((state_dim, *hidden, n * width))
+        elif sharing == "shared":
+            self.actor = _mlp((state_dim + n, *hidden, width))
+            self.register_buffer("identity", torch.eye(n))
+        else:
+            sizes = (state_dim, *hidden, width)
+            layers: list[nn.Module] = []
+            for i, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+                layers.append(_ZoneLinear(n, fan_in, fan_out))
+                if i < len(sizes) - 2:
+                    layers.append(nn.ReLU())
+            self.actor = nn.Sequential(*layers)
+        self.critic = _mlp((state_dim, *hidden, 1))
+
+    def forward(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        batch, n = states.shape[0], self.n_zones
+        if self.sharing == "centralised":
+            outputs = self.actor(states).view(batch, n, self.width)
+        else:
+            per_zone = states.unsqueeze(1).expand(batch, n, states.shape[1])
+            if self.sharing == "shared":
+                identity = self.identity.unsqueeze(0).expand(batch, n, n)
+                per_zone = torch.cat([per_zone, identity], dim=2)
+            outputs = self.actor(per_zone)
+        return outputs, self.critic(states).squeeze(1)
+
+    def output_layers(self) -> list[nn.Module]:
+        """The actor's last layer (scaled down at initialisation)."""
+        return [m for m in self.actor if isinstance(m, nn.Linear | _ZoneLinear)][-1:]
+
+
+# ---------------------------------------------------------------- the learner
+class PPOLearner:
+    """PPO for one of the env's decisions; the interface of `savmarl.policies.learners`.
+
+    ``act`` and ``greedy`` return the action as the env takes it: (n,) indices for
+    ``"destination"``, (n, A) weights for ``"distribution"``, (n,) shares for ``"rebalance"``.
+    """
+
+    def __init__(
+        self,
+        n_zones: int,
+        n_actions: int,
+        config: LearnerConfig,
+        *,
+        state_dim: int,
+        decision: str = "destination",
+        adjacency: np.ndarray | None = None,
+    ) -> None:
+        if decision not in DECISIONS:
+            raise ConfigError("decision", decision, f"one of {DECISIONS}")
+        if config.network == "graph" and adjacency is None:
+            raise ConfigError("network", "graph", "a zone adjacency (make_learner builds it)")
+        self.config = config
+        self.n_zones, self.n_actions = n_zones, n_actions
+        self.state_dim, self.decision = int(state_dim), decision
+        self.device = torch.device(config.device)
+        width = 1 if decision == "rebalance" else n_actions
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(config.seed)
+            if config.network == "graph":
+                from savmarl.policies.graph import GraphActorCritic
+
+                self.network = GraphActorCritic(
+                    n_zones, self.state_dim, width, adjacency, config.hidden, config.graph_layers
+                )
+            else:
+                self.network = ActorCritic(
+                    n_zones, self.state_dim, width, config.sharing, config.hidden
+                )
+            # a small last actor layer starts every zone near its uniform policy
+            with torch.no_grad():
+                for layer in self.network.output_layers():
+                    layer.weight.mul_(0.01)
+                    layer.bias.zero_()
+        self.network.to(self.device)
+        self.actor_parameters = [
+            p for name, p in self.network.named_parameters() if not name.startswith("critic")
+        ]
+        self.critic_parameters = [
+            p for name, p in self.network.named_parameters() if name.startswith("critic")
+        ]
+        self.optimizer = torch.optim.Adam(self.network.parameters(), lr=config.learning_rate)
+        self.rng = np.random.default_rng(config.seed)
+        self.steps = 0
+        self.updates = 0
+        self.last_loss = float("nan")
+        # the running rollout; rollouts end with episodes, where checkpoints are taken, so it
+        # is never part of a checkpoint
+        self._rollout: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, bool]]
+        self._rollout = []
+
+    # --- acting
+    def _tensor(self, array: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        return torch.as_tensor(array, dtype=dtype, device=self.device)
+
+    def _outputs(self, state: np.ndarray) -> torch.Tensor:
+        with torch.no_grad():
+            return self.network(self._tensor(state[None]))[0][0]
+
+    def _groups(self, masks: np.ndarray) -> np.ndarray:
+        """The Dirichlet groups' masks: each zone's choices, or (rebalance) one over zones."""
+        if self.decision == "rebalance":
+            return np.ones((*masks.shape[:-2], 1, self.n_zones), np.int8)
+        return masks
+
+    def act(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Sample each zone's action from the policy, with the learner's generator."""
+        outputs = self._outputs(state)
+        if self.decision == "destination":
+            logits = masked(outputs, self._tensor(mask, torch.int8))
+            probabilities = torch.softmax(logits.double(), dim=1).cpu().numpy()
+            cumulative = probabilities.cumsum(axis=1)
+            draws = self.rng.random((self.n_zones, 1)) * cumulative[:, -1:]
+            chosen = (draws < cumulative).argmax(axis=1)
+            return np.where(mask[np.arange(self.n_zones), chosen] == 1, chosen, mask.argmax(1))
+        alpha = concentrations(outputs).cpu().numpy().reshape(self._groups(mask).shape)
+        weights = sample_dirichlet(alpha, self._groups(mask), self.rng)
+        return weights.reshape(-1) if self.decision == "rebalance" else weights
+
+    def greedy(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The mode of each zone's categorical, or each Dirichlet's mean."""
+        outputs = self._outputs(state)
+        if self.decision == "destination":
+            return masked(outputs, self._tensor(mask, torch.int8)).argmax(dim=1).cpu().numpy()
+        groups = self._groups(mask)
+        alpha = concentrations(outputs).cpu().numpy().reshape(groups.shape)
+        alpha = np.where(groups == 1, alpha, 0.0)
+        weights = alpha / alpha.sum(axis=1, keepdims=True)
+        return weights.reshape(-1) if self.decision == "rebalance" else weights
+
+    # --- learning
+    def observe(
+        self,
+        state: np.ndarray,
+        mask: np.ndarray,
+        actions: np.ndarray,
+        reward: float,
+        next_state: np.ndarray,
+        next_mask: np.ndarray,
+        episode_over: bool,
+    ) -> None:
+        """Remember the step; update at a rollout's or an episode's end."""
+        scaled = reward * self.config.reward_scale
+        self._rollout.append((state, mask, np.asarray(actions), scaled, next_state, episode_over))
+        self.steps += 1
+        if episode_over or len(self._rollout) >= self.config.rollout_hours:
+            self._update()
+            self._rollout = []
+
+    def _evaluate(
+        self, states: torch.Tensor, masks: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Log-probabilities (B,), entropies (B,) and values (B,) of a batch."""
+        outputs, values = self.network(states)
+        if self.decision == "destination":
+            log_probs = categorical_log_prob(outputs, masks, actions)
+            return log_probs, categorical_entropy(outputs, masks), values
+        alpha = concentrations(outputs).reshape(masks.shape)
+        return dirichlet_log_prob(alpha, masks, actions), dirichlet_entropy(alpha, masks), values
+
+    def _update(self) -> None:
+        c = self.config
+        states, masks, actions, rewards, next_states, ends = zip(*self._rollout, strict=True)
+        states = self._tensor(np.stack(states))
+        masks_array = np.stack(masks)
+        if self.decision == "destination":
+            masks_t = self._tensor(masks_array, torch.int8)
+            actions_t = self._tensor(np.stack(actions), torch.int64)
+        else:
+            groups = self._groups(masks_array)
+            masks_t = self._tensor(groups, torch.int8)
+            actions_t = self._tensor(np.stack(actions).reshape(groups.shape), torch.float64)
+        with torch.no_grad():
+            old_log_probs, _, values = self._evaluate(states, masks_t, actions_t)
+            _, next_values = self.network(self._tensor(np.stack(next_states)))
+        advantages, returns = gae(
+            np.array(rewards), values.double().cpu().numpy(),
+            next_values.double().cpu().numpy(), np.array(ends), c.gamma, c.gae_lambda,
+        )  # fmt: skip
+        advantages_t = self._tensor(advantages, torch.float64)
+        returns_t = self._tensor(returns)
+        size = len(rewards)
+        for _ in range(c.ppo_epochs):
+            order = self.rng.permutation(size)
+            for start in range(0, size, c.minibatch_size):
+                index = torch.as_tensor(order[start : start + c.minibatch_size])
+                log_probs, entropy, value = self._evaluate(
+                    states[index], masks_t[index], actions_t[index]
+                )
+                batch = advantages_t[index]
+                if len(index) > 1:
+                    batch = (batch - batch.mean()) / (batch.std() + 1e-8)
+                policy_loss = clipped_surrogate(
+                    log_probs, old_log_probs[index], batch, c.clip_range
+                )
+                value_loss = ((value - returns_t[index]) ** 2).mean()
+                loss = (
+                    policy_loss.float()
+                    + c.value_coef * value_loss
+                    - (c.entropy_coef * entropy.mean().float())
+                )
+                self._step(loss)
+
+    def _step(self, loss: torch.Tensor) -> None:
+        self.last_loss = float(loss.detach())
+        check_finite(self.last_loss, "the loss", self.steps)
+        self.optimizer.zero_grad()
+        loss.backward()
+        # actor and critic apart: the critic's errors (values of about -100) must not shrink
+        # the actor's steps
+        for group in (self.actor_parameters, self.critic_parameters):
+            torch.nn.utils.clip_grad_norm_(group, self.config.max_grad_norm)
+        self.optimizer.step()
+        self.updates += 1
+
+    # --- checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Network, optimiser, generator, counters and the sizes it was built for."""
+        return {
+            "network": self.network.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "steps": self.steps,
+            "updates": self.updates,
+            "state_dim": self.state_dim,
+            "decision": self.decision,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what `state_dict` saved; a checkpoint of other sizes is a `ValueError`."""
+        for key, mine in (("state_dim", self.state_dim), ("decision", self.decision)):
+            if state.get(key) != mine:
+                raise ValueError(f"learner.{key} is {state.get(key)!r}, expected {mine!r}")
+        self.network.load_state_dict(state["network"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.rng.bit_generator.state = state["rng"]
+        self.steps, self.updates = state["steps"], state["updates"]
+
+
+# ---------------------------------------------------------------- as a policy
+class PPOPolicy(Policy):
+    """A trained PPO actor from ``context.checkpoint``, acting by its mode (its mean for the
+    Dirichlet decisions). Its ``decision`` is the one it was trained on."""
+
+    name = algorithm = "ppo"
+
+    def __init__(self, context: PolicyContext) -> None:
+        super().__init__(context)
+        from savmarl.policies.training import load_checkpoint, make_learner, restore_learner
+
+        if context.checkpoint is None:
+            raise ConfigError(
+                "checkpoint", None, f"a checkpoint path for policy {self.name!r} (savmarl train)"
+            )
+        saved = load_checkpoint(context.checkpoint)
+        config = LearnerConfig.from_dict({**saved["config"], "device": "cpu"})
+        if config.algorithm != self.algorithm:
+            raise ConfigError(
+                "checkpoint", str(context.checkpoint), f"a ppo checkpoint, not {config.algorithm}"
+            )
+        n, width = context.action_table.shape
+        if (saved["n_zones"], saved["n_actions"]) != (n, width):
+            raise ConfigError(
+                "checkpoint", str(context.checkpoint),
+                f"a network for {n} zones x {width} actions, not {saved['n_zones']} x "
+                f"{saved['n_actions']} (check --scenario, --actions and --k)",
+            )  # fmt: skip
+        learner_state = saved["learner"]
+        state_dim, decision = learner_state.get("state_dim"), learner_state.get("decision")
+        if not isinstance(state_dim, int) or decision not in DECISIONS:
+            raise ConfigError("checkpoint", str(context.checkpoint), "a PPO checkpoint's sizes")
+        self.decision = decision
+        self.learner = make_learner(
+            n, width, config, state_dim=state_dim, decision=decision, scenario=context.scenario
+        )
+        restore_learner(context.checkpoint, saved, self.learner)
+        self.learner.network.eval()
+
+    def act(
+        self, observation: np.ndarray, action_mask: np.ndarray, info: Mapping[str, Any]
+    ) -> np.ndarray:
+        return self.learner.greedy(observation, action_mask)
