@@ -44,6 +44,16 @@ MIN_CONCENTRATION = 0.1
 underflow to 0 in float64."""
 
 
+INITIAL_CONCENTRATION = 2.0
+"""Every Dirichlet concentration of an untrained actor: draws close to the uniform shares,
+yet spread enough to explore."""
+
+
+def _inverse_softplus(concentration: float) -> float:
+    """The output whose `concentrations` is ``concentration``."""
+    return float(np.log(np.expm1(concentration - MIN_CONCENTRATION)))
+
+
 # ---------------------------------------------------------------- advantages and losses
 def gae(
     rewards: np.ndarray,
@@ -233,11 +243,13 @@ class PPOLearner:
                 self.network = ActorCritic(
                     n_zones, self.state_dim, width, config.sharing, config.hidden
                 )
-            # a small last actor layer starts every zone near its uniform policy
+            # a small last actor layer starts every zone near its uniform policy; a Dirichlet
+            # starts at concentrations of INITIAL_CONCENTRATION
+            start = 0.0 if decision == "destination" else _inverse_softplus(INITIAL_CONCENTRATION)
             with torch.no_grad():
                 for layer in self.network.output_layers():
                     layer.weight.mul_(0.01)
-                    layer.bias.zero_()
+                    layer.bias.fill_(start)
         self.network.to(self.device)
         self.actor_parameters = [
             p for name, p in self.network.named_parameters() if not name.startswith("critic")

@@ -14,7 +14,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from savmarl.cli import bench, experiment, scenario, simulate, train
+from savmarl.cli import bench, experiment, scenario, simulate, train, tune
 from savmarl.cli.args import Parser
 from savmarl.errors import SavmarlError
 
@@ -24,6 +24,7 @@ COMMANDS = {
     "train": train,
     "scenario": scenario,
     "experiment": experiment,
+    "tune": tune,
 }
 """Command name -> its module, in the order ``savmarl --help`` lists them."""
 

@@ -19,14 +19,14 @@ from savmarl.io import (
 )
 from savmarl.policies.config import LearnerConfig
 from savmarl.scenario import load_scenario
-from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, REWARDS, SHARING
+from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, DECISIONS, NETWORKS, REWARDS, SHARING
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
     """Add ``train`` to the ``savmarl`` command."""
     train = commands.add_parser(
         "train",
-        help="train DQN, Double DQN or REINFORCE",
+        help="train DQN, Double DQN, REINFORCE, PPO or VDN",
         description="Train a learner week by week. Outputs go to --out: checkpoint.pt (resumed "
         "when the same command runs again), weeks.csv and config.json.",
     )
@@ -41,6 +41,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     train.add_argument("--actions", default="nearest", choices=ACTION_KINDS)
     train.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
     train.add_argument("--reward", default="paper", choices=REWARDS)
+    # PPO learns every decision, on a fully connected or a graph network (docs/learners.md)
+    train.add_argument(
+        "--decision", default="destination", choices=DECISIONS, help="what a zone's action is"
+    )
+    train.add_argument("--network", default="mlp", choices=NETWORKS, help="PPO's network")
     train.add_argument("--weeks", type=weeks_arg, default=100, help="training weeks")
     train.add_argument("--seed", type=seed_arg, default=0)
     train.add_argument("--device", default="cpu", help="cpu (default) or cuda")
@@ -58,10 +63,10 @@ def run(args: argparse.Namespace) -> int:
     np.random.seed(args.seed)
     config = LearnerConfig(
         algorithm=args.algorithm, sharing=args.sharing, weeks=args.weeks, seed=args.seed,
-        device=args.device,
+        device=args.device, network=args.network,
     )  # fmt: skip
     scenario = load_scenario(args.scenario)
-    env = EnvConfig(actions=args.actions, k=args.k, reward=args.reward)
+    env = EnvConfig(actions=args.actions, k=args.k, reward=args.reward, decision=args.decision)
     out = Path(args.out)
     make_folder(out)
     # one training per folder: a second one on it stops at once rather than interleave weeks
@@ -78,7 +83,10 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
     # a resumed run's weeks.csv keeps the weeks done before the interruption; config.json is
     # written only once the checkpoint is known to belong to this run
     records = check_resumable(checkpoint, scenario, config, env)
-    run = {"scenario": scenario.name, "actions": args.actions, "k": args.k, "reward": args.reward}
+    run = {
+        "scenario": scenario.name, "actions": args.actions, "k": args.k, "reward": args.reward,
+        "decision": args.decision,
+    }  # fmt: skip
     write_json_atomic(
         out / "config.json",
         {**run, "scenario_sha256": scenario.content_digest(), "learner": config.as_dict()},

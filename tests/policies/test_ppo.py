@@ -276,18 +276,15 @@ REFERENCES = {
     ),
     "rebalance": (Fixed([0, 1], "rebalance"), Fixed([0.5, 0.5], "rebalance")),
 }
+DIRICHLET = {"entropy_coef": 0.0, "learning_rate": 1e-2}
 PPO_CASES = [
     ("destination", {"sharing": "centralised"}, 40),
     ("destination", {"sharing": "shared"}, 40),
-    ("distribution", {"sharing": "centralised"}, 40),
-    ("distribution", {"sharing": "shared"}, 40),
-    ("rebalance", {"sharing": "centralised", "entropy_coef": 0.0, "learning_rate": 1e-2}, 60),
-    ("rebalance", {"sharing": "shared", "entropy_coef": 0.0, "learning_rate": 1e-2}, 60),
-    (
-        "rebalance",
-        {"network": "graph", "hidden": (32, 32), "entropy_coef": 0.0, "learning_rate": 1e-2},
-        60,
-    ),
+    ("distribution", {"sharing": "centralised", **DIRICHLET}, 100),
+    ("distribution", {"sharing": "shared", **DIRICHLET}, 100),
+    ("rebalance", {"sharing": "centralised", **DIRICHLET}, 100),
+    ("rebalance", {"sharing": "shared", **DIRICHLET}, 100),
+    ("rebalance", {"network": "graph", "hidden": (32, 32), **DIRICHLET}, 100),
 ]
 
 
