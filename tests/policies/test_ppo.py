@@ -276,7 +276,7 @@ REFERENCES = {
     ),
     "rebalance": (Fixed([0, 1], "rebalance"), Fixed([0.5, 0.5], "rebalance")),
 }
-DIRICHLET = {"entropy_coef": 0.0, "learning_rate": 1e-2}
+DIRICHLET = {"learning_rate": 1e-3}  # steps of 1e-2 made the Dirichlets unstable
 PPO_CASES = [
     ("destination", {"sharing": "centralised"}, 40),
     ("destination", {"sharing": "shared"}, 40),
