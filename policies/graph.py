@@ -115,6 +115,11 @@ class GraphActorCritic(nn.Module):
         pooled = self._propagate(self.critic_layers, features).mean(dim=1)
         return outputs, self.critic_head(pooled).squeeze(1)
 
+    def policy_outputs(self, states: torch.Tensor) -> torch.Tensor:
+        """The actor's (B, n, width) alone: acting needs no value."""
+        features = node_features(states, self.n_zones)
+        return self.actor_head(self._propagate(self.actor_layers, features))
+
     def output_layers(self) -> list[nn.Linear]:
         """The actor's last linear layer (scaled down at initialisation)."""
         return [m for m in self.actor_head if isinstance(m, nn.Linear)][-1:]

@@ -188,16 +188,18 @@ class ActorCritic(nn.Module):
         self.critic = _mlp((state_dim, *hidden, 1))
 
     def forward(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.policy_outputs(states), self.critic(states).squeeze(1)
+
+    def policy_outputs(self, states: torch.Tensor) -> torch.Tensor:
+        """The actor's (B, n, width) alone: acting needs no value."""
         batch, n = states.shape[0], self.n_zones
         if self.sharing == "centralised":
-            outputs = self.actor(states).view(batch, n, self.width)
-        else:
-            per_zone = states.unsqueeze(1).expand(batch, n, states.shape[1])
-            if self.sharing == "shared":
-                identity = self.identity.unsqueeze(0).expand(batch, n, n)
-                per_zone = torch.cat([per_zone, identity], dim=2)
-            outputs = self.actor(per_zone)
-        return outputs, self.critic(states).squeeze(1)
+            return self.actor(states).view(batch, n, self.width)
+        per_zone = states.unsqueeze(1).expand(batch, n, states.shape[1])
+        if self.sharing == "shared":
+            identity = self.identity.unsqueeze(0).expand(batch, n, n)
+            per_zone = torch.cat([per_zone, identity], dim=2)
+        return self.actor(per_zone)
 
     def output_layers(self) -> list[nn.Module]:
         """The actor's last layer (scaled down at initialisation)."""
@@ -273,7 +275,7 @@ class PPOLearner:
 
     def _outputs(self, state: np.ndarray) -> torch.Tensor:
         with torch.no_grad():
-            return self.network(self._tensor(state[None]))[0][0]
+            return self.network.policy_outputs(self._tensor(state[None]))[0]
 
     def _groups(self, masks: np.ndarray) -> np.ndarray:
         """The Dirichlet groups' masks: each zone's choices, or (rebalance) one over zones."""
