@@ -62,7 +62,8 @@ class Args(ExperimentArgs):
     """decentral's options."""
 
     algorithms: tuple[str, ...] = field(default=("dqn",), metadata={"choices": ALGORITHMS})
-    """The learners."""
+    """The learners: dqn by default; ddqn, reinforce, ppo (its actor shared as each variant
+    says, one critic of the global state) and vdn too."""
     sharing: tuple[str, ...] = field(default=SHARING, metadata={"choices": SHARING})
     """The variants; the centralised planner, the reference, is always included."""
     actions: str = field(default="nearest", metadata={"choices": ACTION_KINDS})

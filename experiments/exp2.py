@@ -60,7 +60,7 @@ class Args(ExperimentArgs):
     """exp2's options."""
 
     algorithms: tuple[str, ...] = field(default=STUDY_ALGORITHMS, metadata={"choices": ALGORITHMS})
-    """The learners."""
+    """The learners: the study's three by default; ppo and vdn too."""
     baselines: tuple[str, ...] = field(
         default=BASELINES, metadata={"choices": tuple(fixed_policies())}
     )

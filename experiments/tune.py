@@ -157,6 +157,9 @@ class TuneArgs:
             raise ConfigError("workers", self.workers, "1 with --backend local")
         if self.address is not None and self.backend != "ray":
             raise ConfigError("address", self.address, "no address unless --backend ray")
+        for name in ("algorithm", "sharing", "network", "weeks", "seed"):
+            if name in self.extra:
+                raise ConfigError(f"set {name}", self.extra[name], f"the --{name} option")
         object.__setattr__(self, "scenario", scenario_key(self.scenario))
         # the fixed part must be a valid configuration before any trial starts
         self.config({})

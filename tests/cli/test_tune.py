@@ -135,6 +135,14 @@ def test_bad_tune_options_are_config_errors(tmp_path, field, value):
     assert error.value.field == field
 
 
+def test_set_cannot_override_the_studys_own_options(tmp_path):
+    with pytest.raises(ConfigError, match="the --weeks option"):
+        TuneArgs(algorithm="ppo", out=str(tmp_path), extra={"weeks": 3})
+    with pytest.raises(ConfigError) as error:
+        TuneArgs(algorithm="ppo", out=str(tmp_path), extra={"gamma": 2.0})
+    assert error.value.field == "gamma"
+
+
 def test_dqn_cannot_be_tuned_on_a_box_decision(tmp_path):
     with pytest.raises(ConfigError, match="unless algorithm='ppo'"):
         TuneArgs(algorithm="dqn", out=str(tmp_path), decision="rebalance")
