@@ -853,7 +853,7 @@ def _manifest_text(scenario: Scenario, arrays: str) -> str:
         "format_version": FORMAT_VERSION,
         "name": scenario.name,
         "description": scenario.description,
-        "version": scenario.version,
+        **({"version": scenario.version} if scenario.version else {}),  # unversioned: as before
         "arrays": arrays,
         "fleet_size": scenario.fleet_size,
         "energy_cost_per_km": scenario.energy_cost_per_km,

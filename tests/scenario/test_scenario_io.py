@@ -392,3 +392,18 @@ def test_npz_member_bytes_are_reproducible(tmp_path):
             "distance_km.npy",
             "travel_time_min.npy",
         ]
+
+
+def test_a_version_round_trips_through_a_folder(tmp_path):
+    from savmarl.scenario import get_builtin, load_scenario, save_scenario
+
+    atlanta21 = get_builtin("atlanta21")
+    save_scenario(atlanta21, tmp_path / "a21")
+    lines = (tmp_path / "a21" / "scenario.toml").read_text().splitlines()
+    assert 'version = "2"' in lines
+    assert load_scenario(tmp_path / "a21").version == "2"
+    unversioned = atlanta21.replace(version="")
+    save_scenario(unversioned, tmp_path / "plain")
+    lines = (tmp_path / "plain" / "scenario.toml").read_text().splitlines()
+    assert not [line for line in lines if line.startswith("version")]
+    assert load_scenario(tmp_path / "plain").version == ""
