@@ -35,7 +35,7 @@ from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
-from savmarl.policies import POLICIES, PolicyContext, make_policy, policy_class
+from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.scenario import HOURS_PER_WEEK, list_scenarios, load_scenario
 from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
@@ -285,11 +285,13 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
     table = action_table(scenario, spec.env.actions, spec.env.k)
-    config = policy_env_config(policy_class(spec.method), spec.env, HOURS_PER_WEEK)
+    context = PolicyContext(scenario, table, spec.checkpoint)
+    # an instance, not the class: a learned policy's observation is its checkpoint's
+    config = policy_env_config(make_policy(spec.method, context), spec.env, HOURS_PER_WEEK)
     env = FleetPlannerParallelEnv(scenario, config)
     for week in range(len(records), spec.weeks):
         # a fresh policy every week: each week depends on its seeds only, so resuming is exact
-        policy = make_policy(spec.method, PolicyContext(scenario, table, spec.checkpoint))
+        policy = make_policy(spec.method, context)
         episode = play_episode(
             env, policy, week_seed(spec.seed, week), policy_seed(spec.seed, week)
         )

@@ -26,7 +26,8 @@ class PolicyContext:
 class Policy(ABC):
     """Maps the planner's view of an hour to one action index per zone.
 
-    ``observation`` is the study's (3n,) state, ``action_mask`` the (n, A) int8 mask and
+    ``observation`` is the global state of kind `observation` (the study's (3n,) state for the
+    baselines), ``action_mask`` the (n, A) int8 mask and
     ``info`` the env's info of the previous step (``info["zones"]`` holds per-zone counts; see
     docs/envs.md). Policies draw randomness only from the generator made in `reset`.
     """
@@ -35,6 +36,9 @@ class Policy(ABC):
     decision: str = "destination"
     """What `act` returns: per-zone action indices (``"destination"``) or desired shares of the
     idle fleet (``"rebalance"``); the env runs under this decision (`savmarl.envs.decisions`)."""
+    observation: str = "study"
+    """The observation `act` reads (`savmarl.vocabulary.OBSERVATIONS`); the rollout runs the
+    env in it. The baselines read the study's shares; a learned policy the one it learnt on."""
     needs_what_if: bool = False
     """True for a planner that simulates its candidate plans: the rollout then sets
     ``what_if`` to the env's `FleetCore.what_if`."""

@@ -7,10 +7,13 @@ from typing import Any
 
 import numpy as np
 
+from savmarl.envs.planner import observation_size
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.training import load_checkpoint, make_learner, restore_learner
+from savmarl.validation import check_choice
+from savmarl.vocabulary import OBSERVATIONS
 
 
 class LearnedPolicy(Policy):
@@ -41,7 +44,12 @@ class LearnedPolicy(Policy):
                 f"a network for {n} zones x {width} actions, not {saved['n_zones']} x "
                 f"{saved['n_actions']} (check --scenario, --actions and --k)",
             )  # fmt: skip
-        self.learner = make_learner(n, width, config)
+        # the observation the network learnt from; checkpoints that do not record it had the
+        # study's; the rollout runs the env in it (`savmarl.envs.rollout.policy_env_config`)
+        self.observation = saved.get("observation", "study")
+        check_choice("observation", self.observation, OBSERVATIONS)
+        state_dim = observation_size(n, self.observation)
+        self.learner = make_learner(n, width, config, state_dim)
         restore_learner(context.checkpoint, saved, self.learner)
         self.learner.network.eval()
 

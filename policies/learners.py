@@ -95,14 +95,23 @@ def reinforce_advantages(
 class _Learner:
     """The network, its optimiser and the learner's own generator; see `state_dict`."""
 
-    def __init__(self, n_zones: int, n_actions: int, config: LearnerConfig, sharing: str) -> None:
+    def __init__(
+        self,
+        n_zones: int,
+        n_actions: int,
+        config: LearnerConfig,
+        sharing: str,
+        state_dim: int | None = None,
+    ) -> None:
         self.config = config
         self.n_zones, self.n_actions = n_zones, n_actions
+        self.state_dim = 3 * n_zones if state_dim is None else state_dim
+        """Width of the global state the learner reads (3n: the study's observation)."""
         self.device = torch.device(config.device)
         # initialise from the run's seed without touching torch's global generator
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
-            self.network = ZoneNetwork(n_zones, n_actions, sharing, config.hidden)
+            self.network = ZoneNetwork(n_zones, n_actions, sharing, config.hidden, self.state_dim)
         self.network.to(self.device)
         self.optimizer = torch.optim.Adam(self.network.parameters(), lr=config.learning_rate)
         self.rng = np.random.default_rng(config.seed)
@@ -152,14 +161,18 @@ class _Learner:
 class DQNLearner(_Learner):
     """DQN with a target network and a replay buffer; Double DQN with ``algorithm="ddqn"``."""
 
-    def __init__(self, n_zones: int, n_actions: int, config: LearnerConfig) -> None:
-        super().__init__(n_zones, n_actions, config, config.sharing)
+    def __init__(
+        self, n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None
+    ) -> None:
+        super().__init__(n_zones, n_actions, config, config.sharing, state_dim)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
-            self.target = ZoneNetwork(n_zones, n_actions, config.sharing, config.hidden)
+            self.target = ZoneNetwork(
+                n_zones, n_actions, config.sharing, config.hidden, self.state_dim
+            )
         self.target.to(self.device)
         self.target.load_state_dict(self.network.state_dict())
-        self.buffer = ReplayBuffer(config.buffer_size, 3 * n_zones, n_zones, n_actions)
+        self.buffer = ReplayBuffer(config.buffer_size, self.state_dim, n_zones, n_actions)
         self.total_steps = config.weeks * config.episode_hours
 
     def epsilon(self) -> float:
@@ -226,8 +239,10 @@ class DQNLearner(_Learner):
 class ReinforceLearner(_Learner):
     """REINFORCE: a softmax policy per zone, updated once per episode from its returns."""
 
-    def __init__(self, n_zones: int, n_actions: int, config: LearnerConfig) -> None:
-        super().__init__(n_zones, n_actions, config, config.sharing)
+    def __init__(
+        self, n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None
+    ) -> None:
+        super().__init__(n_zones, n_actions, config, config.sharing, state_dim)
         self.baseline: np.ndarray | None = None
         # (state, mask, actions, reward) of the running episode; episodes end at week ends,
         # where checkpoints are taken, so this is never part of a checkpoint

@@ -1,7 +1,8 @@
 """The study's network, 3n -> 120 -> 120 -> n x A with ReLU, in three ways of sharing it.
 
-Every variant maps a batch of global states (B, 3n) to per-zone outputs (B, n, A), so the
-learning algorithms do not care how the weights are shared:
+Every variant maps a batch of global states (B, S) to per-zone outputs (B, n, A), so the
+learning algorithms do not care how the weights are shared. S is the state's width: 3n for the
+study's observation (below), 6n + 5 for the extended one.
 
 * ``centralised``: one network for the planner whose n x A head gives every zone's outputs
   (the study's view).
@@ -43,16 +44,26 @@ class _ZoneLinear(nn.Module):
 
 
 class ZoneNetwork(nn.Module):
-    """Per-zone outputs (B, n, A) from global states (B, 3n); see the module docstring."""
+    """Per-zone outputs (B, n, A) from global states (B, S); see the module docstring.
+
+    ``state_dim`` is S (default 3n, the study's state).
+    """
 
     def __init__(
-        self, n_zones: int, n_actions: int, sharing: str, hidden: tuple[int, ...] = (120, 120)
+        self,
+        n_zones: int,
+        n_actions: int,
+        sharing: str,
+        hidden: tuple[int, ...] = (120, 120),
+        state_dim: int | None = None,
     ) -> None:
         super().__init__()
         if sharing not in SHARING:
             raise ValueError(f"sharing: got {sharing!r}, expected one of {SHARING}")
         self.n_zones, self.n_actions, self.sharing = n_zones, n_actions, sharing
-        n, state = n_zones, 3 * n_zones
+        n = n_zones
+        state = 3 * n_zones if state_dim is None else state_dim
+        self.state_dim = state
         if sharing == "centralised":
             self.body = _mlp((state, *hidden, n * n_actions))
         elif sharing == "shared":
@@ -66,6 +77,10 @@ class ZoneNetwork(nn.Module):
                 if i < len(sizes) - 2:
                     layers.append(nn.ReLU())
             self.body = nn.Sequential(*layers)
+
+    def output_layer(self) -> nn.Module:
+        """The last layer, whose bias sets the initial preferences between actions."""
+        return self.body[-1]
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         batch, n = states.shape[0], self.n_zones

@@ -106,13 +106,21 @@ class _PlannerView:
         return np.stack([infos[agent]["action_mask"] for agent in self.agents])
 
 
+LEARNING_ENV = EnvConfig(observation="extended", reward="cost_per_vehicle")
+"""The env a learner trains on when none is given: the extended observation (the clock,
+queues and counts) and the hour's dollars per vehicle as the reward. `EnvConfig()` itself, the
+study's observation and reward, is the study-faithful env (docs/learners.md)."""
+
+
 def make_env(
     scenario: Scenario, config: LearnerConfig, env: EnvConfig | None = None
 ) -> FleetParallelEnv | FleetPlannerParallelEnv:
     """The planner env for the centralised learner, the zones-as-agents env otherwise.
 
-    The learner decides the episode length and reads the mask from the info.
+    ``env`` None is `LEARNING_ENV`. The learner decides the episode length and reads the mask
+    from the info.
     """
+    env = LEARNING_ENV if env is None else env
     env_config = EnvConfig.build(env, mask_mode="info", episode_hours=config.episode_hours)
     if env_config.decision != "destination":
         raise ConfigError(
@@ -122,12 +130,19 @@ def make_env(
     return view(scenario, env_config)
 
 
-def make_learner(n_zones: int, n_actions: int, config: LearnerConfig):
-    """A fresh learner for ``config.algorithm``."""
+def make_learner(n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None):
+    """A fresh learner for ``config.algorithm`` reading states of width ``state_dim``
+    (default 3n, the study's observation; `savmarl.envs.planner.observation_size` gives it)."""
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("device", config.device, "'cpu': no CUDA device is available here")
     learner_class = ReinforceLearner if config.algorithm == "reinforce" else DQNLearner
-    return learner_class(n_zones, n_actions, config)
+    return learner_class(n_zones, n_actions, config, state_dim)
+
+
+def env_learner(fleet_env: FleetParallelEnv | FleetPlannerParallelEnv, config: LearnerConfig):
+    """A fresh learner sized for ``fleet_env``: its zones, actions and state width."""
+    core = fleet_env.core
+    return make_learner(core.n_zones, core.n_actions, config, fleet_env.state_space.shape[0])
 
 
 def week_seed(run_seed: int, week: int) -> int:
@@ -151,8 +166,7 @@ def train(
     """
     fleet_env = make_env(scenario, config, env)
     view = _PlannerView(fleet_env)
-    n_zones, n_actions = fleet_env.core.n_zones, fleet_env.core.n_actions
-    learner = make_learner(n_zones, n_actions, config)
+    learner = env_learner(fleet_env, config)
     meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
     path = Path(checkpoint) if checkpoint is not None else None
@@ -351,9 +365,7 @@ def check_resumable(
     saved = load_checkpoint(path)
     fleet_env = make_env(scenario, config, env)
     _check_compatible(path, saved, config, run_meta(scenario, fleet_env.config))
-    restore_learner(
-        path, saved, make_learner(fleet_env.core.n_zones, fleet_env.core.n_actions, config)
-    )
+    restore_learner(path, saved, env_learner(fleet_env, config))
     return saved_weeks(path, saved)
 
 
@@ -370,7 +382,7 @@ def run_meta(scenario: Scenario, env: EnvConfig) -> dict[str, Any]:
 def env_meta(config: EnvConfig) -> dict[str, Any]:
     """The env options a checkpoint records: those that change what is learnt."""
     options = config.as_dict()
-    return {name: options[name] for name in ("actions", "k", "reward", "start_hour")}
+    return {name: options[name] for name in ("actions", "k", "reward", "observation", "start_hour")}
 
 
 def _check_compatible(

@@ -14,9 +14,15 @@ DECISIONS = ("destination", "distribution", "rebalance")
 destinations, or (for the planner) a desired share of the idle fleet, turned into moves by a
 min-cost flow."""
 
-REWARDS = ("paper", "total_cost")
+REWARDS = ("paper", "total_cost", "cost_per_vehicle")
 """``"paper"``: the study's hourly reward (a sum of three means); ``"total_cost"``: minus the
-hour's dollars (waiting, empty driving and parking)."""
+hour's dollars (waiting, empty driving and parking); ``"cost_per_vehicle"``: the same dollars
+divided by the fleet size, a scale that suits learning on any city."""
+
+OBSERVATIONS = ("study", "extended")
+"""``"study"``: the study's 3n state (demand, fleet and free-parking shares per zone);
+``"extended"``: per zone idle, incoming and busy vehicles, queued clients, free parking and the
+coming hour's expected requests, plus the clock (docs/envs.md)."""
 
 MASK_MODES = ("dict", "info")
 """Where an env hands out the action mask: inside a Dict observation, or in the info."""

@@ -17,14 +17,22 @@ from savmarl.envs.decisions import RebalanceFlow, desired_counts, to_routing
 from savmarl.envs.planner import (
     action_mask,
     action_table,
-    planner_observation,
+    global_observation,
+    observation_bounds,
     to_destinations,
 )
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
 from savmarl.sim import HourMetrics, Simulator, sample_hours
 from savmarl.validation import check_choice, check_flag, check_integer, is_integer
-from savmarl.vocabulary import ACTION_KINDS, DECISIONS, MASK_MODES, RENDER_MODES, REWARDS
+from savmarl.vocabulary import (
+    ACTION_KINDS,
+    DECISIONS,
+    MASK_MODES,
+    OBSERVATIONS,
+    RENDER_MODES,
+    REWARDS,
+)
 
 METRICS_KEY = "metrics"
 """``info[METRICS_KEY]`` holds the hour's `HourMetrics.as_dict()`."""
@@ -63,7 +71,11 @@ class EnvConfig:
     """With ``decision="destination"``: parked vehicles also leave for their zone's choice at
     the hour's start, as the study's text reads. Off, parked vehicles stay."""
     reward: str = "paper"
-    """``"paper"`` (the study's hourly reward) or ``"total_cost"`` (minus the hour's dollars)."""
+    """``"paper"`` (the study's hourly reward), ``"total_cost"`` (minus the hour's dollars) or
+    ``"cost_per_vehicle"`` (minus the hour's dollars per vehicle of the fleet)."""
+    observation: str = "study"
+    """``"study"`` (the study's 3n state, which the baselines read) or ``"extended"`` (counts,
+    queues, expected requests and the clock; what the learners see by default)."""
     mask_mode: str = "dict"
     """``"dict"``: Dict observations with an ``action_mask``; ``"info"``: mask in the info."""
     episode_hours: int = HOURS_PER_WEEK
@@ -81,6 +93,7 @@ class EnvConfig:
         if self.move_parked and self.decision != "destination":
             raise ConfigError("move_parked", True, "False unless decision='destination'")
         check_choice("reward", self.reward, REWARDS)
+        check_choice("observation", self.observation, OBSERVATIONS)
         check_choice("mask_mode", self.mask_mode, MASK_MODES)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
             raise ConfigError("render_mode", self.render_mode, f"None or one of {RENDER_MODES}")
@@ -210,8 +223,20 @@ class FleetCore:
         self._mask = action_mask(self.sim, self.table, self._parked_move)
 
     def global_observation(self) -> np.ndarray:
-        """The study's (3n,) state: demand share, fleet share, free-parking share per zone."""
-        return planner_observation(self.sim)
+        """The global state of kind ``config.observation`` (`savmarl.envs.planner`): the
+        study's (3n,) shares, or the extended (6n + 5,) counts and clock."""
+        return global_observation(self.sim, self.config.observation)
+
+    def state_space(self) -> spaces.Box:
+        """The exact bounds of `global_observation`."""
+        low, high = observation_bounds(self.scenario, self.config.observation)
+        return spaces.Box(low, high, dtype=np.float32)
+
+    def hour_reward(self, metrics: HourMetrics) -> float:
+        """The reward of ``config.reward`` for an hour's metrics."""
+        if self.config.reward == "cost_per_vehicle":
+            return -metrics.total_cost / self.scenario.fleet_size
+        return metrics.reward(self.config.reward)
 
     def mask(self) -> np.ndarray:
         """(n, A) int8 action mask of the coming hour."""
@@ -241,7 +266,7 @@ class FleetCore:
         self.last_metrics = metrics
         self._mask = action_mask(sim, self.table, self._parked_move)
         info = {**self.reset_info(), METRICS_KEY: metrics.as_dict(), "illegal_actions": illegal}
-        return metrics.reward(self.config.reward), info, self.sim.hour >= self.episode_hours
+        return self.hour_reward(metrics), info, self.sim.hour >= self.episode_hours
 
     def reset_info(self) -> dict[str, Any]:
         """The info every step carries, also given at reset: per-zone counts, no metrics yet.

@@ -6,7 +6,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from savmarl.envs.core import EnvConfig, FleetCore, resolve_scenario
 from savmarl.errors import ConfigError
@@ -18,7 +17,8 @@ class FleetPlannerEnv(gym.Env):
 
     The Gymnasium form of `savmarl.envs.parallel.FleetPlannerParallelEnv`: same core, same
     dynamics, reward and info. Takes a scenario, and an `EnvConfig` or its fields as keyword
-    arguments (``mask_mode`` is always ``"info"``). Observation ``Box(0, 1, (3n,), float32)``;
+    arguments (``mask_mode`` is always ``"info"``). Observation: the global state of
+    ``observation`` (the study's ``Box(0, 1, (3n,), float32)`` or the extended (6n + 5,) Box);
     action ``MultiDiscrete([A] * n)``; ``info["action_mask"]`` holds one (A,) int8 mask per
     zone, the tuple ``action_space.sample(mask=...)`` takes; the hour's metrics are
     ``info["metrics"]``. Episodes end by truncation after ``episode_hours`` steps.
@@ -39,8 +39,7 @@ class FleetPlannerEnv(gym.Env):
         self.config = config
         self.core = FleetCore(resolve_scenario(scenario), config)
         self.render_mode = config.render_mode
-        n = self.core.n_zones
-        self.observation_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
+        self.observation_space = self.core.state_space()
         self.action_space = self.core.planner_action_space()
 
     def reset(

@@ -39,7 +39,8 @@ class _FleetEnvBase(ParallelEnv):
         return self._action_spaces[agent]
 
     def state(self) -> np.ndarray:
-        """The study's global (3n,) state, for centralised critics."""
+        """The global state (``config.observation``: the study's 3n or the extended 6n + 5),
+        for centralised critics; bounded by ``state_space``."""
         return self.core.global_observation()
 
     def reset(
@@ -98,9 +99,11 @@ class FleetParallelEnv(_FleetEnvBase):
     zone's fee (see docs/simulator.md). All agents share one global reward.
 
     ## Observation Space
-    For each agent, ``Box(0, 1, (4n,), float32)``: the study's global state (each zone's share
-    of the coming hour's expected demand, its share of the fleet, its free-parking share),
-    followed by the agent's one-hot zone identity. With ``mask_mode="dict"`` the observation is
+    For each agent, the global state followed by the agent's one-hot zone identity (n more
+    entries): with ``observation="study"``, ``Box(0, 1, (4n,), float32)`` (each zone's share of
+    the coming hour's expected demand, its share of the fleet, its free-parking share); with
+    ``observation="extended"``, a (7n + 5,) Box of per-zone counts, queues, expected requests
+    and the clock (docs/envs.md). With ``mask_mode="dict"`` the observation is
     ``Dict(observation=..., action_mask=Box(0, 1, (A,), int8))``; with ``mask_mode="info"`` the
     mask is ``info["action_mask"]``.
 
@@ -127,8 +130,8 @@ class FleetParallelEnv(_FleetEnvBase):
     Truncation after ``episode_hours`` hourly steps (168: one week); never termination.
 
     ## Arguments
-    ``scenario``, ``actions``, ``k``, ``reward``, ``mask_mode``, ``episode_hours``,
-    ``start_hour``, ``render_mode`` (see `savmarl.envs.core.EnvConfig`).
+    ``scenario``, ``actions``, ``k``, ``reward``, ``observation``, ``mask_mode``,
+    ``episode_hours``, ``start_hour``, ``render_mode`` (see `savmarl.envs.core.EnvConfig`).
 
     ## Info
     ``info["metrics"]``: the hour's `HourMetrics.as_dict()` (waits, km, costs, counts);
@@ -143,7 +146,13 @@ class FleetParallelEnv(_FleetEnvBase):
         n, width = self.core.n_zones, self.core.n_actions
         self.possible_agents = [f"zone_{i}" for i in range(n)]
         self.agent_index = {agent: i for i, agent in enumerate(self.possible_agents)}
-        observation = spaces.Box(0.0, 1.0, (4 * n,), np.float32)
+        self.state_space = self.core.state_space()
+        self._width = self.state_space.shape[0]
+        observation = spaces.Box(
+            np.concatenate([self.state_space.low, np.zeros(n, np.float32)]),
+            np.concatenate([self.state_space.high, np.ones(n, np.float32)]),
+            dtype=np.float32,
+        )
         if config.mask_mode == "dict":
             observation = spaces.Dict(
                 {
@@ -153,7 +162,6 @@ class FleetParallelEnv(_FleetEnvBase):
             )
         self._observation_spaces = dict.fromkeys(self.possible_agents, observation)
         self._action_spaces = dict.fromkeys(self.possible_agents, self.core.zone_action_space())
-        self.state_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
         self._identity = np.eye(n, dtype=np.float32)
 
     def _joint_actions(self, actions: dict[str, Any]) -> np.ndarray:
@@ -164,9 +172,10 @@ class FleetParallelEnv(_FleetEnvBase):
 
     def _observations(self, infos: dict[str, dict]) -> dict[str, Any]:
         n = self.core.n_zones
-        rows = np.empty((n, 4 * n), np.float32)
-        rows[:, : 3 * n] = self.core.global_observation()
-        rows[:, 3 * n :] = self._identity
+        width = self._width
+        rows = np.empty((n, width + n), np.float32)
+        rows[:, :width] = self.core.global_observation()
+        rows[:, width:] = self._identity
         mask = self.core.mask()
         observations = {}
         for agent in self.agents:
@@ -185,7 +194,8 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
     Same dynamics, reward and info as `FleetParallelEnv`, from the same core.
 
     * ``possible_agents == ["planner"]``.
-    * Observation: the study's ``Box(0, 1, (3n,), float32)``. With ``mask_mode="dict"``,
+    * Observation: the global state, ``state_space`` (the study's ``Box(0, 1, (3n,), float32)``
+      or the extended (6n + 5,) Box, by ``observation``). With ``mask_mode="dict"``,
       ``Dict(observation=..., action_mask=Tuple(n x Box(0, 1, (A,), int8)))``, the per-zone
       masks in the tuple form that ``MultiDiscrete.sample(mask=...)`` takes; with
       ``mask_mode="info"``, ``info["action_mask"]`` is the same tuple
@@ -198,13 +208,13 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
         super().__init__(scenario, config)
         n, width = self.core.n_zones, self.core.n_actions
         self.possible_agents = ["planner"]
-        observation = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
+        self.state_space = self.core.state_space()
+        observation = self.core.state_space()
         if config.mask_mode == "dict":
             masks = spaces.Tuple([spaces.Box(0, 1, (width,), np.int8)] * n)
             observation = spaces.Dict({"observation": observation, self.core.mask_key: masks})
         self._observation_spaces = {"planner": observation}
         self._action_spaces = {"planner": self.core.planner_action_space()}
-        self.state_space = spaces.Box(0.0, 1.0, (3 * n,), np.float32)
 
     def _joint_actions(self, actions: dict[str, Any]) -> np.ndarray:
         return self.core.planner_actions(actions.get("planner"))

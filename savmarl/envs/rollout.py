@@ -79,12 +79,19 @@ def policy_env_config(
     policy: PlannerPolicy | type, config: EnvConfig | None, episode_hours: int, **options: Any
 ) -> EnvConfig:
     """The planner env a policy (or its class) runs on: ``config`` with ``options``, the
-    policy's decision, the mask in the info and ``episode_hours`` steps."""
+    policy's decision and observation (where it names them), the mask in the info and
+    ``episode_hours`` steps."""
     decision = getattr(policy, "decision", "destination")
     env_config = EnvConfig.build(config, **options)
     if env_config.decision not in ("destination", decision):
         raise ConfigError("decision", env_config.decision, f"{decision!r}, the policy's own")
-    return env_config.replace(decision=decision, mask_mode="info", episode_hours=episode_hours)
+    observation = getattr(policy, "observation", env_config.observation)
+    return env_config.replace(
+        decision=decision,
+        observation=observation,
+        mask_mode="info",
+        episode_hours=episode_hours,
+    )
 
 
 def run_policy(
