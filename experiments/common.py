@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
 from savmarl.experiments.report import collect
-from savmarl.experiments.runs import Arm
+from savmarl.experiments.runs import SPEC_OWNED, Arm
 from savmarl.io import make_folder, remove_stale_temporaries
+from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
@@ -24,6 +28,15 @@ NAMES = {"dqn": "DQN", "ddqn": "DDQN", "reinforce": "REINFORCE", "lp": "LP"}
 ACTION_NAMES = {"all": "all zones", "nearest": "{k} nearest"}
 QUICK_BUDGET = {"weeks": 2, "seeds": 2}
 """``--quick``: the smallest budgets that still give every table (best of 2 needs 2 seeds)."""
+EXPERIMENT_OWNED = {
+    "algorithm": "left out: the experiment's arms name their algorithms",
+    "sharing": "left out: the experiment's arms name their sharing",
+    "weeks": "left out: use --weeks",
+    "seed": "left out: use --seeds",
+    "actions": "left out: the experiment's arms (or --actions) name the action space",
+    "k": "left out: use --k",
+}
+"""Settings an experiment sets itself, and what to do instead."""
 RESUME = (
     " Running the same command again resumes: completed runs are kept and a half-finished run "
     "continues from its last week."
@@ -52,6 +65,12 @@ class ExperimentArgs:
     """Progress bars on stderr."""
     runs: str | None = field(default=None, metadata={"metavar": "DIR"})
     """Where the runs live (default OUT/runs); experiments sharing one reuse its runs."""
+    config: str | None = field(default=None, metadata={"metavar": "FILE.toml"})
+    """Learner and env settings of the training runs: a TOML file of [learner] and [env]
+    tables (docs/learners.md)."""
+    set: tuple[str, ...] = field(default=(), metadata={"metavar": "KEY=VALUE", "append": True})
+    """One setting over the file's, e.g. learner.gamma=0.5 or env.observation=study
+    (repeatable)."""
 
     def __post_init__(self) -> None:
         for name in ("seeds", "weeks", "workers"):
@@ -62,6 +81,35 @@ class ExperimentArgs:
         if isinstance(self.scenario, str) and self.scenario:
             # a path made absolute, so that every worker finds it
             object.__setattr__(self, "scenario", scenario_key(self.scenario))
+        object.__setattr__(self, "set", tuple(self.set))
+        settings = self.settings  # read and checked now: a bad key stops before any run
+        for name in SPEC_OWNED:
+            if name in settings.learner_values():
+                value = settings.learner_values()[name]
+                raise ConfigError(f"learner.{name}", value, EXPERIMENT_OWNED[name])
+        for name in ("actions", "k"):
+            if name in settings.env_values():
+                value = settings.env_values()[name]
+                raise ConfigError(f"env.{name}", value, EXPERIMENT_OWNED[name])
+
+    @functools.cached_property
+    def settings(self) -> Settings:
+        """The ``--config`` file's settings with each ``--set`` over them."""
+        return read_settings(self.config, self.set)
+
+    def learning_env(self, **options: Any) -> EnvConfig:
+        """The env of the training runs: `LEARNING_ENV`, the settings, then the experiment's
+        own ``options`` (its action space)."""
+        return self.settings.env_config(LEARNING_ENV).replace(**options)
+
+    def baseline_env(self, **options: Any) -> EnvConfig:
+        """The env of the baseline runs: the training runs' (the baselines read the study's
+        observation whatever it says; `savmarl.envs.rollout.policy_env_config`)."""
+        return self.learning_env(**options)
+
+    def learner_settings(self) -> tuple[tuple[str, Any], ...]:
+        """The learner settings every training run's `RunSpec.learner` takes."""
+        return self.settings.learner
 
     @property
     def run_dir(self) -> Path:

@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
     BEST_SEEDS,
@@ -97,10 +96,11 @@ def build_arms(args: Args) -> list[Arm]:
                 "train",
                 algorithm,
                 sharing=sharing,
-                env=EnvConfig(actions=args.actions, k=args.k),
+                env=args.learning_env(actions=args.actions, k=args.k),
                 seed=seed,
                 weeks=args.weeks,
                 scenario=args.scenario,
+                learner=args.learner_settings(),
             ),
         )
         for algorithm in args.algorithms

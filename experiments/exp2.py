@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
     BEST_SEEDS,
@@ -84,18 +83,20 @@ class Args(ExperimentArgs):
 
 def build_arms(args: Args) -> list[Arm]:
     """The reference first, then the learners, then the other baselines; all seeds of each."""
-    env = EnvConfig(k=args.k)
+    env = args.learning_env(k=args.k)
 
     def baseline(policy: str, seed: int) -> Arm:
         spec = RunSpec(
-            "baseline", policy, env=env, seed=seed, weeks=args.weeks, scenario=args.scenario
-        )
+            "baseline", policy, env=args.baseline_env(k=args.k), seed=seed, weeks=args.weeks,
+            scenario=args.scenario,
+        )  # fmt: skip
         return Arm(NAMES.get(policy, policy), spec)
 
     def learner(algorithm: str, seed: int) -> Arm:
         spec = RunSpec(
-            "train", algorithm, env=env, seed=seed, weeks=args.weeks, scenario=args.scenario
-        )
+            "train", algorithm, env=env, seed=seed, weeks=args.weeks, scenario=args.scenario,
+            learner=args.learner_settings(),
+        )  # fmt: skip
         return Arm(NAMES[algorithm], spec)
 
     seeds = range(args.seeds)

@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import NAMES, ExperimentArgs, action_name, prepare, run_arms
 from savmarl.experiments.report import (
@@ -125,7 +124,7 @@ def build_arms(args: Args, scenario: Scenario) -> list[Arm]:
             RunSpec(
                 "baseline",
                 args.policy,
-                env=EnvConfig(actions=args.actions, k=args.k),
+                env=args.baseline_env(actions=args.actions, k=args.k),
                 seed=seed,
                 weeks=args.weeks,
                 scenario=args.scenario,

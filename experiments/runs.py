@@ -43,6 +43,8 @@ from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import ALGORITHMS, SHARING
 
 KINDS = ("train", "baseline")
+SPEC_OWNED = ("algorithm", "sharing", "weeks", "seed")
+"""`LearnerConfig` fields a `RunSpec` sets itself (method, sharing, weeks, seed)."""
 DONE = "done.json"
 WEEKS = "weeks.csv"
 SPEC = "spec.json"
@@ -78,6 +80,9 @@ class RunSpec:
     """A scenario folder's content digest (`Scenario.content_digest`), computed when left
     None: the run id follows what the folder holds, not its path, so an edited folder gives a
     new run. Always None for a built-in scenario, whose name fixes its content."""
+    learner: tuple[tuple[str, Any], ...] = ()
+    """A training run's `LearnerConfig` settings besides the fields above (``--set
+    learner.gamma=0.5`` and the like), as sorted (field, value) pairs; () for a baseline."""
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, KINDS)
@@ -94,6 +99,9 @@ class RunSpec:
             if name in self.env.changed():
                 value = getattr(self.env, name)
                 raise ConfigError(f"env.{name}", value, "its default: a run sets it itself")
+        if self.kind == "baseline" and not POLICIES[self.method].trained:
+            # a fixed policy reads the study's observation whatever the env says: one id
+            object.__setattr__(self, "env", self.env.replace(observation="study"))
         if self.env.actions == "all":  # k means nothing here; keep the id unique
             object.__setattr__(self, "env", self.env.replace(k=EnvConfig().k))
         check_integer("seed", self.seed, 0)
@@ -107,12 +115,44 @@ class RunSpec:
                 raise ConfigError("scenario_sha256", self.scenario_sha256, "None for a built-in")
         elif self.scenario_sha256 is None:
             object.__setattr__(self, "scenario_sha256", scenario_digest(self.scenario))
+        pairs = dict(self.learner)
+        owned = sorted(set(pairs) & set(SPEC_OWNED))
+        if owned:
+            raise ConfigError(
+                f"learner.{owned[0]}", pairs[owned[0]], "left out: the run's own field sets it"
+            )
+        if pairs and self.kind != "train":
+            raise ConfigError("learner", pairs, "no learner settings for a baseline run")
+        object.__setattr__(self, "learner", tuple(sorted(pairs.items())))
+        if self.kind == "train":
+            self.learner_config()  # every setting checked now, not when the run starts
+
+    def learner_config(self) -> Any:  # a LearnerConfig, imported late: torch-free listing
+        """A training run's resolved `LearnerConfig`: its fields with its settings over the
+        defaults."""
+        from savmarl.policies.config import LearnerConfig
+
+        return LearnerConfig(
+            algorithm=self.method, sharing=self.sharing, weeks=self.weeks, seed=self.seed,
+            **dict(self.learner),
+        )  # fmt: skip
+
+    def resolved(self) -> dict[str, Any]:
+        """The whole configuration the run executes: every env option and, for a training run,
+        every learner field, defaults included. The run id follows it, so a changed default
+        or setting never reuses an old result."""
+        resolved: dict[str, Any] = {"env": self.env.as_dict()}
+        if self.kind == "train":
+            resolved["learner"] = self.learner_config().as_dict()
+        return resolved
 
     @property
     def run_id(self) -> str:
-        """A readable, stable folder name: the main fields, then a digest of all of them."""
+        """A readable, stable folder name: the main fields, then a digest of all of them and
+        of the resolved configuration (`resolved`)."""
         fields = self.as_dict()
         fields.pop("checkpoint")  # the digest stands for the weights wherever they are
+        fields["resolved"] = self.resolved()
         digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
         parts = [self.method]
         if self.kind == "train":
@@ -145,6 +185,10 @@ class RunSpec:
         if fields["scenario_sha256"] is None:  # built-in scenarios keep the ids they had
             fields.pop("scenario_sha256")
         head = {name: fields.pop(name) for name in ("kind", "method", "sharing")}
+        learner = fields.pop("learner")
+        if learner:  # listed where set, as "learner.gamma"
+            fields.update({f"learner.{k}": list(v) if isinstance(v, tuple) else v
+                           for k, v in learner})  # fmt: skip
         return {**head, "actions": self.actions, "k": self.k, **extra, **fields}
 
 
@@ -234,7 +278,9 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
             f"scenario {spec.scenario}: its content changed after run {spec.run_id} was planned "
             "(its digest differs); run the experiment again to plan runs on what it holds now"
         )
-    write_json_atomic(folder / SPEC, {"run_id": spec.run_id, **spec.as_dict()})
+    write_json_atomic(
+        folder / SPEC, {"run_id": spec.run_id, **spec.as_dict(), "resolved": spec.resolved()}
+    )
     if spec.fleet_size is not None:
         scenario = scenario.with_fleet(spec.fleet_size)
     if spec.kind == "train":
@@ -253,12 +299,9 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
 
 
 def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
-    from savmarl.policies.config import LearnerConfig
     from savmarl.policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
 
-    config = LearnerConfig(
-        algorithm=spec.method, sharing=spec.sharing, weeks=spec.weeks, seed=spec.seed
-    )
+    config = spec.learner_config()
     records: list = []
 
     def after_week(record) -> None:

@@ -20,6 +20,7 @@ from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import atomic_output, make_folder, write_csv_atomic
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import DQNLearner, ReinforceLearner, check_finite
+from savmarl.policies.settings import LEARNING_ENV
 from savmarl.scenario import Scenario
 from savmarl.sim import EpisodeSummary, HourMetrics, summarize
 
@@ -104,12 +105,6 @@ class _PlannerView:
         if self.centralised:
             return np.stack(infos["planner"]["action_mask"])
         return np.stack([infos[agent]["action_mask"] for agent in self.agents])
-
-
-LEARNING_ENV = EnvConfig(observation="extended", reward="cost_per_vehicle")
-"""The env a learner trains on when none is given: the extended observation (the clock,
-queues and counts) and the hour's dollars per vehicle as the reward. `EnvConfig()` itself, the
-study's observation and reward, is the study-faithful env (docs/learners.md)."""
 
 
 def make_env(

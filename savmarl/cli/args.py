@@ -108,6 +108,22 @@ def add_scenario_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_settings_options(parser: argparse.ArgumentParser) -> None:
+    """``--config FILE.toml`` and repeatable ``--set KEY=VALUE`` (docs/learners.md)."""
+    parser.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="learner and env settings: [learner] and [env] tables (docs/learners.md)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="one setting over the file's, e.g. learner.gamma=0.5 or env.observation=study "
+        "(repeatable)",
+    )
+
+
 def add_json_option(parser: argparse.ArgumentParser, what: str = "print machine-readable JSON"):
     """The ``--json`` flag of the commands that print a report."""
     parser.add_argument("--json", action="store_true", help=what)
@@ -185,6 +201,12 @@ def add_dataclass_options(
         kind = types.get(name, kind)
         if choices is None:
             metavar = metavar or name.upper()
+        if field.metadata.get("append"):  # a repeatable option, one value each time
+            parser.add_argument(
+                f"--{name}".replace("_", "-"), dest=name, action="append", default=None,
+                metavar=metavar, help=_help_text(doc),
+            )  # fmt: skip
+            continue
         parser.add_argument(
             f"--{name}".replace("_", "-"), dest=name, type=kind, required=required,
             default=None, choices=choices, metavar=metavar,
@@ -195,6 +217,8 @@ def add_dataclass_options(
 def dataclass_values(args: argparse.Namespace, cls: type) -> dict[str, Any]:
     """The options of `add_dataclass_options` that were given on the command line."""
     values = {f.name: getattr(args, f.name, None) for f in dataclasses.fields(cls)}
+    # a repeatable option's list becomes the tuple the field holds
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
     return {name: value for name, value in values.items() if value is not None}
 
 

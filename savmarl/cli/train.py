@@ -9,8 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
+from savmarl.cli.args import (
+    add_scenario_option,
+    add_settings_options,
+    positive_int,
+    seed_arg,
+    weeks_arg,
+)
 from savmarl.envs.core import EnvConfig
+from savmarl.errors import ConfigError
 from savmarl.io import (
     locked_folder,
     make_folder,
@@ -33,17 +40,19 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     train.add_argument("algorithm", choices=ALGORITHMS)
     train.add_argument(
         "--sharing",
-        default="centralised",
         choices=SHARING,
-        help="one planner network, one network shared by the zones, or one per zone",
+        help="one planner network (default), one network shared by the zones, or one per zone",
     )
     add_scenario_option(train)
-    train.add_argument("--actions", default="nearest", choices=ACTION_KINDS)
-    train.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
-    train.add_argument("--reward", default="paper", choices=REWARDS)
-    train.add_argument("--weeks", type=weeks_arg, default=100, help="training weeks")
-    train.add_argument("--seed", type=seed_arg, default=0)
-    train.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    train.add_argument("--actions", choices=ACTION_KINDS, help="default nearest")
+    train.add_argument("--k", type=positive_int, help="zones per nearest action (default 4)")
+    train.add_argument(
+        "--reward", choices=REWARDS, help="what the learner learns from (default cost_per_vehicle)"
+    )
+    train.add_argument("--weeks", type=weeks_arg, help="training weeks (default 100)")
+    train.add_argument("--seed", type=seed_arg, help="default 0")
+    train.add_argument("--device", help="cpu (default) or cuda")
+    add_settings_options(train)
     train.add_argument("--out", required=True, help="run directory")
     train.add_argument("--quiet", action="store_true", help="no per-week progress lines")
 
@@ -52,22 +61,50 @@ def run(args: argparse.Namespace) -> int:
     """Run ``savmarl train``."""
     import torch  # only when training: listing the commands needs no torch
 
+    from savmarl.policies.settings import LEARNING_ENV
+
+    config, env = resolve_run(args, LEARNING_ENV)
     # seed every library at the entry point; one thread is faster for this small network
     torch.set_num_threads(1)
-    torch.manual_seed(args.seed)
-    np.random.seed(args.seed)
-    config = LearnerConfig(
-        algorithm=args.algorithm, sharing=args.sharing, weeks=args.weeks, seed=args.seed,
-        device=args.device,
-    )  # fmt: skip
+    torch.manual_seed(config.seed)
+    np.random.seed(config.seed)
     scenario = load_scenario(args.scenario)
-    env = EnvConfig(actions=args.actions, k=args.k, reward=args.reward)
     out = Path(args.out)
     make_folder(out)
     # one training per folder: a second one on it stops at once rather than interleave weeks
     with locked_folder(out, wait=False, what="train"):
         remove_stale_temporaries(out)
         return _train(args, scenario, config, env, out)
+
+
+def resolve_run(args: argparse.Namespace, base_env: EnvConfig) -> tuple[LearnerConfig, EnvConfig]:
+    """The learner config and env of a ``train`` command line.
+
+    Precedence, lowest first: the learning defaults (``base_env``), the ``--config`` file, the
+    named options (``--weeks``, ``--reward``, ...), then each ``--set`` in order.
+    """
+    from savmarl.policies.settings import Settings, read_settings
+
+    from_file = read_settings(args.config)
+    named_learner = {
+        name: getattr(args, name)
+        for name in ("sharing", "weeks", "seed", "device")
+        if getattr(args, name) is not None
+    }
+    named_env = {
+        name: getattr(args, name)
+        for name in ("actions", "k", "reward")
+        if getattr(args, name) is not None
+    }
+    named = Settings(tuple(named_learner.items()), tuple(named_env.items()))
+    settings = from_file.merged(named).merged(read_settings(None, args.set or ()))
+    if settings.learner_values().get("algorithm", args.algorithm) != args.algorithm:
+        raise ConfigError(
+            "learner.algorithm", settings.learner_values()["algorithm"],
+            f"{args.algorithm!r}, the command's algorithm (or leave it out)",
+        )  # fmt: skip
+    config = settings.learner_config(algorithm=args.algorithm)
+    return config, settings.env_config(base_env)
 
 
 def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path) -> int:
@@ -78,10 +115,15 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
     # a resumed run's weeks.csv keeps the weeks done before the interruption; config.json is
     # written only once the checkpoint is known to belong to this run
     records = check_resumable(checkpoint, scenario, config, env)
-    run = {"scenario": scenario.name, "actions": args.actions, "k": args.k, "reward": args.reward}
+    run = {"scenario": scenario.name, "actions": env.actions, "k": env.k, "reward": env.reward}
     write_json_atomic(
         out / "config.json",
-        {**run, "scenario_sha256": scenario.content_digest(), "learner": config.as_dict()},
+        {
+            **run,
+            "scenario_sha256": scenario.content_digest(),
+            "learner": config.as_dict(),
+            "env": env.as_dict(),
+        },
     )
     resumed = len(records)
 
@@ -92,10 +134,11 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
             return
         per_week = (time.perf_counter() - started) / (len(records) - resumed)
         eta = per_week * (config.weeks - record.week - 1)
+        # dollars first: the study's reward does not track them
         print(
-            f"week {record.week + 1:>4}/{config.weeks}  reward {record.reward:9.2f}  "
-            f"mean wait {record.mean_wait_min:6.1f} min  loss {record.loss:8.4f}  "
-            f"eta {eta:6.0f} s",
+            f"week {record.week + 1:>4}/{config.weeks}  cost ${record.total_cost:12,.0f}  "
+            f"study reward {record.paper_reward:9.2f}  mean wait {record.mean_wait_min:6.1f} "
+            f"min  loss {record.loss:8.4f}  eta {eta:6.0f} s",
             file=sys.stderr,
         )
 
@@ -103,8 +146,9 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
     write_weeks_csv(out / "weeks.csv", result.weeks)
     last = result.weeks[-1]
     print(
-        f"trained {args.algorithm} ({args.sharing}) for {len(result.weeks)} weeks in "
-        f"{time.perf_counter() - started:.1f} s; last week's reward {last.reward:.2f}; "
+        f"trained {args.algorithm} ({config.sharing}) for {len(result.weeks)} weeks in "
+        f"{time.perf_counter() - started:.1f} s; last training week: cost "
+        f"${last.total_cost:,.0f}, study reward {last.paper_reward:.2f}; "
         f"checkpoint {out / 'checkpoint.pt'}"
     )
     return 0

@@ -22,6 +22,7 @@ from savmarl.experiments.backends import run_specs
 from savmarl.experiments.report import COLUMNS
 from savmarl.experiments.runs import RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
+from savmarl.policies.config import LearnerConfig
 from savmarl.policies.training import week_seed
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -123,13 +124,37 @@ def test_run_ids_are_stable_and_unique():
     assert RunSpec("baseline", "lp", fleet_size=500).run_id.startswith("lp-nearest4-fleet500-")
 
 
-def test_run_ids_follow_the_env_options_that_differ_from_their_defaults():
-    """An env option at its default is left out of the id, so new options keep old ids."""
+def test_run_ids_follow_the_resolved_configuration():
+    """The id digests every env option and learner field, defaults included; the readable
+    fields list only the env options that differ from their defaults."""
     plain = RunSpec("train", "dqn", seed=1)
     assert RunSpec("train", "dqn", seed=1, env=EnvConfig(reward="paper")).run_id == plain.run_id
     changed = RunSpec("train", "dqn", seed=1, env=EnvConfig(reward="total_cost"))
     assert changed.run_id != plain.run_id
     assert changed.as_dict()["reward"] == "total_cost" and "reward" not in plain.as_dict()
+    tuned = RunSpec("train", "dqn", seed=1, learner=(("gamma", 0.5),))
+    assert tuned.run_id != plain.run_id and tuned.as_dict()["learner.gamma"] == 0.5
+    assert tuned.resolved()["learner"]["gamma"] == 0.5
+    assert plain.resolved()["learner"]["gamma"] == LearnerConfig().gamma
+    assert tuned.run_id == RunSpec("train", "dqn", seed=1, learner=(("gamma", 0.5),)).run_id
+    # a fixed policy reads the study's observation whatever the env says
+    stay = RunSpec("baseline", "stay", env=EnvConfig(observation="extended"))
+    assert stay.run_id == RunSpec("baseline", "stay").run_id
+
+
+def test_a_changed_default_changes_the_run_id(monkeypatch):
+    before = RunSpec("train", "dqn", seed=1).run_id
+    monkeypatch.setattr(RunSpec, "resolved", lambda self: {"learner": {"gamma": 0.1}})
+    assert RunSpec("train", "dqn", seed=1).run_id != before
+
+
+def test_run_specs_refuse_learner_settings_they_own_or_do_not_take():
+    with pytest.raises(ConfigError, match="learner.weeks"):
+        RunSpec("train", "dqn", learner=(("weeks", 3),))
+    with pytest.raises(ConfigError, match="gamma"):
+        RunSpec("train", "dqn", learner=(("gamma", 3.0),))
+    with pytest.raises(ConfigError, match="baseline"):
+        RunSpec("baseline", "stay", learner=(("gamma", 0.5),))
 
 
 @pytest.mark.parametrize(
