@@ -11,7 +11,7 @@ from typing import Any
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
-from savmarl.experiments.report import collect
+from savmarl.experiments.report import collect, collect_evaluations
 from savmarl.experiments.runs import SPEC_OWNED, Arm
 from savmarl.io import make_folder, remove_stale_temporaries
 from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings
@@ -107,6 +107,10 @@ class ExperimentArgs:
         observation whatever it says; `savmarl.envs.rollout.policy_env_config`)."""
         return self.learning_env(**options)
 
+    def eval_weeks(self) -> int:
+        """The evaluation weeks of every run: the learner setting, else its default."""
+        return self.settings.learner_config(algorithm="dqn").eval_weeks
+
     def learner_settings(self) -> tuple[tuple[str, Any], ...]:
         """The learner settings every training run's `RunSpec.learner` takes."""
         return self.settings.learner
@@ -139,7 +143,8 @@ def prepare(args: ExperimentArgs) -> Path:
 
 
 def run_arms(args: ExperimentArgs, arms: Sequence[Arm], experiment: str) -> Path:
-    """Run every arm's spec on the chosen backend and collect them into ``results.csv``."""
+    """Run every arm's spec on the chosen backend and collect them into ``results.csv`` (the
+    training weeks) and ``evaluation.csv`` (the evaluation weeks) beside it."""
     run_specs(
         [arm.spec for arm in arms],
         args.run_dir,
@@ -148,6 +153,7 @@ def run_arms(args: ExperimentArgs, arms: Sequence[Arm], experiment: str) -> Path
         address=args.address,
         progress=args.progress,
     )
+    collect_evaluations(arms, args.run_dir, Path(args.out) / "evaluation.csv", experiment)
     return collect(arms, args.run_dir, Path(args.out) / "results.csv", experiment)
 
 

@@ -27,9 +27,11 @@ from savmarl.experiments.common import (
 )
 from savmarl.experiments.report import (
     KPI_HEADER,
+    Evaluations,
     Results,
     arm_summary,
     best_of_first,
+    evaluation_section,
     interval,
     kpi_rows,
     markdown_table,
@@ -118,7 +120,10 @@ def main(args: Args) -> Path:
 
 
 def write_report(results: Results, args: Args, out: Path) -> Path:
-    """Tables, figures, summary.json and report.md, from ``results.csv`` alone."""
+    """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
+    and ``evaluation.csv`` (the headline: the final greedy evaluation) alone."""
+    evaluations = Evaluations.read(out / "evaluation.csv")
+    headline, headline_json = evaluation_section(evaluations, results.arms, None)
     tail = min(TAIL_WEEKS, args.weeks)
     week = args.weeks
     rows, table_json = [], []
@@ -159,12 +164,16 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
     scenario = results.first(results.arms[0], "scenario")
     panels = {NAMES[a]: [label(a, s) for s in args.sharing] for a in args.algorithms}
     plot_learning_curves(
-        results, panels, out / "learning_curves.png", title=f"decentral on {scenario}"
+        results,
+        panels,
+        out / "learning_curves.png",
+        title=f"decentral on {scenario}: training weeks",
     )
     plot_component_costs(results, results.arms, out / "component_costs.png", tail=tail)
     space = action_name(args.actions, args.k)
     summary = {
         "experiment": "decentral",
+        "evaluation": headline_json,
         "scenario": scenario,
         "budget": {
             "weeks": args.weeks,
@@ -190,20 +199,28 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
     ]
     report = f"""# decentral: centralised planner against zone agents on "{space}", {scenario}
 
-{args.seeds} seeds x {args.weeks} weeks per run: every variant gets the same budget of hourly
-steps and sees the same clients. The weekly reward is the sum of the study's hourly rewards
-over a week (higher is better). Improvement over the centralised planner is
-(variant - centralised) / |centralised| x 100, computed per seed and then averaged.
+{args.seeds} seeds x {args.weeks} training weeks per run: every variant gets the same budget of
+hourly steps and sees the same clients.
 
-## Week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
+## Evaluation (the headline)
+
+{headline}
+## Training weeks
+
+The sections below are the training weeks, under exploration (DQN) or sampled actions
+(REINFORCE). The weekly reward is the sum of the env's hourly rewards over a week (higher is
+better). Improvement over the centralised planner is (variant - centralised) / |centralised| x
+100, computed per seed and then averaged.
+
+### Training week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
 
 {markdown_table(header, rows, left=2)}
 
-## Every KPI, mean of the last {tail} weeks and the seeds
+### Every KPI, mean of the last {tail} training weeks and the seeds
 
 {markdown_table(KPI_HEADER, kpi_rows(results, results.arms, tail))}
 
-![learning curves](learning_curves.png)
+![training curves](learning_curves.png)
 
 ![component costs](component_costs.png)
 """

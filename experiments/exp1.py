@@ -25,9 +25,11 @@ from savmarl.experiments.common import (
 )
 from savmarl.experiments.report import (
     KPI_HEADER,
+    Evaluations,
     Results,
     arm_summary,
     best_of_first,
+    evaluation_section,
     interval,
     kpi_rows,
     markdown_table,
@@ -103,7 +105,10 @@ def main(args: Args) -> Path:
 
 
 def write_report(results: Results, args: Args, out: Path) -> Path:
-    """Tables, figures, summary.json and report.md, from ``results.csv`` alone."""
+    """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
+    and ``evaluation.csv`` (the headline: the final greedy evaluation) alone."""
+    evaluations = Evaluations.read(out / "evaluation.csv")
+    headline, headline_json = evaluation_section(evaluations, results.arms, None)
     tail = min(TAIL_WEEKS, args.weeks)
     near = lambda a: label(a, "nearest", args.k)  # noqa: E731
     every = lambda a: label(a, "all", args.k)  # noqa: E731
@@ -154,7 +159,7 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
         results,
         panels,
         out / "learning_curves.png",
-        title=f"exp1 on {results.first(results.arms[0], 'scenario')}",
+        title=f"exp1 on {results.first(results.arms[0], 'scenario')}: training weeks",
     )
     plot_component_costs(results, results.arms, out / "component_costs.png", tail=tail)
 
@@ -163,6 +168,7 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
     scenario = results.first(results.arms[0], "scenario")
     summary = {
         "experiment": "exp1",
+        "evaluation": headline_json,
         "scenario": scenario,
         "budget": {"weeks": args.weeks, "seeds": args.seeds, "k": args.k, "tail_weeks": tail},
         "improvement": "(a - b) / |b| * 100 of the weekly reward; positive: a is better",
@@ -177,25 +183,33 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
     ]  # fmt: skip
     report = f"""# exp1: "all zones" against "{space}" on {scenario}
 
-{args.seeds} seeds x {args.weeks} weeks per run; the weekly reward is the sum of the study's
-hourly rewards over a week (higher is better). Improvement is (nearest - all) / |all| x 100.
+{args.seeds} seeds x {args.weeks} training weeks per run.
 
-## Week {week}, the study's protocol (best of seeds 0 and 1)
+## Evaluation (the headline)
+
+{headline}
+## Training weeks
+
+The sections below are the training weeks, under exploration (DQN) or sampled actions
+(REINFORCE), as the study reported them. The weekly reward is the sum of the env's hourly
+rewards over a week (higher is better). Improvement is (nearest - all) / |all| x 100.
+
+### Training week {week}, the study's protocol (best of seeds 0 and 1)
 
 {markdown_table(["algorithm", "all zones", space, "improvement (%)"], study)}
 
-## Week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
+### Training week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
 
 The improvement is computed per seed (both action spaces see the same clients) and then
 averaged.
 
 {markdown_table(honest_header, honest)}
 
-## Every KPI, mean of the last {tail} weeks and the seeds
+### Every KPI, mean of the last {tail} training weeks and the seeds
 
 {markdown_table(KPI_HEADER, kpi_rows(results, results.arms, tail))}
 
-![learning curves](learning_curves.png)
+![training curves](learning_curves.png)
 
 ![component costs](component_costs.png)
 """

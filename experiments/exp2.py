@@ -26,9 +26,11 @@ from savmarl.experiments.common import (
 )
 from savmarl.experiments.report import (
     KPI_HEADER,
+    Evaluations,
     Results,
     arm_summary,
     best_of_first,
+    evaluation_section,
     interval,
     kpi_rows,
     markdown_table,
@@ -88,7 +90,7 @@ def build_arms(args: Args) -> list[Arm]:
     def baseline(policy: str, seed: int) -> Arm:
         spec = RunSpec(
             "baseline", policy, env=args.baseline_env(k=args.k), seed=seed, weeks=args.weeks,
-            scenario=args.scenario,
+            scenario=args.scenario, baseline_eval_weeks=args.eval_weeks(),
         )  # fmt: skip
         return Arm(NAMES.get(policy, policy), spec)
 
@@ -117,7 +119,10 @@ def main(args: Args) -> Path:
 
 
 def write_report(results: Results, args: Args, out: Path) -> Path:
-    """Tables, figures, summary.json and report.md, from ``results.csv`` alone."""
+    """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
+    and ``evaluation.csv`` (the headline: the final greedy evaluation) alone."""
+    evaluations = Evaluations.read(out / "evaluation.csv")
+    headline, headline_json = evaluation_section(evaluations, results.arms, REFERENCE)
     tail = min(TAIL_WEEKS, args.weeks)
     week = args.weeks
     reference = results.final(REFERENCE)
@@ -164,11 +169,12 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
         results,
         panels,
         out / "learning_curves.png",
-        title=f"exp2 on {scenario}",
+        title=f"exp2 on {scenario}: training weeks",
     )
     plot_component_costs(results, results.arms, out / "component_costs.png", tail=tail)
     summary = {
         "experiment": "exp2",
+        "evaluation": headline_json,
         "scenario": scenario,
         "budget": {"weeks": args.weeks, "seeds": args.seeds, "k": args.k, "tail_weeks": tail},
         "improvement": "(a - b) / |b| * 100 of the weekly reward, b = imbalance; positive: "
@@ -184,26 +190,34 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
     ]  # fmt: skip
     report = f"""# exp2: imbalance against the learners on "{space}", {scenario}
 
-{args.seeds} seeds x {args.weeks} weeks per run. The baselines are evaluated on exactly the
-weeks (the same clients) that the learners train on. The weekly reward is the sum of the
-study's hourly rewards over a week (higher is better). Improvement over imbalance is
+{args.seeds} seeds x {args.weeks} training weeks per run.
+
+## Evaluation (the headline)
+
+{headline}
+## Training weeks
+
+The sections below are the training weeks, under exploration (DQN) or sampled actions
+(REINFORCE), as the study reported them. The baselines are simulated on exactly the weeks
+(the same clients) that the learners train on. The weekly reward is the sum of the env's
+hourly rewards over a week (higher is better). Improvement over imbalance is
 (method - imbalance) / |imbalance| x 100.
 
-## Week {week}, the study's protocol (best of seeds 0 and 1)
+### Training week {week}, the study's protocol (best of seeds 0 and 1)
 
 {markdown_table(["method", f"week {week} reward", "improvement over imbalance (%)"], study)}
 
-## Week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
+### Training week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
 
 Improvements are computed per seed (every method sees the same clients) and then averaged.
 
 {markdown_table(honest_header, honest)}
 
-## Every KPI, mean of the last {tail} weeks and the seeds
+### Every KPI, mean of the last {tail} training weeks and the seeds
 
 {markdown_table(KPI_HEADER, kpi_rows(results, results.arms, tail))}
 
-![learning curves](learning_curves.png)
+![training curves](learning_curves.png)
 
 ![component costs](component_costs.png)
 """

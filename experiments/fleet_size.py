@@ -131,6 +131,7 @@ def build_arms(args: Args, scenario: Scenario) -> list[Arm]:
                 fleet_size=fleet,
                 checkpoint=checkpoint,
                 checkpoint_sha256=digest,
+                baseline_eval_weeks=0,  # its tables read its own weeks
             ),
         )
         for fleet in fleets

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import SavmarlError
-from savmarl.experiments.runs import WEEKS, Arm, read_done, read_weeks_csv
-from savmarl.experiments.stats import Estimate, best_of, estimate
+from savmarl.experiments.runs import EVALUATION, WEEKS, Arm, read_done, read_weeks_csv
+from savmarl.experiments.stats import Estimate, best_of, estimate, improvement
 from savmarl.io import write_bytes_atomic, write_csv_atomic
 from savmarl.scenario import HOURS_PER_WEEK
 
@@ -97,6 +97,153 @@ def collect(
             }
             rows.append([values[name] for name in COLUMNS])
     return write_csv_atomic(path, COLUMNS, rows)
+
+
+EVAL_IDENTITY = ["experiment", "scenario", "arm", "run_id", "kind", "method", "seed"]
+EVAL_KPIS = [
+    "after_week", "eval_week", "total_cost", "paper_reward", "reward", "wait_cost",
+    "empty_cost", "parking_cost", "requests", "served", "abandoned", "mean_wait_min",
+    "empty_km", "empty_km_share", "utilisation", "relocations",
+]  # fmt: skip
+EVAL_COLUMNS = EVAL_IDENTITY + EVAL_KPIS
+"""The columns of an experiment's ``evaluation.csv``: one row per run and evaluation week."""
+_EVAL_INTEGER = {"seed", "after_week", "eval_week", "requests", "served", "abandoned",
+                 "relocations"}  # fmt: skip
+
+
+def collect_evaluations(
+    arms: Sequence[Arm], run_dir: str | os.PathLike, path: str | os.PathLike, experiment: str
+) -> Path:
+    """Write an experiment's ``evaluation.csv`` at ``path`` from its runs' evaluations."""
+    rows = []
+    for arm in arms:
+        spec = arm.spec
+        done = read_done(spec, run_dir)
+        source = Path(run_dir) / spec.run_id / EVALUATION
+        if not source.exists():  # a run completed before evaluations were recorded
+            continue
+        with open(source, newline="", encoding="utf-8") as handle:
+            for row in csv.DictReader(handle):
+                values = {
+                    "experiment": experiment, "scenario": done["scenario_name"],
+                    "arm": arm.label, "run_id": spec.run_id, "kind": spec.kind,
+                    "method": spec.method, "seed": spec.seed,
+                    **{name: row[name] for name in EVAL_KPIS},
+                }  # fmt: skip
+                rows.append([values[name] for name in EVAL_COLUMNS])
+    return write_csv_atomic(path, EVAL_COLUMNS, rows)
+
+
+class Evaluations:
+    """The rows of an experiment's ``evaluation.csv``: the headline numbers."""
+
+    def __init__(self, rows: list[dict[str, Any]]) -> None:
+        self.rows = rows
+        self.arms = list(dict.fromkeys(row["arm"] for row in rows))
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> Evaluations:
+        """Read an ``evaluation.csv`` written by `collect_evaluations` (none: no rows)."""
+        if not Path(path).exists():
+            return cls([])
+        with open(path, newline="", encoding="utf-8") as handle:
+            rows = [
+                {
+                    name: value
+                    if name in EVAL_IDENTITY and name != "seed"
+                    else (int if name in _EVAL_INTEGER else float)(value)
+                    for name, value in row.items()
+                }
+                for row in csv.DictReader(handle)
+            ]
+        return cls(rows)
+
+    def final(self, arm: str, column: str = "total_cost") -> np.ndarray:
+        """Per seed (ascending), the column's mean over the final evaluation's weeks."""
+        rows = [row for row in self.rows if row["arm"] == arm]
+        values = []
+        for seed in sorted({row["seed"] for row in rows}):
+            mine = [row for row in rows if row["seed"] == seed]
+            last = max(row["after_week"] for row in mine)
+            values.append(np.mean([row[column] for row in mine if row["after_week"] == last]))
+        return np.array(values)
+
+    def weeks(self) -> int:
+        """Evaluation weeks per evaluation."""
+        return len({row["eval_week"] for row in self.rows})
+
+
+EVAL_HEADER = [
+    "method", "cost ($/week)", "vs {reference} (%)", "study reward", "mean wait (min)",
+    "empty km/week", "relocations/week",
+]  # fmt: skip
+
+
+def evaluation_table(
+    evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
+) -> tuple[str, list[dict[str, Any]]]:
+    """The headline table: each arm's final greedy evaluation, mean ± 95% interval over
+    seeds of its mean over the evaluation weeks; dollars first. The change against
+    ``reference`` is paired by seed, (reference - arm) / reference x 100 of the cost:
+    positive means cheaper."""
+    rows, data = [], []
+    base = evaluations.final(reference) if reference in evaluations.arms else None
+    for arm in arms:
+        if arm not in evaluations.arms:
+            continue
+        cost = evaluations.final(arm)
+        # a baseline's seeds may be fewer: pair what both have
+        paired = (
+            estimate([improvement(-a, -b) for a, b in zip(cost, base, strict=False)])
+            if base is not None and arm != reference
+            else None
+        )
+        stats = {
+            name: estimate(evaluations.final(arm, name))
+            for name in ("paper_reward", "mean_wait_min", "empty_km", "relocations")
+        }
+        rows.append(
+            [
+                arm,
+                interval(estimate(cost), 0),
+                "" if paired is None else interval(paired, 2, sign=True),
+                interval(stats["paper_reward"]),
+                interval(stats["mean_wait_min"], 2),
+                interval(stats["empty_km"], 0),
+                interval(stats["relocations"], 0),
+            ]
+        )
+        data.append(
+            {
+                "method": arm,
+                "cost": estimate(cost).as_dict(),
+                f"cost_saving_vs_{reference}_pct": None if paired is None else paired.as_dict(),
+                **{name: value.as_dict() for name, value in stats.items()},
+            }
+        )
+    header = [h.format(reference=reference or "reference") for h in EVAL_HEADER]
+    if reference is None:
+        header.pop(2)
+        rows = [row[:2] + row[3:] for row in rows]
+    return markdown_table(header, rows), data
+
+
+def evaluation_section(
+    evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
+) -> tuple[str, list[dict[str, Any]]]:
+    """The report's headline section (Markdown) and its JSON, from the final evaluation."""
+    if not evaluations.rows:
+        return "No evaluation was recorded for these runs.\n", []
+    table, data = evaluation_table(evaluations, arms, reference)
+    text = f"""Every run's final policy (greedy for the DQNs, the most probable action for
+REINFORCE, the baselines as they are) on the same {evaluations.weeks()} evaluation weeks, whose
+clients no training week ever sees. Mean ± 95% interval over seeds of each run's mean over
+those weeks. Cost is the week's dollars (waiting, empty driving, parking; lower is better); the
+study's reward is shown beside it (higher is better) but does not track dollars.
+
+{table}
+"""
+    return text, data
 
 
 class Results:
@@ -309,7 +456,7 @@ def plot_learning_curves(
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     for ax in axes[:, 0]:
-        ax.set_ylabel("weekly reward (higher is better)")
+        ax.set_ylabel("training-week reward (higher is better)")
     for ax in list(axes.flat)[len(panels) :]:
         ax.set_visible(False)
     if title:

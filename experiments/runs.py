@@ -6,12 +6,17 @@ A run is either a training run of a learner or a week-by-week evaluation of a fi
 - ``spec.json``: the run's fields, written first;
 - ``weeks.csv``: one row per week (the columns of `policies.training.WeekRecord`), rewritten
   atomically after every week;
+- ``evaluation.csv``: one row per evaluation week (the columns of
+  `policies.training.EvalRecord`): a training run's greedy policy every ``eval_every`` weeks
+  and after the last, a baseline's policy once after its weeks; written at the end;
 - ``checkpoint.pt``: a training run's state after its last completed week;
 - ``done.json``: written atomically last. A run is complete when it exists.
 
 Week ``w`` of any run with seed ``s`` simulates the env seeded with ``week_seed(s, w)``, so a
 baseline sees exactly the clients a learner sees in its training week ``w``, and runs compare
-pairwise week by week.
+pairwise week by week. Evaluation week ``i`` of every run simulates the env seeded with
+``evaluation_seed(i)``, which no training week ever uses: the tables compare every method on
+the same unseen weeks.
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ SPEC_OWNED = ("algorithm", "sharing", "weeks", "seed")
 """`LearnerConfig` fields a `RunSpec` sets itself (method, sharing, weeks, seed)."""
 DONE = "done.json"
 WEEKS = "weeks.csv"
+EVALUATION = "evaluation.csv"
 SPEC = "spec.json"
 CHECKPOINT = "checkpoint.pt"
 
@@ -83,6 +89,9 @@ class RunSpec:
     learner: tuple[tuple[str, Any], ...] = ()
     """A training run's `LearnerConfig` settings besides the fields above (``--set
     learner.gamma=0.5`` and the like), as sorted (field, value) pairs; () for a baseline."""
+    baseline_eval_weeks: int | None = None
+    """A baseline run's evaluation weeks (None: `LearnerConfig`'s default); a training run
+    takes ``eval_weeks`` from its learner settings."""
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, KINDS)
@@ -123,6 +132,13 @@ class RunSpec:
             )
         if pairs and self.kind != "train":
             raise ConfigError("learner", pairs, "no learner settings for a baseline run")
+        if self.baseline_eval_weeks is not None:
+            if self.kind == "train":
+                raise ConfigError(
+                    "baseline_eval_weeks", self.baseline_eval_weeks,
+                    "None for a training run (set learner eval_weeks)",
+                )  # fmt: skip
+            check_integer("baseline_eval_weeks", self.baseline_eval_weeks, 0)
         object.__setattr__(self, "learner", tuple(sorted(pairs.items())))
         if self.kind == "train":
             self.learner_config()  # every setting checked now, not when the run starts
@@ -137,11 +153,22 @@ class RunSpec:
             **dict(self.learner),
         )  # fmt: skip
 
+    @property
+    def eval_weeks(self) -> int:
+        """How many of the fixed evaluation weeks the run is evaluated on."""
+        if self.kind == "train":
+            return self.learner_config().eval_weeks
+        if self.baseline_eval_weeks is not None:
+            return self.baseline_eval_weeks
+        from savmarl.policies.config import LearnerConfig
+
+        return LearnerConfig().eval_weeks
+
     def resolved(self) -> dict[str, Any]:
         """The whole configuration the run executes: every env option and, for a training run,
         every learner field, defaults included. The run id follows it, so a changed default
         or setting never reuses an old result."""
-        resolved: dict[str, Any] = {"env": self.env.as_dict()}
+        resolved: dict[str, Any] = {"env": self.env.as_dict(), "eval_weeks": self.eval_weeks}
         if self.kind == "train":
             resolved["learner"] = self.learner_config().as_dict()
         return resolved
@@ -184,6 +211,8 @@ class RunSpec:
         fields.pop("env")
         if fields["scenario_sha256"] is None:  # built-in scenarios keep the ids they had
             fields.pop("scenario_sha256")
+        if fields["baseline_eval_weeks"] is None:
+            fields.pop("baseline_eval_weeks")
         head = {name: fields.pop(name) for name in ("kind", "method", "sharing")}
         learner = fields.pop("learner")
         if learner:  # listed where set, as "learner.gamma"
@@ -238,6 +267,12 @@ def policy_seed(run_seed: int, week: int) -> int:
     return int(np.random.SeedSequence([run_seed, week, 1]).generate_state(1)[0])
 
 
+def evaluation_policy_seed(run_seed: int, index: int) -> int:
+    """The seed of a baseline policy's own generator in evaluation week ``index``."""
+    # apart from policy_seed's stream: the trailing 2
+    return int(np.random.SeedSequence([run_seed, index, 2]).generate_state(1)[0])
+
+
 def is_done(spec: RunSpec, run_dir: str | os.PathLike) -> bool:
     """Whether the run has completed (its ``done.json`` exists)."""
     return (Path(run_dir) / spec.run_id / DONE).exists()
@@ -270,7 +305,7 @@ def execute(
 
 
 def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None) -> None:
-    from savmarl.policies.training import write_weeks_csv
+    from savmarl.policies.training import write_evaluations_csv, write_weeks_csv
 
     scenario = load_scenario(spec.scenario)
     if spec.scenario_sha256 is not None and scenario.content_digest() != spec.scenario_sha256:
@@ -284,10 +319,11 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
     if spec.fleet_size is not None:
         scenario = scenario.with_fleet(spec.fleet_size)
     if spec.kind == "train":
-        records = _train(spec, scenario, folder, on_week)
+        records, evaluations = _train(spec, scenario, folder, on_week)
     else:
-        records = _evaluate(spec, scenario, folder, on_week)
+        records, evaluations = _evaluate(spec, scenario, folder, on_week)
     write_weeks_csv(folder / WEEKS, records)
+    write_evaluations_csv(folder / EVALUATION, evaluations)
     done = {
         "run_id": spec.run_id,
         "weeks": len(records),
@@ -318,12 +354,19 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
     result = train(
         scenario, config, env=spec.env, checkpoint=folder / CHECKPOINT, on_week=after_week
     )
-    return result.weeks
+    return result.weeks, result.evaluations
 
 
-def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
-    """Simulate the policy for each week on the training weeks' env seeds."""
-    from savmarl.policies.training import WeekRecord, week_seed, write_weeks_csv
+def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:
+    """Simulate the policy for each week on the training weeks' env seeds, then on the
+    evaluation weeks every learner is evaluated on."""
+    from savmarl.policies.training import (
+        EvalRecord,
+        WeekRecord,
+        evaluation_seed,
+        week_seed,
+        write_weeks_csv,
+    )
 
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
@@ -344,7 +387,15 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
         write_weeks_csv(folder / WEEKS, records)
         if on_week is not None:
             on_week(record)
-    return records
+    evaluations = []
+    for index in range(spec.eval_weeks):  # a few weeks: recomputed rather than resumed
+        policy = make_policy(spec.method, context)
+        episode = play_episode(
+            env, policy, evaluation_seed(index), evaluation_policy_seed(spec.seed, index)
+        )
+        summary = summarize(episode.hours, scenario.fleet_size)
+        evaluations.append(EvalRecord.from_summary(spec.weeks, index, episode.reward, summary))
+    return records, evaluations
 
 
 def read_weeks_csv(path: str | os.PathLike) -> list:

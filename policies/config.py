@@ -53,6 +53,11 @@ class LearnerConfig:
     # REINFORCE
     baseline: bool = True
     """Subtract a per-hour moving-average baseline from the returns (lower variance)."""
+    # evaluation
+    eval_every: int = 10
+    """Training weeks between greedy evaluations (and one after the last week)."""
+    eval_weeks: int = 5
+    """Evaluation weeks per evaluation, the same fixed weeks for every run (0: none)."""
 
     def __post_init__(self) -> None:
         check_choice("algorithm", self.algorithm, ALGORITHMS)
@@ -64,6 +69,8 @@ class LearnerConfig:
             check_integer(name, getattr(self, name), 1)
         check_integer("seed", self.seed, 0)
         check_integer("learning_starts", self.learning_starts, 0)
+        check_integer("eval_every", self.eval_every, 1)
+        check_integer("eval_weeks", self.eval_weeks, 0)
         if not isinstance(self.hidden, tuple) or not self.hidden:
             raise ConfigError("hidden", self.hidden, "a non-empty tuple of layer sizes")
         for size in self.hidden:

@@ -71,12 +71,77 @@ class WeekRecord:
 
 
 @dataclass(frozen=True)
+class EvalRecord:
+    """One evaluation week of a policy acting greedily (DQN) or by its mode (REINFORCE)."""
+
+    after_week: int
+    """Training weeks done when it was evaluated (a baseline's: its run's weeks)."""
+    eval_week: int
+    """Index of the evaluation week, 0..eval_weeks-1; its env seed is `evaluation_seed`."""
+    total_cost: float
+    """The week's dollars: waiting, empty driving and parking."""
+    paper_reward: float
+    """The week's sum of the study's hourly rewards."""
+    reward: float
+    """The week's sum of the env's hourly rewards (what the learner learns from)."""
+    wait_cost: float
+    empty_cost: float
+    parking_cost: float
+    requests: int
+    served: int
+    abandoned: int
+    mean_wait_min: float
+    empty_km: float
+    empty_km_share: float
+    utilisation: float
+    relocations: int
+
+    @classmethod
+    def from_summary(
+        cls, after_week: int, eval_week: int, reward: float, summary: EpisodeSummary
+    ) -> EvalRecord:
+        """The record of an evaluation week from its summed reward and its KPIs."""
+        own = ("after_week", "eval_week", "reward")
+        names = [f.name for f in dataclasses.fields(cls) if f.name not in own]
+        return cls(
+            after_week=after_week, eval_week=eval_week, reward=reward,
+            **{name: getattr(summary, name) for name in names},
+        )  # fmt: skip
+
+
+EVAL_SEED_OFFSET = 2**32
+"""Evaluation week i runs on env seed 2**32 + i. Training weeks' seeds (`week_seed`) are 32-bit
+values, below 2**32, so no evaluation week is ever a training week, whatever the run seed; and
+every run, learner or baseline, of any seed, is evaluated on the same weeks."""
+
+
+def evaluation_seed(index: int) -> int:
+    """The env seed of evaluation week ``index``: the same for every run."""
+    return EVAL_SEED_OFFSET + int(index)
+
+
+def evaluation_due(weeks_done: int, config: LearnerConfig) -> bool:
+    """Whether a run evaluates after ``weeks_done`` training weeks: every ``eval_every`` weeks
+    and after the last."""
+    if config.eval_weeks == 0:
+        return False
+    return weeks_done % config.eval_every == 0 or weeks_done == config.weeks
+
+
+@dataclass(frozen=True)
 class TrainResult:
-    """The weeks trained so far and where the checkpoint is."""
+    """The weeks trained so far, the evaluations and where the checkpoint is."""
 
     config: LearnerConfig
     weeks: list[WeekRecord]
     checkpoint: Path | None
+    evaluations: list[EvalRecord] = dataclasses.field(default_factory=list)
+    """Every evaluation week of every evaluation, in order."""
+
+    def final_evaluation(self) -> list[EvalRecord]:
+        """The evaluation after the last training week (empty if there is none)."""
+        last = len(self.weeks)
+        return [r for r in self.evaluations if r.after_week == last]
 
 
 class _PlannerView:
@@ -164,12 +229,14 @@ def train(
     learner = env_learner(fleet_env, config)
     meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
+    evaluations: list[EvalRecord] = []
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
         saved = load_checkpoint(path)
         _check_compatible(path, saved, config, meta)
         restore_learner(path, saved, learner)
         records = saved_weeks(path, saved)
+        evaluations = saved_evaluations(path, saved)
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
         hours: list[HourMetrics] = []
@@ -187,11 +254,43 @@ def train(
         epsilon = learner.epsilon() if isinstance(learner, DQNLearner) else float("nan")
         record = WeekRecord.from_summary(week, total, summary, epsilon, learner.last_loss)
         records.append(record)
+        if evaluation_due(week + 1, config):
+            evaluations += evaluate_learner(view, learner, scenario, week + 1, config.eval_weeks)
         if path is not None:
-            save_checkpoint(path, config, meta, learner, records)
+            save_checkpoint(path, config, meta, learner, records, evaluations)
         if on_week is not None:
             on_week(record)
-    return TrainResult(config, records, path)
+    return TrainResult(config, records, path, evaluations)
+
+
+def evaluate_learner(
+    view: _PlannerView, learner, scenario: Scenario, after_week: int, weeks: int
+) -> list[EvalRecord]:
+    """Play the evaluation weeks with the learner's greedy (DQN) or mode (REINFORCE) actions.
+
+    Nothing of the learner changes: no step, no update, no draw from its generator, so the
+    training that follows is the same as without the evaluation.
+    """
+    rows = []
+    for index in range(weeks):
+        state, mask = view.reset(evaluation_seed(index))
+        hours: list[HourMetrics] = []
+        total = 0.0
+        over = False
+        while not over:
+            state, mask, hour_reward, over, info = view.step(learner.greedy(state, mask))
+            hours.append(HourMetrics.from_dict(info[METRICS_KEY]))
+            total += hour_reward
+        summary = summarize(hours, scenario.fleet_size)
+        rows.append(EvalRecord.from_summary(after_week, index, total, summary))
+    return rows
+
+
+def write_evaluations_csv(path: str | os.PathLike, records: list[EvalRecord]) -> Path:
+    """One row per evaluation week, written atomically."""
+    fields = [f.name for f in dataclasses.fields(EvalRecord)]
+    rows = ([getattr(r, name) for name in fields] for r in records)
+    return write_csv_atomic(path, fields, rows)
 
 
 def write_weeks_csv(path: str | os.PathLike, records: list[WeekRecord]) -> Path:
@@ -202,7 +301,12 @@ def write_weeks_csv(path: str | os.PathLike, records: list[WeekRecord]) -> Path:
 
 
 def save_checkpoint(
-    path: Path, config: LearnerConfig, meta: dict[str, Any], learner, records: list[WeekRecord]
+    path: Path,
+    config: LearnerConfig,
+    meta: dict[str, Any],
+    learner,
+    records: list[WeekRecord],
+    evaluations: list[EvalRecord] = (),
 ) -> None:
     """Write the whole training state to ``path`` atomically (temp file, then rename)."""
     make_folder(path.parent)
@@ -214,6 +318,7 @@ def save_checkpoint(
         "n_actions": learner.n_actions,
         "learner": learner.state_dict(),
         "weeks": [dataclasses.asdict(r) for r in records],
+        "evaluations": [dataclasses.asdict(r) for r in evaluations],
     }
     with atomic_output(path) as temporary:
         try:
@@ -226,8 +331,8 @@ def save_checkpoint(
 
 
 CHECKPOINT_KEYS = ("format", "config", "scenario", "n_zones", "n_actions", "learner", "weeks")
-"""The keys every checkpoint holds (it may hold the env options of `env_meta` and the
-scenario's ``scenario_sha256`` too)."""
+"""The keys every checkpoint holds (it may hold the env options of `env_meta`, the
+scenario's ``scenario_sha256`` and the ``evaluations`` too)."""
 
 CHECKPOINT_GLOBALS = (
     np._core.multiarray._reconstruct,
@@ -304,6 +409,15 @@ def _check_structure(path: Path, saved: dict[str, Any]) -> None:
     for week, record in enumerate(saved["weeks"]):
         if not isinstance(record, dict) or set(record) != names:
             raise SavmarlError(f"checkpoint {path}: week {week} is not a week record")
+    evaluations = saved.get("evaluations", [])
+    if not isinstance(evaluations, list):
+        raise SavmarlError(
+            f"checkpoint {path}: key 'evaluations' is a {type(evaluations).__name__}"
+        )
+    names = {f.name for f in dataclasses.fields(EvalRecord)}
+    for row, record in enumerate(evaluations):
+        if not isinstance(record, dict) or set(record) != names:
+            raise SavmarlError(f"checkpoint {path}: evaluation row {row} is not a record")
 
 
 def restore_learner(path: str | os.PathLike, saved: dict[str, Any], learner) -> None:
@@ -335,6 +449,14 @@ def saved_weeks(path: str | os.PathLike, saved: dict[str, Any]) -> list[WeekReco
         return [WeekRecord(**r) for r in saved["weeks"]]
     except TypeError as error:
         raise SavmarlError(f"checkpoint {path}: a week record is damaged ({error})") from None
+
+
+def saved_evaluations(path: str | os.PathLike, saved: dict[str, Any]) -> list[EvalRecord]:
+    """The evaluation records of a checkpoint (none in one written before evaluations)."""
+    try:
+        return [EvalRecord(**r) for r in saved.get("evaluations", [])]
+    except TypeError as error:
+        raise SavmarlError(f"checkpoint {path}: an evaluation is damaged ({error})") from None
 
 
 def short_text(text: str, limit: int = 160) -> str:

@@ -35,7 +35,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "train",
         help="train DQN, Double DQN or REINFORCE",
         description="Train a learner week by week. Outputs go to --out: checkpoint.pt (resumed "
-        "when the same command runs again), weeks.csv and config.json.",
+        "when the same command runs again), weeks.csv (training weeks), evaluation.csv (the "
+        "greedy policy on the fixed evaluation weeks, every eval_every weeks and at the end) "
+        "and config.json.",
     )
     train.add_argument("algorithm", choices=ALGORITHMS)
     train.add_argument(
@@ -108,7 +110,12 @@ def resolve_run(args: argparse.Namespace, base_env: EnvConfig) -> tuple[LearnerC
 
 
 def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path) -> int:
-    from savmarl.policies.training import check_resumable, train, write_weeks_csv
+    from savmarl.policies.training import (
+        check_resumable,
+        train,
+        write_evaluations_csv,
+        write_weeks_csv,
+    )
 
     started = time.perf_counter()
     checkpoint = out / "checkpoint.pt"
@@ -144,11 +151,23 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
 
     result = train(scenario, config, env=env, checkpoint=checkpoint, on_week=on_week)
     write_weeks_csv(out / "weeks.csv", result.weeks)
-    last = result.weeks[-1]
+    write_evaluations_csv(out / "evaluation.csv", result.evaluations)
+    final = result.final_evaluation()
+    if final:  # the headline is the greedy evaluation, dollars first
+        cost = sum(r.total_cost for r in final) / len(final)
+        paper = sum(r.paper_reward for r in final) / len(final)
+        headline = (
+            f"greedy evaluation on {len(final)} weeks: cost ${cost:,.0f} a week, study reward "
+            f"{paper:.2f}"
+        )
+    else:
+        last = result.weeks[-1]
+        headline = (
+            f"no evaluation (eval_weeks=0); last training week: cost ${last.total_cost:,.0f}, "
+            f"study reward {last.paper_reward:.2f}"
+        )
     print(
         f"trained {args.algorithm} ({config.sharing}) for {len(result.weeks)} weeks in "
-        f"{time.perf_counter() - started:.1f} s; last training week: cost "
-        f"${last.total_cost:,.0f}, study reward {last.paper_reward:.2f}; "
-        f"checkpoint {out / 'checkpoint.pt'}"
+        f"{time.perf_counter() - started:.1f} s; {headline}; checkpoint {checkpoint}"
     )
     return 0

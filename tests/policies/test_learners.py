@@ -248,7 +248,8 @@ def test_a_trained_policy_needs_a_matching_checkpoint(tmp_path):
 def _train_command(out, weeks: int, algorithm: str) -> list[str]:
     return [
         sys.executable, "-m", "savmarl.cli", "train", algorithm, "--weeks", str(weeks),
-        "--seed", "3", "--out", str(out), "--quiet",
+        "--seed", "3", "--out", str(out), "--quiet", "--set", "eval_every=2",
+        "--set", "eval_weeks=1",
     ]  # fmt: skip
 
 
@@ -277,8 +278,11 @@ def test_a_killed_training_run_resumes_bit_for_bit(tmp_path, algorithm):
     done_when_killed = _weeks_done(killed)
     assert 3 <= done_when_killed < weeks
     subprocess.run(_train_command(killed, weeks, algorithm), check=True, timeout=600)
-    with open(whole / "weeks.csv") as a, open(killed / "weeks.csv") as b:
-        assert list(csv.reader(a)) == list(csv.reader(b))
+    for name in ("weeks.csv", "evaluation.csv"):
+        with open(whole / name) as a, open(killed / name) as b:
+            assert list(csv.reader(a)) == list(csv.reader(b)), name
+    with open(whole / "evaluation.csv") as handle:  # after weeks 2, 4 and 5
+        assert [row["after_week"] for row in csv.DictReader(handle)] == ["2", "4", "5"]
     saved = [load_checkpoint(d / "checkpoint.pt")["learner"] for d in (whole, killed)]
     for name, tensor in saved[0]["network"].items():
         assert torch.equal(tensor, saved[1]["network"][name]), name
