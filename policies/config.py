@@ -9,7 +9,7 @@ from typing import Any
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK
 from savmarl.validation import check_choice, check_flag, check_integer, check_number
-from savmarl.vocabulary import ALGORITHMS, SHARING
+from savmarl.vocabulary import ALGORITHMS, REINFORCE_BASELINES, SHARING
 
 
 @dataclass(frozen=True)
@@ -50,9 +50,18 @@ class LearnerConfig:
     epsilon_fraction: float = 0.3
     """Share of the training steps over which exploration decays linearly."""
     max_grad_norm: float = 10.0
+    start_from_stay: bool = True
+    """DQN, Double DQN: an output bias makes "stay" every zone's initial greedy action, so
+    training starts from the strongest simple policy rather than from uniform relocation."""
     # REINFORCE
-    baseline: bool = True
-    """Subtract a per-hour moving-average baseline from the returns (lower variance)."""
+    baseline: str = "hour"
+    """What REINFORCE subtracts from the returns: ``"none"``, ``"hour"`` (a per-hour moving
+    average) or ``"value"`` (a learned value of the state, trained on the returns)."""
+    update_hours: int = 24
+    """REINFORCE: one policy-gradient step per chunk of this many hours of each episode (24:
+    seven a week; 168: one, the study's)."""
+    episodes_per_batch: int = 1
+    """REINFORCE: episodes gathered before their chunks are learnt from."""
     # evaluation
     eval_every: int = 10
     """Training weeks between greedy evaluations (and one after the last week)."""
@@ -70,6 +79,8 @@ class LearnerConfig:
         check_integer("seed", self.seed, 0)
         check_integer("learning_starts", self.learning_starts, 0)
         check_integer("eval_every", self.eval_every, 1)
+        check_integer("update_hours", self.update_hours, 1)
+        check_integer("episodes_per_batch", self.episodes_per_batch, 1)
         check_integer("eval_weeks", self.eval_weeks, 0)
         if not isinstance(self.hidden, tuple) or not self.hidden:
             raise ConfigError("hidden", self.hidden, "a non-empty tuple of layer sizes")
@@ -82,7 +93,8 @@ class LearnerConfig:
         check_number("epsilon_end", self.epsilon_end, 0.0, 1.0)
         check_number("epsilon_fraction", self.epsilon_fraction, 0.0, 1.0)
         check_number("max_grad_norm", self.max_grad_norm, 0.0, open_low=True)
-        check_flag("baseline", self.baseline)
+        check_flag("start_from_stay", self.start_from_stay)
+        check_choice("baseline", self.baseline, REINFORCE_BASELINES)
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy."""
@@ -98,6 +110,8 @@ class LearnerConfig:
         if unknown:
             raise ConfigError("config", unknown, f"only the keys {sorted(known)}")
         values = dict(values)
+        if isinstance(values.get("baseline"), bool):  # checkpoints from before the choices
+            values["baseline"] = "hour" if values["baseline"] else "none"
         if "hidden" in values and isinstance(values["hidden"], list):
             values["hidden"] = tuple(values["hidden"])
         return cls(**values)

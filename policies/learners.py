@@ -14,7 +14,7 @@ import torch.nn.functional as F
 
 from savmarl.errors import SavmarlError
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.networks import ZoneNetwork, masked
+from savmarl.policies.networks import ZoneNetwork, masked, mlp
 from savmarl.policies.replay import ReplayBuffer
 
 
@@ -91,6 +91,13 @@ def reinforce_advantages(
     return advantages, baseline + rate * (returns - baseline)
 
 
+STAY_MARGIN = 1.0
+"""The output bias by which "stay" starts ahead of each zone's other actions."""
+STAY_SHRINK = 0.01
+"""Starting from "stay", the last layer's initial weights are shrunk by this factor, so the
+state moves the initial outputs by far less than the margin."""
+
+
 # ---------------------------------------------------------------- learners
 class _Learner:
     """The network, its optimiser and the learner's own generator; see `state_dict`."""
@@ -102,16 +109,28 @@ class _Learner:
         config: LearnerConfig,
         sharing: str,
         state_dim: int | None = None,
+        stay: np.ndarray | None = None,
+        zone_bias: bool = False,
     ) -> None:
         self.config = config
         self.n_zones, self.n_actions = n_zones, n_actions
         self.state_dim = 3 * n_zones if state_dim is None else state_dim
         """Width of the global state the learner reads (3n: the study's observation)."""
         self.device = torch.device(config.device)
+        self.zone_bias = zone_bias
         # initialise from the run's seed without touching torch's global generator
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
-            self.network = ZoneNetwork(n_zones, n_actions, sharing, config.hidden, self.state_dim)
+            self.network = ZoneNetwork(
+                n_zones, n_actions, sharing, config.hidden, self.state_dim, zone_bias
+            )
+        if zone_bias:
+            # "stay" is action 0 of a nearest-zones table; a caller with another table says so
+            stay = np.zeros(n_zones, np.int64) if stay is None else np.asarray(stay)
+            with torch.no_grad():
+                self.network.zone_bias[torch.arange(n_zones), torch.as_tensor(stay)] = STAY_MARGIN
+                for parameter in self.network.body[-1].parameters():
+                    parameter.mul_(STAY_SHRINK)
         self.network.to(self.device)
         self.optimizer = torch.optim.Adam(self.network.parameters(), lr=config.learning_rate)
         self.rng = np.random.default_rng(config.seed)
@@ -162,13 +181,21 @@ class DQNLearner(_Learner):
     """DQN with a target network and a replay buffer; Double DQN with ``algorithm="ddqn"``."""
 
     def __init__(
-        self, n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None
+        self,
+        n_zones: int,
+        n_actions: int,
+        config: LearnerConfig,
+        state_dim: int | None = None,
+        stay: np.ndarray | None = None,
     ) -> None:
-        super().__init__(n_zones, n_actions, config, config.sharing, state_dim)
+        """``stay``: each zone's "stay" action index (default 0, a nearest-zones table's),
+        favoured at the start under ``config.start_from_stay``."""
+        bias = config.start_from_stay
+        super().__init__(n_zones, n_actions, config, config.sharing, state_dim, stay, bias)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
             self.target = ZoneNetwork(
-                n_zones, n_actions, config.sharing, config.hidden, self.state_dim
+                n_zones, n_actions, config.sharing, config.hidden, self.state_dim, bias
             )
         self.target.to(self.device)
         self.target.load_state_dict(self.network.state_dict())
@@ -237,16 +264,39 @@ class DQNLearner(_Learner):
 
 
 class ReinforceLearner(_Learner):
-    """REINFORCE: a softmax policy per zone, updated once per episode from its returns."""
+    """REINFORCE: a softmax policy per zone, learnt from whole episodes' returns to go.
+
+    Once ``episodes_per_batch`` episodes are gathered, their returns to go are computed over
+    each whole episode (no truncation), a baseline is subtracted (``config.baseline``), and
+    the policy takes one gradient step per chunk of ``update_hours`` consecutive hours, chunk
+    after chunk. With ``baseline="value"`` a value network of the state is fitted to the
+    returns on the same chunks.
+    """
 
     def __init__(
-        self, n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None
+        self,
+        n_zones: int,
+        n_actions: int,
+        config: LearnerConfig,
+        state_dim: int | None = None,
+        stay: np.ndarray | None = None,
     ) -> None:
-        super().__init__(n_zones, n_actions, config, config.sharing, state_dim)
+        super().__init__(n_zones, n_actions, config, config.sharing, state_dim, stay)
         self.baseline: np.ndarray | None = None
         # (state, mask, actions, reward) of the running episode; episodes end at week ends,
-        # where checkpoints are taken, so this is never part of a checkpoint
+        # where checkpoints are taken, so the running one is never part of a checkpoint
         self._episode: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]] = []
+        # whole episodes waiting for their batch to fill: saved in checkpoints
+        self._pending: list[dict[str, np.ndarray]] = []
+        self.value: torch.nn.Module | None = None
+        if config.baseline == "value":
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(config.seed + 1)  # apart from the policy's initialisation
+                self.value = mlp((self.state_dim, *config.hidden, 1))
+            self.value.to(self.device)
+            self.value_optimizer = torch.optim.Adam(
+                self.value.parameters(), lr=config.learning_rate
+            )
 
     def probabilities(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(n, A) the policy's softmax over each zone's allowed actions."""
@@ -271,36 +321,88 @@ class ReinforceLearner(_Learner):
         next_mask: np.ndarray,
         episode_over: bool,
     ) -> None:
-        """Remember the step; at the episode's end, take one policy-gradient step."""
+        """Remember the step; at an episode's end that fills the batch, learn from it."""
         self._episode.append((state, mask, actions, reward * self.config.reward_scale))
         self.steps += 1
         if episode_over:
-            self._update()
+            states, masks, chosen, rewards = zip(*self._episode, strict=True)
+            self._pending.append(
+                {
+                    "states": np.stack(states).astype(np.float32),
+                    "masks": np.stack(masks).astype(np.int8),
+                    "actions": np.stack(chosen).astype(np.int64),
+                    "rewards": np.array(rewards, np.float64),
+                }
+            )
             self._episode = []
+            if len(self._pending) >= self.config.episodes_per_batch:
+                self._update(self._pending)
+                self._pending = []
 
-    def _update(self) -> None:
-        states, masks, actions, rewards = zip(*self._episode, strict=True)
-        logits = self.network(self._tensor(np.stack(states)))
-        logits = masked(logits, self._tensor(np.stack(masks), torch.int8))
-        log_probs = torch.log_softmax(logits, dim=2)
-        chosen = self._tensor(np.stack(actions), torch.int64).unsqueeze(2)
-        joint = log_probs.gather(2, chosen).squeeze(2).sum(dim=1)  # zones act independently
-        returns = discounted_returns(np.array(rewards), self.config.gamma)
-        if self.config.baseline:
+    def _advantages(self, episode: dict[str, np.ndarray], returns: np.ndarray) -> np.ndarray:
+        kind = self.config.baseline
+        if kind == "hour":
             advantages, self.baseline = reinforce_advantages(returns, self.baseline)
-        else:
-            advantages = returns
-        self._step_optimizer(reinforce_loss(joint, self._tensor(advantages)))
+            return advantages
+        if kind == "value":
+            with torch.no_grad():
+                values = self.value(self._tensor(episode["states"])).squeeze(1)
+            advantages = returns - values.double().cpu().numpy()
+            spread = advantages.std()
+            return advantages / spread if spread > 0 else advantages
+        return returns
+
+    def _update(self, episodes: list[dict[str, np.ndarray]]) -> None:
+        hours = self.config.update_hours
+        for episode in episodes:
+            returns = discounted_returns(episode["rewards"], self.config.gamma)
+            advantages = self._advantages(episode, returns)
+            for start in range(0, len(returns), hours):
+                chunk = slice(start, start + hours)
+                states = self._tensor(episode["states"][chunk])
+                logits = masked(
+                    self.network(states), self._tensor(episode["masks"][chunk], torch.int8)
+                )
+                log_probs = torch.log_softmax(logits, dim=2)
+                chosen = self._tensor(episode["actions"][chunk], torch.int64).unsqueeze(2)
+                joint = log_probs.gather(2, chosen).squeeze(2).sum(dim=1)  # zones independent
+                self._step_optimizer(reinforce_loss(joint, self._tensor(advantages[chunk])))
+                if self.value is not None:
+                    self._fit_value(states, returns[chunk])
+
+    def _fit_value(self, states: torch.Tensor, returns: np.ndarray) -> None:
+        loss = F.smooth_l1_loss(self.value(states).squeeze(1), self._tensor(returns))
+        check_finite(float(loss.detach()), "the value loss", self.steps)
+        self.value_optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.value.parameters(), self.config.max_grad_norm)
+        self.value_optimizer.step()
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        # a tensor, not a numpy array: checkpoints load with torch's weights-only unpickler
+        # tensors, not numpy arrays: checkpoints load with torch's weights-only unpickler
         state["baseline"] = (
             None if self.baseline is None else torch.from_numpy(self.baseline.copy())
         )
+        state["pending"] = [
+            {name: torch.from_numpy(array.copy()) for name, array in episode.items()}
+            for episode in self._pending
+        ]
+        if self.value is not None:
+            state["value"] = self.value.state_dict()
+            state["value_optimizer"] = self.value_optimizer.state_dict()
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
         baseline = state["baseline"]
         self.baseline = None if baseline is None else as_array(baseline, np.float64)
+        dtypes = {"states": np.float32, "masks": np.int8, "actions": np.int64,
+                  "rewards": np.float64}  # fmt: skip
+        self._pending = [
+            {name: as_array(episode[name], dtype) for name, dtype in dtypes.items()}
+            for episode in state.get("pending", [])
+        ]
+        if self.value is not None:
+            self.value.load_state_dict(state["value"])
+            self.value_optimizer.load_state_dict(state["value_optimizer"])

@@ -21,7 +21,8 @@ from torch import nn
 from savmarl.vocabulary import SHARING
 
 
-def _mlp(sizes: tuple[int, ...]) -> nn.Sequential:
+def mlp(sizes: tuple[int, ...]) -> nn.Sequential:
+    """Linear layers of the given sizes with ReLU between them (none after the last)."""
     layers: list[nn.Module] = []
     for i, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
         layers.append(nn.Linear(fan_in, fan_out))
@@ -56,6 +57,7 @@ class ZoneNetwork(nn.Module):
         sharing: str,
         hidden: tuple[int, ...] = (120, 120),
         state_dim: int | None = None,
+        zone_bias: bool = False,
     ) -> None:
         super().__init__()
         if sharing not in SHARING:
@@ -64,10 +66,13 @@ class ZoneNetwork(nn.Module):
         n = n_zones
         state = 3 * n_zones if state_dim is None else state_dim
         self.state_dim = state
+        # a per-zone, per-action output bias: how DQN starts from "stay" in every variant,
+        # the shared one included, whose one head cannot favour each zone's own stay index
+        self.zone_bias = nn.Parameter(torch.zeros(n, n_actions)) if zone_bias else None
         if sharing == "centralised":
-            self.body = _mlp((state, *hidden, n * n_actions))
+            self.body = mlp((state, *hidden, n * n_actions))
         elif sharing == "shared":
-            self.body = _mlp((state + n, *hidden, n_actions))
+            self.body = mlp((state + n, *hidden, n_actions))
             self.register_buffer("identity", torch.eye(n))
         else:
             sizes = (state, *hidden, n_actions)
@@ -78,11 +83,11 @@ class ZoneNetwork(nn.Module):
                     layers.append(nn.ReLU())
             self.body = nn.Sequential(*layers)
 
-    def output_layer(self) -> nn.Module:
-        """The last layer, whose bias sets the initial preferences between actions."""
-        return self.body[-1]
-
     def forward(self, states: torch.Tensor) -> torch.Tensor:
+        outputs = self._outputs(states)
+        return outputs if self.zone_bias is None else outputs + self.zone_bias
+
+    def _outputs(self, states: torch.Tensor) -> torch.Tensor:
         batch, n = states.shape[0], self.n_zones
         if self.sharing == "centralised":
             return self.body(states).view(batch, n, self.n_actions)

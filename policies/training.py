@@ -16,6 +16,7 @@ import torch
 
 from savmarl.envs.core import METRICS_KEY, EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
+from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import atomic_output, make_folder, write_csv_atomic
 from savmarl.policies.config import LearnerConfig
@@ -190,19 +191,31 @@ def make_env(
     return view(scenario, env_config)
 
 
-def make_learner(n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None):
+def make_learner(
+    n_zones: int,
+    n_actions: int,
+    config: LearnerConfig,
+    state_dim: int | None = None,
+    stay: np.ndarray | None = None,
+):
     """A fresh learner for ``config.algorithm`` reading states of width ``state_dim``
-    (default 3n, the study's observation; `savmarl.envs.planner.observation_size` gives it)."""
+    (default 3n, the study's observation; `savmarl.envs.planner.observation_size` gives it).
+
+    ``stay`` is each zone's "stay" action index (`savmarl.envs.planner.stay_actions`; default
+    0, as in a nearest-zones table), which ``start_from_stay`` favours at the start."""
     if config.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError("device", config.device, "'cpu': no CUDA device is available here")
     learner_class = ReinforceLearner if config.algorithm == "reinforce" else DQNLearner
-    return learner_class(n_zones, n_actions, config, state_dim)
+    return learner_class(n_zones, n_actions, config, state_dim, stay)
 
 
 def env_learner(fleet_env: FleetParallelEnv | FleetPlannerParallelEnv, config: LearnerConfig):
-    """A fresh learner sized for ``fleet_env``: its zones, actions and state width."""
+    """A fresh learner sized for ``fleet_env``: its zones, actions, state width and stays."""
     core = fleet_env.core
-    return make_learner(core.n_zones, core.n_actions, config, fleet_env.state_space.shape[0])
+    return make_learner(
+        core.n_zones, core.n_actions, config, fleet_env.state_space.shape[0],
+        stay_actions(core.table),
+    )  # fmt: skip
 
 
 def week_seed(run_seed: int, week: int) -> int:
@@ -427,7 +440,7 @@ def restore_learner(path: str | os.PathLike, saved: dict[str, Any], learner) -> 
     the file: such a network would act on garbage without a word.
     """
     state = saved["learner"]
-    for group in ("network", "target"):
+    for group in ("network", "target", "value"):
         for name, tensor in (state.get(group) or {}).items():
             if isinstance(tensor, torch.Tensor) and tensor.is_floating_point():
                 if not torch.isfinite(tensor).all():

@@ -32,6 +32,10 @@ RENDER_MODES = ("human", "rgb_array")
 ALGORITHMS = ("dqn", "ddqn", "reinforce")
 """The study's learners: DQN, Double DQN and REINFORCE."""
 
+REINFORCE_BASELINES = ("none", "hour", "value")
+"""What REINFORCE subtracts from its returns: nothing, a per-hour moving average, or a learned
+value of the state (a value head)."""
+
 SHARING = ("centralised", "shared", "independent")
 """How a learner covers the zones: one planner network, one network shared by the zones (the
 zone index is an input), or one network per zone."""

@@ -20,6 +20,7 @@ from savmarl import ConfigError, Scenario, ValueOfTime
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
+from savmarl.policies.settings import LEARNING_ENV
 from savmarl.policies import PolicyContext, make_policy
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import (
@@ -198,9 +199,18 @@ LEARNING_BUDGET = {
 }
 
 
-@pytest.mark.parametrize("algorithm", ["dqn", "ddqn", "reinforce"])
-@pytest.mark.parametrize("sharing", ["centralised", "shared", "independent"])
-def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, tmp_path):
+ONE_WAY_CASES = [
+    *[(a, s, "study") for a in ("dqn", "ddqn", "reinforce")
+      for s in ("centralised", "shared", "independent")],
+    *[(a, "centralised", "learning") for a in ("dqn", "ddqn", "reinforce")],
+]  # fmt: skip
+"""Every learner and sharing on the study's env (its observation and reward); the planners
+also on the learners' default env (the extended observation, dollars per vehicle)."""
+
+
+@pytest.mark.parametrize(("algorithm", "sharing", "env"), ONE_WAY_CASES)
+def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, env, tmp_path):
+    """Each learner finds the known optimal relocation within a small budget."""
     scenario = one_way_city()
     table = action_table(scenario, "all")
     context = PolicyContext(scenario, table)
@@ -214,7 +224,8 @@ def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, t
         **LEARNING_BUDGET[algorithm],
     )  # fmt: skip
     checkpoint = tmp_path / "checkpoint.pt"
-    train(scenario, config, env=ALL_ZONES, checkpoint=checkpoint)
+    train_env = ALL_ZONES if env == "study" else LEARNING_ENV.replace(actions="all")
+    train(scenario, config, env=train_env, checkpoint=checkpoint)
     learned = evaluate(make_policy(algorithm, PolicyContext(scenario, table, checkpoint)), scenario)
     # "clearly": at least 80% of the way from random to optimal
     assert learned >= random + 0.8 * (optimal - random), (learned, stay, random, optimal)
