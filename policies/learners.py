@@ -91,6 +91,17 @@ def reinforce_advantages(
     return advantages, baseline + rate * (returns - baseline)
 
 
+def make_adam(parameters, learning_rate: float) -> torch.optim.Adam:
+    """Adam with its fused kernel (one call for every tensor: about a third faster than the
+    per-tensor loop for these small networks), or the multi-tensor one where fused is not
+    available."""
+    parameters = list(parameters)
+    try:
+        return torch.optim.Adam(parameters, lr=learning_rate, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(parameters, lr=learning_rate, foreach=True)
+
+
 STAY_MARGIN = 1.0
 """The output bias by which "stay" starts ahead of each zone's other actions."""
 STAY_SHRINK = 0.01
@@ -132,7 +143,7 @@ class _Learner:
                 for parameter in self.network.body[-1].parameters():
                     parameter.mul_(STAY_SHRINK)
         self.network.to(self.device)
-        self.optimizer = torch.optim.Adam(self.network.parameters(), lr=config.learning_rate)
+        self.optimizer = make_adam(self.network.parameters(), config.learning_rate)
         self.rng = np.random.default_rng(config.seed)
         self.steps = 0
         self.updates = 0
@@ -238,13 +249,18 @@ class DQNLearner(_Learner):
     def _update(self) -> None:
         batch = self.buffer.sample(self.config.batch_size, self.rng)
         states = self._tensor(batch["states"])
+        next_states = self._tensor(batch["next_states"])
         actions = self._tensor(batch["actions"], torch.int64)
-        q = self.network(states).gather(2, actions.unsqueeze(2)).squeeze(2)
+        double = self.config.algorithm == "ddqn"
+        if double:  # one pass of the online network over both halves of the batch
+            both = self.network(torch.cat([states, next_states]))
+            online, next_online = both[: len(states)], both[len(states) :].detach()
+        else:
+            online = self.network(states)
+        q = online.gather(2, actions.unsqueeze(2)).squeeze(2)
         with torch.no_grad():
-            next_states = self._tensor(batch["next_states"])
             next_target = self.target(next_states)
-            double = self.config.algorithm == "ddqn"
-            next_online = self.network(next_states) if double else next_target
+            next_online = next_online if double else next_target
             targets = dqn_targets(
                 self._tensor(batch["rewards"]), next_online, next_target,
                 self._tensor(batch["next_masks"], torch.int8), self.config.gamma, double,
@@ -294,9 +310,7 @@ class ReinforceLearner(_Learner):
                 torch.manual_seed(config.seed + 1)  # apart from the policy's initialisation
                 self.value = mlp((self.state_dim, *config.hidden, 1))
             self.value.to(self.device)
-            self.value_optimizer = torch.optim.Adam(
-                self.value.parameters(), lr=config.learning_rate
-            )
+            self.value_optimizer = make_adam(self.value.parameters(), config.learning_rate)
 
     def probabilities(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(n, A) the policy's softmax over each zone's allowed actions."""

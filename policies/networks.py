@@ -31,6 +31,9 @@ def mlp(sizes: tuple[int, ...]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+_mlp = mlp  # the name it had before it was public
+
+
 class _ZoneLinear(nn.Module):
     """n independent linear layers applied to n inputs at once: (B, n, in) -> (B, n, out)."""
 

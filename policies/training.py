@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from savmarl.envs.core import METRICS_KEY, EnvConfig
+from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError, SavmarlError
@@ -257,10 +257,10 @@ def train(
         over = False
         while not over:
             chosen = learner.act(state, mask)
-            next_state, next_mask, hour_reward, over, info = view.step(chosen)
+            next_state, next_mask, hour_reward, over, _ = view.step(chosen)
             check_finite(hour_reward, "the reward", learner.steps)
             learner.observe(state, mask, chosen, hour_reward, next_state, next_mask, over)
-            hours.append(HourMetrics.from_dict(info[METRICS_KEY]))
+            hours.append(fleet_env.core.last_metrics)  # the info's metrics, not rebuilt
             total += hour_reward
             state, mask = next_state, next_mask
         summary = summarize(hours, scenario.fleet_size)
@@ -291,8 +291,8 @@ def evaluate_learner(
         total = 0.0
         over = False
         while not over:
-            state, mask, hour_reward, over, info = view.step(learner.greedy(state, mask))
-            hours.append(HourMetrics.from_dict(info[METRICS_KEY]))
+            state, mask, hour_reward, over, _ = view.step(learner.greedy(state, mask))
+            hours.append(view.env.core.last_metrics)
             total += hour_reward
         summary = summarize(hours, scenario.fleet_size)
         rows.append(EvalRecord.from_summary(after_week, index, total, summary))

@@ -36,9 +36,9 @@ def test_a_file_and_sets_resolve_in_order(tmp_path):
 
 def test_bare_keys_at_the_top_of_a_file(tmp_path):
     path = tmp_path / "flat.toml"
-    path.write_text('gamma = 0.25\nobservation = "extended"\nbaseline = false\n', "utf-8")
+    path.write_text('gamma = 0.25\nobservation = "extended"\nstart_from_stay = false\n', "utf-8")
     settings = read_settings(path)
-    assert settings.learner_values() == {"gamma": 0.25, "baseline": False}
+    assert settings.learner_values() == {"gamma": 0.25, "start_from_stay": False}
     assert settings.env_values() == {"observation": "extended"}
 
 
@@ -59,7 +59,8 @@ def test_every_learner_field_and_env_option_is_a_key():
         ("env.observation=pixels", r"env.observation: got 'pixels'"),
         ("env.mask_mode=dict", r"run-owned"),
         ("hidden=[0]", r"learner.hidden"),
-        ("baseline=1", r"learner.baseline: got 1, expected true or false"),
+        ("start_from_stay=1", r"learner.start_from_stay: got 1, expected true or false"),
+        ("baseline=learnt", r"learner.baseline: got 'learnt'"),
         ("noequals", r"--set: got 'noequals', expected key=value"),
     ],
 )
