@@ -24,7 +24,7 @@ from savmarl.io import atomic_output, locked_folder
 
 K2 = EnvConfig(k=2)  # tiny3 has 3 zones
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
-BUILTIN_RUN_ID = "dqn-centralised-nearest4-seed3-8790d0227f"
+BUILTIN_RUN_ID = "dqn-centralised-nearest4-seed3-dee7f1c3b5"
 """A built-in scenario's run id. It digests the resolved configuration (every learner field and
 env option, defaults included), so it changes when a default does, and only then."""
 
