@@ -6,12 +6,17 @@ A run is either a training run of a learner or a week-by-week evaluation of a fi
 - ``spec.json``: the run's fields, written first;
 - ``weeks.csv``: one row per week (the columns of `policies.training.WeekRecord`), rewritten
   atomically after every week;
+- ``evaluation.csv``: one row per evaluation week (the columns of
+  `policies.training.EvalRecord`): a training run's greedy policy every ``eval_every`` weeks
+  and after the last, a baseline's policy once after its weeks; written at the end;
 - ``checkpoint.pt``: a training run's state after its last completed week;
 - ``done.json``: written atomically last. A run is complete when it exists.
 
 Week ``w`` of any run with seed ``s`` simulates the env seeded with ``week_seed(s, w)``, so a
 baseline sees exactly the clients a learner sees in its training week ``w``, and runs compare
-pairwise week by week.
+pairwise week by week. Evaluation week ``i`` of every run simulates the env seeded with
+``evaluation_seed(i)``, which no training week ever uses: the tables compare every method on
+the same unseen weeks.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
-from savmarl.policies import POLICIES, PolicyContext, make_policy, policy_class
+from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.scenario import HOURS_PER_WEEK, get_builtin, list_scenarios, load_scenario
 from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
@@ -43,8 +48,11 @@ from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import ALGORITHMS, SHARING
 
 KINDS = ("train", "baseline")
+SPEC_OWNED = ("algorithm", "sharing", "weeks", "seed")
+"""`LearnerConfig` fields a `RunSpec` sets itself (method, sharing, weeks, seed)."""
 DONE = "done.json"
 WEEKS = "weeks.csv"
+EVALUATION = "evaluation.csv"
 SPEC = "spec.json"
 CHECKPOINT = "checkpoint.pt"
 
@@ -78,6 +86,12 @@ class RunSpec:
     """The scenario's content digest (`Scenario.content_digest`), computed when left None:
     the run id follows what the scenario holds, not its name or path, so an edited folder or
     a recalibrated built-in gives a new run."""
+    learner: tuple[tuple[str, Any], ...] = ()
+    """A training run's `LearnerConfig` settings besides the fields above (``--set
+    learner.gamma=0.5`` and the like), as sorted (field, value) pairs; () for a baseline."""
+    baseline_eval_weeks: int | None = None
+    """A baseline run's evaluation weeks (None: `LearnerConfig`'s default); a training run
+    takes ``eval_weeks`` from its learner settings."""
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, KINDS)
@@ -94,6 +108,9 @@ class RunSpec:
             if name in self.env.changed():
                 value = getattr(self.env, name)
                 raise ConfigError(f"env.{name}", value, "its default: a run sets it itself")
+        if self.kind == "baseline" and not POLICIES[self.method].trained:
+            # a fixed policy reads the study's observation whatever the env says: one id
+            object.__setattr__(self, "env", self.env.replace(observation="study"))
         if self.env.actions == "all":  # k means nothing here; keep the id unique
             object.__setattr__(self, "env", self.env.replace(k=EnvConfig().k))
         check_integer("seed", self.seed, 0)
@@ -104,12 +121,62 @@ class RunSpec:
             raise ConfigError("scenario", self.scenario, "a built-in name or a path")
         if self.scenario_sha256 is None:
             object.__setattr__(self, "scenario_sha256", scenario_digest(self.scenario))
+        pairs = dict(self.learner)
+        owned = sorted(set(pairs) & set(SPEC_OWNED))
+        if owned:
+            raise ConfigError(
+                f"learner.{owned[0]}", pairs[owned[0]], "left out: the run's own field sets it"
+            )
+        if pairs and self.kind != "train":
+            raise ConfigError("learner", pairs, "no learner settings for a baseline run")
+        if self.baseline_eval_weeks is not None:
+            if self.kind == "train":
+                raise ConfigError(
+                    "baseline_eval_weeks", self.baseline_eval_weeks,
+                    "None for a training run (set learner eval_weeks)",
+                )  # fmt: skip
+            check_integer("baseline_eval_weeks", self.baseline_eval_weeks, 0)
+        object.__setattr__(self, "learner", tuple(sorted(pairs.items())))
+        if self.kind == "train":
+            self.learner_config()  # every setting checked now, not when the run starts
+
+    def learner_config(self) -> Any:  # a LearnerConfig, imported late: torch-free listing
+        """A training run's resolved `LearnerConfig`: its fields with its settings over the
+        defaults."""
+        from savmarl.policies.config import LearnerConfig
+
+        return LearnerConfig(
+            algorithm=self.method, sharing=self.sharing, weeks=self.weeks, seed=self.seed,
+            **dict(self.learner),
+        )  # fmt: skip
+
+    @property
+    def eval_weeks(self) -> int:
+        """How many of the fixed evaluation weeks the run is evaluated on."""
+        if self.kind == "train":
+            return self.learner_config().eval_weeks
+        if self.baseline_eval_weeks is not None:
+            return self.baseline_eval_weeks
+        from savmarl.policies.config import LearnerConfig
+
+        return LearnerConfig().eval_weeks
+
+    def resolved(self) -> dict[str, Any]:
+        """The whole configuration the run executes: every env option and, for a training run,
+        every learner field, defaults included. The run id follows it, so a changed default
+        or setting never reuses an old result."""
+        resolved: dict[str, Any] = {"env": self.env.as_dict(), "eval_weeks": self.eval_weeks}
+        if self.kind == "train":
+            resolved["learner"] = self.learner_config().as_dict()
+        return resolved
 
     @property
     def run_id(self) -> str:
-        """A readable, stable folder name: the main fields, then a digest of all of them."""
+        """A readable, stable folder name: the main fields, then a digest of all of them and
+        of the resolved configuration (`resolved`)."""
         fields = self.as_dict()
         fields.pop("checkpoint")  # the digest stands for the weights wherever they are
+        fields["resolved"] = self.resolved()
         digest = hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
         parts = [self.method]
         if self.kind == "train":
@@ -139,7 +206,13 @@ class RunSpec:
         extra = {n: v for n, v in self.env.changed().items() if n not in ("actions", "k")}
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         fields.pop("env")
+        if fields["baseline_eval_weeks"] is None:
+            fields.pop("baseline_eval_weeks")
         head = {name: fields.pop(name) for name in ("kind", "method", "sharing")}
+        learner = fields.pop("learner")
+        if learner:  # listed where set, as "learner.gamma"
+            fields.update({f"learner.{k}": list(v) if isinstance(v, tuple) else v
+                           for k, v in learner})  # fmt: skip
         return {**head, "actions": self.actions, "k": self.k, **extra, **fields}
 
 
@@ -191,6 +264,12 @@ def policy_seed(run_seed: int, week: int) -> int:
     return int(np.random.SeedSequence([run_seed, week, 1]).generate_state(1)[0])
 
 
+def evaluation_policy_seed(run_seed: int, index: int) -> int:
+    """The seed of a baseline policy's own generator in evaluation week ``index``."""
+    # apart from policy_seed's stream: the trailing 2
+    return int(np.random.SeedSequence([run_seed, index, 2]).generate_state(1)[0])
+
+
 def is_done(spec: RunSpec, run_dir: str | os.PathLike) -> bool:
     """Whether the run has completed (its ``done.json`` exists)."""
     return (Path(run_dir) / spec.run_id / DONE).exists()
@@ -223,7 +302,7 @@ def execute(
 
 
 def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None) -> None:
-    from savmarl.policies.training import write_weeks_csv
+    from savmarl.policies.training import write_evaluations_csv, write_weeks_csv
 
     scenario = load_scenario(spec.scenario)
     if spec.scenario_sha256 is not None and scenario.content_digest() != spec.scenario_sha256:
@@ -231,14 +310,17 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
             f"scenario {spec.scenario}: its content changed after run {spec.run_id} was planned "
             "(its digest differs); run the experiment again to plan runs on what it holds now"
         )
-    write_json_atomic(folder / SPEC, {"run_id": spec.run_id, **spec.as_dict()})
+    write_json_atomic(
+        folder / SPEC, {"run_id": spec.run_id, **spec.as_dict(), "resolved": spec.resolved()}
+    )
     if spec.fleet_size is not None:
         scenario = scenario.with_fleet(spec.fleet_size)
     if spec.kind == "train":
-        records = _train(spec, scenario, folder, on_week)
+        records, evaluations = _train(spec, scenario, folder, on_week)
     else:
-        records = _evaluate(spec, scenario, folder, on_week)
+        records, evaluations = _evaluate(spec, scenario, folder, on_week)
     write_weeks_csv(folder / WEEKS, records)
+    write_evaluations_csv(folder / EVALUATION, evaluations)
     done = {
         "run_id": spec.run_id,
         "weeks": len(records),
@@ -250,12 +332,9 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
 
 
 def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
-    from savmarl.policies.config import LearnerConfig
     from savmarl.policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
 
-    config = LearnerConfig(
-        algorithm=spec.method, sharing=spec.sharing, weeks=spec.weeks, seed=spec.seed
-    )
+    config = spec.learner_config()
     records: list = []
 
     def after_week(record) -> None:
@@ -272,21 +351,30 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
     result = train(
         scenario, config, env=spec.env, checkpoint=folder / CHECKPOINT, on_week=after_week
     )
-    return result.weeks
+    return result.weeks, result.evaluations
 
 
-def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
-    """Simulate the policy for each week on the training weeks' env seeds."""
-    from savmarl.policies.training import WeekRecord, week_seed, write_weeks_csv
+def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:
+    """Simulate the policy for each week on the training weeks' env seeds, then on the
+    evaluation weeks every learner is evaluated on."""
+    from savmarl.policies.training import (
+        EvalRecord,
+        WeekRecord,
+        evaluation_seed,
+        week_seed,
+        write_weeks_csv,
+    )
 
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
     table = action_table(scenario, spec.env.actions, spec.env.k)
-    config = policy_env_config(policy_class(spec.method), spec.env, HOURS_PER_WEEK)
+    context = PolicyContext(scenario, table, spec.checkpoint)
+    # an instance, not the class: a learned policy's observation is its checkpoint's
+    config = policy_env_config(make_policy(spec.method, context), spec.env, HOURS_PER_WEEK)
     env = FleetPlannerParallelEnv(scenario, config)
     for week in range(len(records), spec.weeks):
         # a fresh policy every week: each week depends on its seeds only, so resuming is exact
-        policy = make_policy(spec.method, PolicyContext(scenario, table, spec.checkpoint))
+        policy = make_policy(spec.method, context)
         episode = play_episode(
             env, policy, week_seed(spec.seed, week), policy_seed(spec.seed, week)
         )
@@ -296,7 +384,15 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> list:
         write_weeks_csv(folder / WEEKS, records)
         if on_week is not None:
             on_week(record)
-    return records
+    evaluations = []
+    for index in range(spec.eval_weeks):  # a few weeks: recomputed rather than resumed
+        policy = make_policy(spec.method, context)
+        episode = play_episode(
+            env, policy, evaluation_seed(index), evaluation_policy_seed(spec.seed, index)
+        )
+        summary = summarize(episode.hours, scenario.fleet_size)
+        evaluations.append(EvalRecord.from_summary(spec.weeks, index, episode.reward, summary))
+    return records, evaluations
 
 
 def read_weeks_csv(path: str | os.PathLike) -> list:

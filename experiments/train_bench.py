@@ -52,7 +52,7 @@ def measure(
     bench = run_bench(scenario, weeks=1)
     config = LearnerConfig(algorithm=algorithm, weeks=weeks, network=network)
     env = EnvConfig(decision=decision)
-    learner_class = type(learner_for_env(make_env(scenario, config, env), scenario, config))
+    learner_class = type(learner_for_env(make_env(scenario, config, env), config))
     timers = {"env_step_s": 0.0, "act_s": 0.0, "observe_s": 0.0}
     undo = [
         _timed(FleetCore, "step", timers, "env_step_s"),

@@ -31,6 +31,7 @@ from savmarl.policies.learners import (
 )
 from savmarl.policies.networks import ZoneNetwork
 from savmarl.policies.replay import ReplayBuffer
+from savmarl.policies.settings import LEARNING_ENV
 from savmarl.policies.training import load_checkpoint, train
 
 
@@ -198,9 +199,18 @@ LEARNING_BUDGET = {
 }
 
 
-@pytest.mark.parametrize("algorithm", ["dqn", "ddqn", "reinforce"])
-@pytest.mark.parametrize("sharing", ["centralised", "shared", "independent"])
-def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, tmp_path):
+ONE_WAY_CASES = [
+    *[(a, s, "study") for a in ("dqn", "ddqn", "reinforce")
+      for s in ("centralised", "shared", "independent")],
+    *[(a, "centralised", "learning") for a in ("dqn", "ddqn", "reinforce")],
+]  # fmt: skip
+"""Every learner and sharing on the study's env (its observation and reward); the planners
+also on the learners' default env (the extended observation, dollars per vehicle)."""
+
+
+@pytest.mark.parametrize(("algorithm", "sharing", "env"), ONE_WAY_CASES)
+def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, env, tmp_path):
+    """Each learner finds the known optimal relocation within a small budget."""
     scenario = one_way_city()
     table = action_table(scenario, "all")
     context = PolicyContext(scenario, table)
@@ -214,7 +224,8 @@ def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, t
         **LEARNING_BUDGET[algorithm],
     )  # fmt: skip
     checkpoint = tmp_path / "checkpoint.pt"
-    train(scenario, config, env=ALL_ZONES, checkpoint=checkpoint)
+    train_env = ALL_ZONES if env == "study" else LEARNING_ENV.replace(actions="all")
+    train(scenario, config, env=train_env, checkpoint=checkpoint)
     learned = evaluate(make_policy(algorithm, PolicyContext(scenario, table, checkpoint)), scenario)
     # "clearly": at least 80% of the way from random to optimal
     assert learned >= random + 0.8 * (optimal - random), (learned, stay, random, optimal)
@@ -248,7 +259,8 @@ def test_a_trained_policy_needs_a_matching_checkpoint(tmp_path):
 def _train_command(out, weeks: int, algorithm: str) -> list[str]:
     return [
         sys.executable, "-m", "savmarl.cli", "train", algorithm, "--weeks", str(weeks),
-        "--seed", "3", "--out", str(out), "--quiet",
+        "--seed", "3", "--out", str(out), "--quiet", "--set", "eval_every=2",
+        "--set", "eval_weeks=1",
     ]  # fmt: skip
 
 
@@ -277,8 +289,11 @@ def test_a_killed_training_run_resumes_bit_for_bit(tmp_path, algorithm):
     done_when_killed = _weeks_done(killed)
     assert 3 <= done_when_killed < weeks
     subprocess.run(_train_command(killed, weeks, algorithm), check=True, timeout=600)
-    with open(whole / "weeks.csv") as a, open(killed / "weeks.csv") as b:
-        assert list(csv.reader(a)) == list(csv.reader(b))
+    for name in ("weeks.csv", "evaluation.csv"):
+        with open(whole / name) as a, open(killed / name) as b:
+            assert list(csv.reader(a)) == list(csv.reader(b)), name
+    with open(whole / "evaluation.csv") as handle:  # after weeks 2, 4 and 5
+        assert [row["after_week"] for row in csv.DictReader(handle)] == ["2", "4", "5"]
     saved = [load_checkpoint(d / "checkpoint.pt")["learner"] for d in (whole, killed)]
     for name, tensor in saved[0]["network"].items():
         assert torch.equal(tensor, saved[1]["network"][name]), name
