@@ -73,7 +73,7 @@ SEARCH_SPACES: dict[str, dict[str, tuple]] = {
     "dqn": DQN_SPACE,
     "ddqn": DQN_SPACE,
     "vdn": DQN_SPACE,
-    "reinforce": {**COMMON, "baseline": ("categorical", (True, False))},
+    "reinforce": {**COMMON, "baseline": ("categorical", ("none", "hour", "value"))},
     "ppo": {
         **COMMON,
         "rollout_hours": ("categorical", (24, 84, 168)),

@@ -150,4 +150,4 @@ def test_the_cost_per_vehicle_reward_is_the_dollars_over_the_fleet():
         _, a, *_ = dollars.step({"planner": stay})
         _, b, *_, info = scaled.step({"planner": stay})
         assert b["planner"] == pytest.approx(a["planner"] / fleet)
-        assert a["planner"] == pytest.approx(-info["planner"]["metrics"]["total_cost"])
+        assert a["planner"] == pytest.approx(-info["planner"]["metric_total_cost"])
