@@ -382,6 +382,7 @@ def test_a_bad_option_in_a_subprocess_has_no_traceback(tmp_path):
     )
 
 
+@pytest.mark.slow  # about 30-60 s: `make test-all` runs it
 def test_workers_give_the_serial_results(exp2_quick, tmp_path):
     out = tmp_path / "pool"
     result = savmarl("experiment", "exp2", "--quick", "--workers", "2", "--out", str(out))
@@ -390,6 +391,7 @@ def test_workers_give_the_serial_results(exp2_quick, tmp_path):
         assert (out / name).read_bytes() == (exp2_quick / name).read_bytes(), name
 
 
+@pytest.mark.slow  # about 30-60 s: `make test-all` runs it
 def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path):
     out = tmp_path / "killed"
     command = [

@@ -200,12 +200,14 @@ LEARNING_BUDGET = {
 
 
 ONE_WAY_CASES = [
-    *[(a, s, "study") for a in ("dqn", "ddqn", "reinforce")
-      for s in ("centralised", "shared", "independent")],
+    *[(a, "centralised", "study") for a in ("dqn", "ddqn", "reinforce")],
+    *[pytest.param(a, s, "study", marks=pytest.mark.slow) for a in ("dqn", "ddqn", "reinforce")
+      for s in ("shared", "independent")],
     *[(a, "centralised", "learning") for a in ("dqn", "ddqn", "reinforce")],
 ]  # fmt: skip
 """Every learner and sharing on the study's env (its observation and reward); the planners
-also on the learners' default env (the extended observation, dollars per vehicle)."""
+also on the learners' default env (the extended observation, dollars per vehicle). The zone
+agents' cases are slow (about 15 s each) and run with ``-m slow``."""
 
 
 @pytest.mark.parametrize(("algorithm", "sharing", "env"), ONE_WAY_CASES)

@@ -334,7 +334,7 @@ def test_ppo_planner_finds_the_one_way_citys_optimum_quickly(tmp_path):
         assert learnt >= uniform + 0.8 * (optimal - uniform), (learnt, uniform, optimal)
 
 
-@pytest.mark.parametrize("sharing", ["shared", "independent"])
+@pytest.mark.parametrize("sharing", ["shared", pytest.param("independent", marks=pytest.mark.slow)])
 def test_vdn_finds_the_one_way_citys_optimum(tmp_path, sharing):
     options = dict(
         sharing=sharing, learning_starts=100, target_update_every=100, epsilon_fraction=0.5,
