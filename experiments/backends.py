@@ -7,6 +7,7 @@ the results read back from them, are the same whichever backend ran them.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import multiprocessing
 import os
 import sys
@@ -151,7 +152,10 @@ def _run_pool(pending: list[RunSpec], run_dir: Path, workers: int, bar) -> None:
             raise
 
 
-def _run_ray(pending: list[RunSpec], run_dir: Path, workers: int, address: str | None, bar) -> None:
+@contextlib.contextmanager
+def ray_session(workers: int, address: str | None):
+    """Ray, started for the block (a local Ray of ``workers`` CPUs, or the cluster at
+    ``address``) unless it already runs; a worker's `SavmarlError` comes back as one."""
     try:
         import ray
     except ImportError:
@@ -166,21 +170,25 @@ def _run_ray(pending: list[RunSpec], run_dir: Path, workers: int, address: str |
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True
     try:
+        yield ray
+    except ray.exceptions.RayTaskError as error:
+        cause = getattr(error, "cause", None)
+        if isinstance(cause, SavmarlError):
+            raise SavmarlError(str(cause)) from None
+        raise
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _run_ray(pending: list[RunSpec], run_dir: Path, workers: int, address: str | None, bar) -> None:
+    with ray_session(workers, address) as ray:
         task = ray.remote(num_cpus=1, max_retries=0)(run_in_worker)
         waiting = [task.remote(spec, str(run_dir)) for spec in pending]
         while waiting:
             finished, waiting = ray.wait(waiting, num_returns=1)
-            try:
-                ray.get(finished[0])
-            except ray.exceptions.RayTaskError as error:
-                cause = getattr(error, "cause", None)
-                if isinstance(cause, SavmarlError):
-                    raise SavmarlError(str(cause)) from None
-                raise
+            ray.get(finished[0])
             bar.update(1)
-    finally:
-        if started:
-            ray.shutdown()
 
 
 class _NoBar:

@@ -385,32 +385,13 @@ def tune(args: TuneArgs) -> Path:
 def _run_ray(args: TuneArgs, out: Path, remaining: int) -> None:
     """Share the remaining trials among ``workers`` Ray tasks, all on the one SQLite study
     (the workers must see ``out``: a local Ray, or a cluster on a shared filesystem)."""
-    try:
-        import ray
-    except ImportError:
-        raise SavmarlError(
-            "--backend ray needs Ray: pip install 'savmarl[ray]' (or use --backend local)"
-        ) from None
-    started = False
-    if not ray.is_initialized():
-        if args.address:
-            ray.init(address=args.address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
-        started = True
-    try:
+    from savmarl.experiments.backends import ray_session
+
+    with ray_session(args.workers, args.address) as ray:
         workers = args.workers
         shares = [remaining // workers + (i < remaining % workers) for i in range(workers)]
         task = ray.remote(num_cpus=1, max_retries=0)(run_trials)
         ray.get([task.remote(args, str(out), share) for share in shares if share > 0])
-    except ray.exceptions.RayTaskError as error:
-        cause = getattr(error, "cause", None)
-        if isinstance(cause, SavmarlError):
-            raise SavmarlError(str(cause)) from None
-        raise
-    finally:
-        if started:
-            ray.shutdown()
 
 
 # ---------------------------------------------------------------- outputs
