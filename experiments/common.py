@@ -69,7 +69,7 @@ class ExperimentArgs:
     """Where the runs live (default OUT/runs); experiments sharing one reuse its runs."""
     config: str | None = field(default=None, metadata={"metavar": "FILE.toml"})
     """Learner and env settings of the training runs: a TOML file of [learner] and [env]
-    tables (docs/learners.md)."""
+    tables, or a shipped one by name, e.g. study (docs/learners.md)."""
     set: tuple[str, ...] = field(default=(), metadata={"metavar": "KEY=VALUE", "append": True})
     """One setting over the file's, e.g. learner.gamma=0.5 or env.observation=study
     (repeatable)."""

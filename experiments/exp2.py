@@ -41,7 +41,7 @@ from savmarl.experiments.report import (
 from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
-from savmarl.policies import fixed_policies
+from savmarl.policies import POLICIES, fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ALGORITHMS, STUDY_ALGORITHMS
 
@@ -66,6 +66,9 @@ class Args(ExperimentArgs):
         default=BASELINES, metadata={"choices": tuple(fixed_policies())}
     )
     """Fixed policies; imbalance, the study's reference, is always included."""
+    references: tuple[str, ...] = field(default=(), metadata={"choices": tuple(fixed_policies())})
+    """Planners played on the evaluation weeks only, with no training weeks, e.g. mpc,oracle
+    (the headroom's references; a planner that draws nothing, as the oracle, plays once)."""
     k: int = 4
     """Zones per nearest action (the study's 4)."""
 
@@ -81,15 +84,20 @@ class Args(ExperimentArgs):
                 raise ConfigError("baselines", policy, f"a fixed policy, one of {fixed}")
         if REFERENCE not in self.baselines:
             object.__setattr__(self, "baselines", (REFERENCE, *self.baselines))
+        for policy in self.references:
+            if policy not in fixed:
+                raise ConfigError("references", policy, f"a fixed policy, one of {fixed}")
+            if policy in self.baselines:
+                raise ConfigError("references", policy, "a policy not among --baselines")
 
 
 def build_arms(args: Args) -> list[Arm]:
     """The reference first, then the learners, then the other baselines; all seeds of each."""
     env = args.learning_env(k=args.k)
 
-    def baseline(policy: str, seed: int) -> Arm:
+    def baseline(policy: str, seed: int, weeks: int = args.weeks) -> Arm:
         spec = RunSpec(
-            "baseline", policy, env=args.baseline_env(k=args.k), seed=seed, weeks=args.weeks,
+            "baseline", policy, env=args.baseline_env(k=args.k), seed=seed, weeks=weeks,
             scenario=args.scenario, baseline_eval_weeks=args.eval_weeks(),
         )  # fmt: skip
         return Arm(NAMES.get(policy, policy), spec)
@@ -107,6 +115,11 @@ def build_arms(args: Args) -> list[Arm]:
         [baseline(REFERENCE, s) for s in seeds]
         + [learner(a, s) for a in args.algorithms for s in seeds]
         + [baseline(p, s) for p in others for s in seeds]
+        + [
+            baseline(p, s, weeks=0)
+            for p in args.references
+            for s in (seeds if POLICIES[p].draws else range(1))
+        ]
     )
 
 

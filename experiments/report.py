@@ -173,58 +173,85 @@ class Evaluations:
         return len({row["eval_week"] for row in self.rows})
 
 
-EVAL_HEADER = [
-    "method", "cost ($/week)", "vs {reference} (%)", "study reward", "mean wait (min)",
-    "empty km/week", "relocations/week",
-]  # fmt: skip
+PERFECT_INFORMATION = ("oracle",)
+"""Policies that see the coming clients: references, never the best baseline."""
 
 
 def evaluation_table(
     evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
 ) -> tuple[str, list[dict[str, Any]]]:
     """The headline table: each arm's final greedy evaluation, mean ± 95% interval over
-    seeds of its mean over the evaluation weeks; dollars first. The change against
-    ``reference`` is paired by seed, (reference - arm) / reference x 100 of the cost:
-    positive means cheaper."""
-    rows, data = [], []
-    base = evaluations.final(reference) if reference in evaluations.arms else None
-    for arm in arms:
-        if arm not in evaluations.arms:
-            continue
-        cost = evaluations.final(arm)
+    seeds of its mean over the evaluation weeks; dollars first.
+
+    Every change is a saving in cost, positive where the arm is cheaper, paired by seed:
+    (other - arm) / other x 100 against ``reference`` and against the best baseline (the
+    cheapest fixed policy without perfect information, ``stay`` included). Where both ``stay``
+    and ``oracle`` were evaluated, "gap closed" is the share of the stay-to-oracle saving the
+    arm reaches, (stay - arm) / (stay - oracle) x 100. Arms evaluated but not in ``arms`` (the
+    planners of evaluation-only runs) follow them.
+    """
+    arms = [arm for arm in arms if arm in evaluations.arms]
+    arms += [arm for arm in evaluations.arms if arm not in arms]
+    kind = {row["arm"]: (row["kind"], row["method"]) for row in evaluations.rows}
+    cost = {arm: evaluations.final(arm) for arm in arms}
+    baselines = [
+        arm for arm in arms
+        if kind[arm][0] == "baseline" and kind[arm][1] not in PERFECT_INFORMATION
+    ]  # fmt: skip
+    best = min(baselines, key=lambda arm: cost[arm].mean()) if baselines else None
+    by_method = {kind[arm][1]: arm for arm in arms if kind[arm][0] == "baseline"}
+    stay, oracle = by_method.get("stay"), by_method.get("oracle")
+    gap = cost[stay].mean() - cost[oracle].mean() if stay and oracle else 0.0
+    comparisons = [(f"vs {reference} (%)", reference)] if reference in cost else []
+    if best is not None:
+        comparisons.append((f"vs best baseline, {best} (%)", best))
+
+    def saving(arm: str, other: str) -> Estimate | None:
+        if arm == other:
+            return None
         # a baseline's seeds may be fewer: pair what both have
-        paired = (
-            estimate([improvement(-a, -b) for a, b in zip(cost, base, strict=False)])
-            if base is not None and arm != reference
-            else None
+        return estimate(
+            [improvement(-a, -b) for a, b in zip(cost[arm], cost[other], strict=False)]
         )
+
+    header = ["method", "cost ($/week)", *[title for title, _ in comparisons]]
+    if gap > 0:
+        header.append("gap closed, stay to oracle (%)")
+    header += ["study reward", "mean wait (min)", "empty km/week", "relocations/week"]
+    rows, data = [], []
+    for arm in arms:
+        savings = {other: saving(arm, other) for _, other in comparisons}
         stats = {
             name: estimate(evaluations.final(arm, name))
             for name in ("paper_reward", "mean_wait_min", "empty_km", "relocations")
         }
-        rows.append(
-            [
-                arm,
-                interval(estimate(cost), 0),
-                "" if paired is None else interval(paired, 2, sign=True),
-                interval(stats["paper_reward"]),
-                interval(stats["mean_wait_min"], 2),
-                interval(stats["empty_km"], 0),
-                interval(stats["relocations"], 0),
-            ]
-        )
+        row = [arm, interval(estimate(cost[arm]), 0)]
+        row += ["" if value is None else interval(value, 2, sign=True) for value in savings.values()]
+        closed = None
+        if gap > 0:
+            closed = estimate((cost[stay].mean() - cost[arm]) / gap * 100.0)
+            row.append(interval(closed, 0))
+        row += [
+            interval(stats["paper_reward"]),
+            interval(stats["mean_wait_min"], 2),
+            interval(stats["empty_km"], 0),
+            interval(stats["relocations"], 0),
+        ]
+        rows.append(row)
         data.append(
             {
                 "method": arm,
-                "cost": estimate(cost).as_dict(),
-                f"cost_saving_vs_{reference}_pct": None if paired is None else paired.as_dict(),
+                "kind": kind[arm][0],
+                "cost": estimate(cost[arm]).as_dict(),
+                **{
+                    f"cost_saving_vs_{other}_pct": None if value is None else value.as_dict()
+                    for other, value in savings.items()
+                },
+                "best_baseline": best,
+                "stay_to_oracle_gap_closed_pct": None if closed is None else closed.as_dict(),
                 **{name: value.as_dict() for name, value in stats.items()},
             }
         )
-    header = [h.format(reference=reference or "reference") for h in EVAL_HEADER]
-    if reference is None:
-        header.pop(2)
-        rows = [row[:2] + row[3:] for row in rows]
     return markdown_table(header, rows), data
 
 
@@ -238,8 +265,10 @@ def evaluation_section(
     text = f"""Every run's final policy (greedy for the DQNs, the most probable action for
 REINFORCE, the baselines as they are) on the same {evaluations.weeks()} evaluation weeks, whose
 clients no training week ever sees. Mean ± 95% interval over seeds of each run's mean over
-those weeks. Cost is the week's dollars (waiting, empty driving, parking; lower is better); the
-study's reward is shown beside it (higher is better) but does not track dollars.
+those weeks. Cost is the week's dollars (waiting, empty driving, parking; lower is better).
+Savings are paired by seed and positive where the method is cheaper; the best baseline is the
+cheapest fixed policy without perfect information, `stay` included. The study's reward is
+shown beside the dollars (higher is better) but does not track them.
 
 {table}
 """

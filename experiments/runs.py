@@ -74,6 +74,8 @@ class RunSpec:
     ``episode_hours``, ``mask_mode`` and ``render_mode`` at their defaults."""
     seed: int = 0
     weeks: int = 100
+    """Training weeks of a learner; weeks a baseline is simulated on before its evaluation
+    weeks (0: the evaluation weeks only)."""
     scenario: str = "atlanta21"
     """A built-in scenario name or the path of a scenario folder."""
     fleet_size: int | None = None
@@ -114,7 +116,8 @@ class RunSpec:
         if self.env.actions == "all":  # k means nothing here; keep the id unique
             object.__setattr__(self, "env", self.env.replace(k=EnvConfig().k))
         check_integer("seed", self.seed, 0)
-        check_integer("weeks", self.weeks, 1)
+        # a baseline run of 0 weeks plays the evaluation weeks only (a costly planner's)
+        check_integer("weeks", self.weeks, 0 if self.kind == "baseline" else 1)
         if self.fleet_size is not None:
             check_integer("fleet_size", self.fleet_size, 1)
         if not isinstance(self.scenario, str) or not self.scenario:

@@ -4,9 +4,10 @@
 
 It runs `savmarl bench`'s one-week measurement (`run_bench`) and then one training run on the
 same scenario, and prints as JSON: the bench's seconds per simulated week, the training's wall
-and CPU seconds, their ratio to the bench's time for as many weeks (the speed target of
-docs/performance.md), and where the training's time went: the env's steps (simulation,
-observations, masks, the rebalancing flow), the learner's acting and its updates.
+and CPU seconds with the greedy evaluations taken out (the target excludes them), their ratio
+to the bench's time for as many weeks (the speed target of docs/performance.md), and where the
+training's time went: the env's steps (simulation, observations, masks, the rebalancing flow),
+the learner's acting and its updates. The evaluations' own time is printed apart.
 """
 
 from __future__ import annotations
@@ -35,6 +36,28 @@ def _timed(owner: type, name: str, into: dict[str, float], key: str) -> Callable
     return lambda: setattr(owner, name, original)
 
 
+def _timed_apart(
+    module: Any, name: str, timers: dict[str, float], apart: dict[str, float]
+) -> Callable[[], None]:
+    """Wrap ``module.name`` so that its wall and CPU time land in ``apart`` and what the other
+    ``timers`` counted during it is taken back out of them."""
+    original = getattr(module, name)
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        before = dict(timers)
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            for key, value in before.items():
+                timers[key] = value  # the evaluation's steps and acts are not training's
+            apart["evaluate_s"] += time.perf_counter() - wall
+            apart["evaluate_cpu_s"] += time.process_time() - cpu
+
+    setattr(module, name, wrapper)
+    return lambda: setattr(module, name, original)
+
+
 def measure(
     algorithm: str, weeks: int, scenario_name: str, decision: str, network: str
 ) -> dict[str, Any]:
@@ -43,6 +66,7 @@ def measure(
 
     from savmarl.envs.core import EnvConfig, FleetCore
     from savmarl.experiments.bench import run_bench
+    from savmarl.policies import training
     from savmarl.policies.config import LearnerConfig
     from savmarl.policies.training import learner_for_env, make_env, train
     from savmarl.scenario import load_scenario
@@ -54,7 +78,9 @@ def measure(
     env = EnvConfig(decision=decision)
     learner_class = type(learner_for_env(make_env(scenario, config, env), config))
     timers = {"env_step_s": 0.0, "act_s": 0.0, "observe_s": 0.0}
+    apart = {"evaluate_s": 0.0, "evaluate_cpu_s": 0.0}
     undo = [
+        _timed_apart(training, "evaluate_learner", timers, apart),
         _timed(FleetCore, "step", timers, "env_step_s"),
         _timed(learner_class, "act", timers, "act_s"),
         _timed(learner_class, "observe", timers, "observe_s"),
@@ -63,6 +89,7 @@ def measure(
         wall, cpu = time.perf_counter(), time.process_time()
         result = train(scenario, config, env=env)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        wall, cpu = wall - apart["evaluate_s"], cpu - apart["evaluate_cpu_s"]
     finally:
         for restore in undo:
             restore()
@@ -72,7 +99,7 @@ def measure(
         "decision": decision, "network": network,
         "bench_seconds_per_week": bench.seconds_per_week, "bench_seconds_for_weeks": simulated,
         "train_wall_s": wall, "train_cpu_s": cpu, "ratio": wall / simulated, **timers,
-        "other_s": wall - sum(timers.values()),
+        "other_s": wall - sum(timers.values()), **apart,
         "first_week_reward": result.weeks[0].reward, "last_week_reward": result.weeks[-1].reward,
     }  # fmt: skip
 

@@ -26,13 +26,18 @@ class PolicyEntry:
     """True for a learned policy, which needs a checkpoint of trained weights."""
     summary: str = ""
     """One line on what the policy does."""
+    draws: bool = False
+    """True where the policy draws from its own generator, so that its seed changes what it
+    does; a fixed policy that draws nothing plays the same week the same way under any seed."""
 
 
 POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
     {
         "stay": PolicyEntry("savmarl.policies.heuristics:StayPolicy", summary="never relocate"),
         "random": PolicyEntry(
-            "savmarl.policies.heuristics:RandomPolicy", summary="a uniformly random legal action"
+            "savmarl.policies.heuristics:RandomPolicy",
+            summary="a uniformly random legal action",
+            draws=True,
         ),
         "imbalance": PolicyEntry(
             "savmarl.policies.rebalancing:BlockBalancePolicy",
@@ -41,10 +46,12 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
         "imbalance_literal": PolicyEntry(
             "savmarl.policies.imbalance:LiteralImbalancePolicy",
             summary="the study's imbalance rule read literally, one destination per zone",
+            draws=True,
         ),
         "imbalance_destination": PolicyEntry(
             "savmarl.policies.imbalance:ImbalancePolicy",
             summary="surplus zones name deficit zones, one destination per zone",
+            draws=True,
         ),
         "lp": PolicyEntry(
             "savmarl.policies.rebalancing:FluidLPPolicy",
@@ -61,10 +68,12 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
         "lp_destination": PolicyEntry(
             "savmarl.policies.lp:LPPolicy",
             summary="the movable fleet shared out by need, one destination per zone",
+            draws=True,
         ),
         "mpc": PolicyEntry(
             "savmarl.policies.rebalancing:LookaheadPolicy",
             summary="the best of the baselines' plans, simulated 3 hours on the demand model",
+            draws=True,
         ),
         "oracle": PolicyEntry(
             "savmarl.policies.rebalancing:OraclePolicy",

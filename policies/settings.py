@@ -163,6 +163,25 @@ def parse_value(text: str) -> Any:
         return text
 
 
+SHIPPED = Path(__file__).resolve().parent / "configs"
+"""Configurations shipped with savmarl, read by name: ``--config study`` (the study-faithful
+arm) and the tuned settings ``--config atlanta21-dqn`` and the like (docs/learners.md)."""
+
+
+def shipped_configs() -> list[str]:
+    """The names ``--config`` reads from `SHIPPED`."""
+    return sorted(path.stem for path in SHIPPED.glob("*.toml"))
+
+
+def config_path(config: str | Path) -> Path:
+    """The file of ``--config``: the path where it exists, else the shipped configuration of
+    that name (a name never shadows a file of the user's)."""
+    path = Path(config)
+    if not path.exists() and str(config) in shipped_configs():
+        return SHIPPED / f"{config}.toml"
+    return path
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """A TOML file's table; a missing or malformed file is one `SavmarlError`."""
     path = Path(path)
@@ -170,7 +189,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         with open(path, "rb") as handle:
             return tomllib.load(handle)
     except FileNotFoundError:
-        raise SavmarlError(f"--config {path}: no such file") from None
+        raise SavmarlError(
+            f"--config {path}: no such file, nor a shipped configuration "
+            f"({', '.join(shipped_configs())})"
+        ) from None
     except IsADirectoryError:
         raise SavmarlError(f"--config {path}: a folder, not a TOML file") from None
     except OSError as error:
@@ -192,7 +214,7 @@ def read_settings(config: str | Path | None = None, sets: Iterable[str] = ()) ->
     """The settings of the TOML file ``config`` (if any), then of each ``key=value``."""
     items: list[tuple[str, str, Any]] = []
     if config is not None:
-        items += [(str(config), k, v) for k, v in _file_items(read_toml(config))]
+        items += [(str(config), k, v) for k, v in _file_items(read_toml(config_path(config)))]
     for text in sets:
         key, equals, value = str(text).partition("=")
         source = f"--set {text}"

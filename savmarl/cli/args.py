@@ -113,7 +113,8 @@ def add_settings_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config",
         metavar="FILE.toml",
-        help="learner and env settings: [learner] and [env] tables (docs/learners.md)",
+        help="learner and env settings: a TOML file of [learner] and [env] tables, or a "
+        "shipped one by name, e.g. study (docs/learners.md)",
     )
     parser.add_argument(
         "--set",

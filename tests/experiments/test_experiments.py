@@ -19,7 +19,7 @@ from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
-from savmarl.experiments.report import COLUMNS
+from savmarl.experiments.report import COLUMNS, Evaluations, evaluation_table
 from savmarl.experiments.runs import RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
@@ -174,6 +174,44 @@ def test_run_specs_refuse_learner_settings_they_own_or_do_not_take():
 def test_bad_run_specs_are_refused(fields):
     with pytest.raises(ConfigError):
         RunSpec(**fields)
+
+
+def evaluation_rows(arm: str, kind: str, method: str, costs: list[float]) -> list[dict]:
+    """One final evaluation week per seed, of the given costs."""
+    return [
+        {"arm": arm, "kind": kind, "method": method, "seed": seed, "after_week": 3,
+         "eval_week": 0, "total_cost": cost, "paper_reward": -cost, "mean_wait_min": 1.0,
+         "empty_km": 2.0, "relocations": 3}
+        for seed, cost in enumerate(costs)
+    ]  # fmt: skip
+
+
+def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
+    evaluations = Evaluations(
+        evaluation_rows("imbalance", "baseline", "imbalance", [104.0, 104.0])
+        + evaluation_rows("DQN", "train", "dqn", [95.0, 97.0])
+        + evaluation_rows("stay", "baseline", "stay", [100.0, 100.0])
+        + evaluation_rows("oracle", "baseline", "oracle", [80.0])  # evaluated once
+    )
+    table, data = evaluation_table(evaluations, ["imbalance", "DQN", "stay"], "imbalance")
+    by_method = {row["method"]: row for row in data}
+    assert list(by_method) == ["imbalance", "DQN", "stay", "oracle"]  # the planner follows
+    assert {row["best_baseline"] for row in data} == {"stay"}  # cheaper than imbalance; the
+    # oracle is cheaper still but sees the coming clients
+    dqn = by_method["DQN"]
+    assert dqn["cost_saving_vs_stay_pct"]["mean"] == pytest.approx(4.0)  # 5% and 3% saved
+    assert dqn["cost_saving_vs_imbalance_pct"]["mean"] == pytest.approx((9 / 104 + 7 / 104) * 50)
+    assert dqn["stay_to_oracle_gap_closed_pct"]["mean"] == pytest.approx(20.0)  # 4 of 20 dollars
+    assert by_method["oracle"]["stay_to_oracle_gap_closed_pct"]["mean"] == pytest.approx(100.0)
+    assert by_method["stay"]["cost_saving_vs_stay_pct"] is None
+    assert "vs best baseline, stay (%)" in table and "gap closed, stay to oracle (%)" in table
+
+
+def test_a_baseline_of_no_weeks_plays_only_the_evaluation_weeks(tmp_path):
+    spec = RunSpec("baseline", "stay", weeks=0, baseline_eval_weeks=1)
+    folder = execute(spec, tmp_path)
+    assert read_weeks_csv(folder / "weeks.csv") == []
+    assert len(read_csv(folder / "evaluation.csv")) == 1
 
 
 def test_a_baseline_sees_the_clients_of_the_training_week(tmp_path):
@@ -443,3 +481,15 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path
     again = savmarl("experiment", "exp2", "--quick", "--out", str(out), "--no-progress")
     assert again.returncode == 0, again.stderr  # a finished experiment redoes nothing
     assert (out / "results.csv").read_bytes() == (exp2_quick / "results.csv").read_bytes()
+
+
+def test_exp2_references_play_the_evaluation_weeks_only(tmp_path):
+    from savmarl.experiments import exp2
+
+    args = exp2.Args(out=str(tmp_path), seeds=3, weeks=4, references=("mpc", "oracle"))
+    references = [arm.spec for arm in exp2.build_arms(args) if arm.label in ("mpc", "oracle")]
+    assert [(s.method, s.seed, s.weeks) for s in references] == [
+        ("mpc", 0, 0), ("mpc", 1, 0), ("mpc", 2, 0), ("oracle", 0, 0)  # the oracle draws nothing
+    ]  # fmt: skip
+    with pytest.raises(ConfigError, match="references"):
+        exp2.Args(out=str(tmp_path), seeds=2, references=("stay",))  # already a baseline

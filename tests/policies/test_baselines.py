@@ -9,14 +9,18 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from savmarl import ConfigError, Scenario
+from savmarl.envs.core import EnvConfig
+from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
-from savmarl.envs.rollout import run_policy
-from savmarl.policies import PolicyContext, list_policies, make_policy
+from savmarl.envs.rollout import play_episode, policy_env_config, run_policy
+from savmarl.policies import POLICIES, PolicyContext, fixed_policies, list_policies, make_policy
+from savmarl.scenario import HOURS_PER_WEEK, load_scenario
 from savmarl.policies.imbalance import ImbalancePolicy, LiteralImbalancePolicy, zone_imbalance
 from savmarl.policies.lp import LPPolicy, solve_flows
 from savmarl.policies.rebalancing import (
@@ -317,3 +321,20 @@ def test_savmarl_simulate_runs_the_baselines(name):
     assert report["policy"] == name and report["illegal_actions"] == 0
     assert report["relocations"] > 0
     assert report["generated"] == report["served"] + report["abandoned"] + report["still_waiting"]
+
+
+TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
+
+
+@pytest.mark.parametrize(
+    "name", [name for name in fixed_policies() if not POLICIES[name].draws and name != "random"]
+)
+def test_a_policy_registered_as_drawing_nothing_plays_alike_under_any_seed(name):
+    # exp2 plays such a reference once rather than once per seed: the flag must be true
+    scenario = load_scenario(str(TINY3))
+    ctx = context(scenario, NEAREST, 2)
+    config = policy_env_config(make_policy(name, ctx), EnvConfig(k=2), HOURS_PER_WEEK)
+    env = FleetPlannerParallelEnv(scenario, config)
+    episodes = [play_episode(env, make_policy(name, ctx), 7, seed) for seed in (1, 2)]
+    assert [h.relocations for h in episodes[0].hours] == [h.relocations for h in episodes[1].hours]
+    assert episodes[0].reward == episodes[1].reward

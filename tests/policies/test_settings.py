@@ -16,7 +16,9 @@ from savmarl.policies.settings import (
     LEARNING_ENV,
     read_settings,
     settings_toml,
+    shipped_configs,
 )
+from savmarl.scenario import HOURS_PER_WEEK
 
 
 def test_a_file_and_sets_resolve_in_order(tmp_path):
@@ -80,6 +82,28 @@ def test_a_bad_file_names_the_file(tmp_path):
         read_settings(broken)
     with pytest.raises(SavmarlError, match="no such file"):
         read_settings(tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize("name", shipped_configs())
+def test_every_shipped_configuration_reads_by_name(name):
+    settings = read_settings(name)
+    assert settings.learner or settings.env
+    settings.learner_config(algorithm="dqn")  # every value is a valid field
+    settings.env_config(LEARNING_ENV)
+
+
+def test_the_study_arm_is_the_studys_observation_reward_and_learners(tmp_path, monkeypatch):
+    assert "study" in shipped_configs()
+    study = read_settings("study")
+    assert study.env_values() == {
+        "observation": "study", "reward": "paper", "decision": "destination"
+    }  # fmt: skip
+    assert study.learner_values()["start_from_stay"] is False
+    assert study.learner_values()["update_hours"] == HOURS_PER_WEEK  # one step a week
+    # a file of the user's is never shadowed by a shipped name
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "study").write_text("gamma = 0.6\n", "utf-8")
+    assert read_settings("study").learner_values() == {"gamma": 0.6}
 
 
 def test_settings_round_trip_through_toml(tmp_path):
