@@ -210,9 +210,7 @@ def evaluation_table(
         if arm == other:
             return None
         # a baseline's seeds may be fewer: pair what both have
-        return estimate(
-            [improvement(-a, -b) for a, b in zip(cost[arm], cost[other], strict=False)]
-        )
+        return estimate([improvement(-a, -b) for a, b in zip(cost[arm], cost[other], strict=False)])
 
     header = ["method", "cost ($/week)", *[title for title, _ in comparisons]]
     if gap > 0:
@@ -226,7 +224,9 @@ def evaluation_table(
             for name in ("paper_reward", "mean_wait_min", "empty_km", "relocations")
         }
         row = [arm, interval(estimate(cost[arm]), 0)]
-        row += ["" if value is None else interval(value, 2, sign=True) for value in savings.values()]
+        row += [
+            "" if value is None else interval(value, 2, sign=True) for value in savings.values()
+        ]
         closed = None
         if gap > 0:
             closed = estimate((cost[stay].mean() - cost[arm]) / gap * 100.0)

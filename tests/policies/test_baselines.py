@@ -20,7 +20,6 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config, run_policy
 from savmarl.policies import POLICIES, PolicyContext, fixed_policies, list_policies, make_policy
-from savmarl.scenario import HOURS_PER_WEEK, load_scenario
 from savmarl.policies.imbalance import ImbalancePolicy, LiteralImbalancePolicy, zone_imbalance
 from savmarl.policies.lp import LPPolicy, solve_flows
 from savmarl.policies.rebalancing import (
@@ -30,6 +29,7 @@ from savmarl.policies.rebalancing import (
     OraclePolicy,
     SurplusLPPolicy,
 )
+from savmarl.scenario import HOURS_PER_WEEK, load_scenario
 from tests.cities import line_city
 
 ALL = "all"
