@@ -12,7 +12,7 @@ from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
 from savmarl.experiments.report import collect, collect_evaluations
-from savmarl.experiments.runs import SPEC_OWNED, Arm
+from savmarl.experiments.runs import SPEC_OWNED, Arm, RunSpec
 from savmarl.io import make_folder, remove_stale_temporaries
 from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings
 from savmarl.scenario import list_scenarios
@@ -157,6 +157,35 @@ def run_arms(args: ExperimentArgs, arms: Sequence[Arm], experiment: str) -> Path
     )
     collect_evaluations(arms, args.run_dir, Path(args.out) / "evaluation.csv", experiment)
     return collect(arms, args.run_dir, Path(args.out) / "results.csv", experiment)
+
+
+SIDE_BASELINES = ("stay",)
+"""The fixed policies exp1 and decentral run beside their learners: the headline judges every
+learner against the best baseline, and never relocating is a strong one."""
+
+
+def check_baselines(name: str, policies: Sequence[str]) -> None:
+    """Every name a fixed policy."""
+    from savmarl.policies import fixed_policies
+
+    fixed = fixed_policies()
+    for policy in policies:
+        if policy not in fixed:
+            raise ConfigError(name, policy, f"a fixed policy, one of {fixed}")
+
+
+def baseline_arm(
+    args: ExperimentArgs, policy: str, seed: int, weeks: int | None = None, **env: Any
+) -> Arm:
+    """The run of a fixed policy beside the learners: on the training runs' weeks (``weeks``
+    of them, default ``args.weeks``; 0: the evaluation weeks only) and evaluation weeks, in the
+    env of ``env`` options (the action space)."""
+    spec = RunSpec(
+        "baseline", policy, env=args.baseline_env(**env), seed=seed,
+        weeks=args.weeks if weeks is None else weeks, scenario=args.scenario,
+        baseline_eval_weeks=args.eval_weeks(),
+    )  # fmt: skip
+    return Arm(NAMES.get(policy, policy), spec)
 
 
 def action_name(actions: str, k: int) -> str:

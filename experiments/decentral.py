@@ -21,7 +21,10 @@ from savmarl.experiments.common import (
     QUICK_BUDGET,
     TAIL_WEEKS,
     ExperimentArgs,
+    SIDE_BASELINES,
     action_name,
+    baseline_arm,
+    check_baselines,
     prepare,
     run_arms,
 )
@@ -42,6 +45,7 @@ from savmarl.experiments.report import (
 from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.policies import fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, SHARING
 
@@ -69,6 +73,11 @@ class Args(ExperimentArgs):
     """The variants; the centralised planner, the reference, is always included."""
     actions: str = field(default="nearest", metadata={"choices": ACTION_KINDS})
     """The action space: the k nearest zones, or all zones."""
+    baselines: tuple[str, ...] = field(
+        default=SIDE_BASELINES, metadata={"choices": tuple(fixed_policies())}
+    )
+    """Fixed policies simulated on the learners' weeks and evaluation weeks, for the
+    headline's best baseline."""
     k: int = 4
     """Zones per nearest action."""
 
@@ -78,6 +87,7 @@ class Args(ExperimentArgs):
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
             check_choice("algorithms", algorithm, ALGORITHMS)
+        check_baselines("baselines", self.baselines)
         for sharing in self.sharing:
             check_choice("sharing", sharing, SHARING)
         if "centralised" not in self.sharing:
@@ -91,7 +101,7 @@ def label(algorithm: str, sharing: str) -> str:
 
 
 def build_arms(args: Args) -> list[Arm]:
-    """Every (algorithm, sharing, seed) training run."""
+    """Every (algorithm, sharing, seed) training run, then the baselines' runs."""
     return [
         Arm(
             label(algorithm, sharing),
@@ -109,6 +119,10 @@ def build_arms(args: Args) -> list[Arm]:
         for algorithm in args.algorithms
         for sharing in args.sharing
         for seed in range(args.seeds)
+    ] + [
+        baseline_arm(args, policy, seed, actions=args.actions, k=args.k)
+        for policy in args.baselines
+        for seed in range(args.seeds)
     ]
 
 
@@ -124,7 +138,8 @@ def write_report(results: Results, args: Args, out: Path) -> Path:
     """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
     and ``evaluation.csv`` (the headline: the final greedy evaluation) alone."""
     evaluations = Evaluations.read(out / "evaluation.csv")
-    headline, headline_json = evaluation_section(evaluations, results.arms, None)
+    centralised = label(args.algorithms[0], "centralised")
+    headline, headline_json = evaluation_section(evaluations, results.arms, centralised)
     tail = min(TAIL_WEEKS, args.weeks)
     week = args.weeks
     rows, table_json = [], []

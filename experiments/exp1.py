@@ -19,7 +19,10 @@ from savmarl.experiments.common import (
     QUICK_BUDGET,
     TAIL_WEEKS,
     ExperimentArgs,
+    SIDE_BASELINES,
     action_name,
+    baseline_arm,
+    check_baselines,
     prepare,
     run_arms,
 )
@@ -40,6 +43,7 @@ from savmarl.experiments.report import (
 from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.policies import fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import STUDY_ALGORITHMS as ALGORITHMS
 
@@ -59,6 +63,11 @@ class Args(ExperimentArgs):
 
     algorithms: tuple[str, ...] = field(default=ALGORITHMS, metadata={"choices": ALGORITHMS})
     """The learners."""
+    baselines: tuple[str, ...] = field(
+        default=SIDE_BASELINES, metadata={"choices": tuple(fixed_policies())}
+    )
+    """Fixed policies simulated on the learners' weeks and evaluation weeks, for the
+    headline's best baseline."""
     k: int = 4
     """Zones per nearest action (the study's 4)."""
 
@@ -68,6 +77,7 @@ class Args(ExperimentArgs):
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
             check_choice("algorithms", algorithm, ALGORITHMS)
+        check_baselines("baselines", self.baselines)
 
 
 def label(algorithm: str, actions: str, k: int) -> str:
@@ -76,7 +86,7 @@ def label(algorithm: str, actions: str, k: int) -> str:
 
 
 def build_arms(args: Args) -> list[Arm]:
-    """Every (algorithm, action space, seed) training run."""
+    """Every (algorithm, action space, seed) training run, then the baselines' runs."""
     return [
         Arm(
             label(algorithm, actions, args.k),
@@ -92,6 +102,10 @@ def build_arms(args: Args) -> list[Arm]:
         )
         for algorithm in args.algorithms
         for actions in SPACES
+        for seed in range(args.seeds)
+    ] + [
+        baseline_arm(args, policy, seed, actions="nearest", k=args.k)
+        for policy in args.baselines
         for seed in range(args.seeds)
     ]
 

@@ -21,6 +21,7 @@ from savmarl.experiments.common import (
     TAIL_WEEKS,
     ExperimentArgs,
     action_name,
+    baseline_arm,
     prepare,
     run_arms,
 )
@@ -95,12 +96,8 @@ def build_arms(args: Args) -> list[Arm]:
     """The reference first, then the learners, then the other baselines; all seeds of each."""
     env = args.learning_env(k=args.k)
 
-    def baseline(policy: str, seed: int, weeks: int = args.weeks) -> Arm:
-        spec = RunSpec(
-            "baseline", policy, env=args.baseline_env(k=args.k), seed=seed, weeks=weeks,
-            scenario=args.scenario, baseline_eval_weeks=args.eval_weeks(),
-        )  # fmt: skip
-        return Arm(NAMES.get(policy, policy), spec)
+    def baseline(policy: str, seed: int, weeks: int | None = None) -> Arm:
+        return baseline_arm(args, policy, seed, weeks, k=args.k)
 
     def learner(algorithm: str, seed: int) -> Arm:
         spec = RunSpec(

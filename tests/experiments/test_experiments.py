@@ -331,8 +331,10 @@ def test_exp1_quick(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
-    summary = check_outputs(out, 8, 2, ("learning_curves.png", "component_costs.png"))
+    # 2 learners x 2 action spaces, and stay beside them, x 2 seeds
+    summary = check_outputs(out, 10, 2, ("learning_curves.png", "component_costs.png"))
     assert [row["algorithm"] for row in summary["study_table"]] == ["dqn", "reinforce"]
+    assert {row["best_baseline"] for row in summary["evaluation"]} == {"stay"}
     row = summary["study_table"][0]
     assert row["improvement_pct"] == pytest.approx(improvement(row["nearest"], row["all_zones"]))
     assert "improvement (%)" in (out / "report.md").read_text()
@@ -344,8 +346,10 @@ def test_decentral_quick(tmp_path):
         "experiment", "decentral", "--quick", "--weeks", "1", "--out", str(out), "--no-progress"
     )
     assert result.returncode == 0, result.stderr
-    summary = check_outputs(out, 6, 1, ("learning_curves.png", "component_costs.png"))
+    summary = check_outputs(out, 8, 1, ("learning_curves.png", "component_costs.png"))
     assert [row["sharing"] for row in summary["table"]] == ["centralised", "shared", "independent"]
+    headline = {row["method"]: row for row in summary["evaluation"]}
+    assert "cost_saving_vs_DQN, centralised planner_pct" in headline["stay"]
 
 
 def test_fleet_size_quick(tmp_path):
