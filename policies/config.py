@@ -51,8 +51,10 @@ class LearnerConfig:
     """Share of the training steps over which exploration decays linearly."""
     max_grad_norm: float = 10.0
     start_from_stay: bool = True
-    """DQN, Double DQN: an output bias makes "stay" every zone's initial greedy action, so
-    training starts from the strongest simple policy rather than from uniform relocation."""
+    """DQN, Double DQN, VDN: an output bias makes "stay" every zone's initial greedy action, so
+    training starts from the strongest simple policy rather than from uniform relocation. PPO
+    (``destination``, ``distribution``): each zone starts by staying with probability, or
+    mean weight, 0.9."""
     # REINFORCE
     baseline: str = "hour"
     """What REINFORCE subtracts from the returns: ``"none"``, ``"hour"`` (a per-hour moving

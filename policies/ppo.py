@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
@@ -47,6 +48,11 @@ underflow to 0 in float64."""
 INITIAL_CONCENTRATION = 2.0
 """Every Dirichlet concentration of an untrained actor: draws close to the uniform shares,
 yet spread enough to explore."""
+
+
+STAY_SHARE = 0.9
+"""Under ``start_from_stay``, the probability (``destination``) or the mean weight
+(``distribution``) an untrained zone puts on staying."""
 
 
 def _inverse_softplus(concentration: float) -> float:
@@ -223,7 +229,10 @@ class PPOLearner:
         state_dim: int,
         decision: str = "destination",
         adjacency: np.ndarray | None = None,
+        stay: np.ndarray | None = None,
     ) -> None:
+        """``stay``: each zone's "stay" action index (default 0, a nearest-zones table's),
+        favoured at the start under ``config.start_from_stay``."""
         if decision not in DECISIONS:
             raise ConfigError("decision", decision, f"one of {DECISIONS}")
         if config.network == "graph" and adjacency is None:
@@ -253,6 +262,9 @@ class PPOLearner:
                     layer.weight.mul_(0.01)
                     layer.bias.fill_(start)
         self.network.to(self.device)
+        stay = np.zeros(n_zones, np.int64) if stay is None else np.asarray(stay, np.int64)
+        self.stay_offset = self._tensor(self._initial_offset(width, stay))
+        """(n, width) added to the actor's outputs: a fixed prior, learnt around like a bias."""
         self.actor_parameters = [
             p for name, p in self.network.named_parameters() if not name.startswith("critic")
         ]
@@ -269,13 +281,33 @@ class PPOLearner:
         self._rollout: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, bool]]
         self._rollout = []
 
+    def _initial_offset(self, width: int, stay: np.ndarray) -> np.ndarray:
+        """Under ``start_from_stay``, what makes each zone start by mostly staying, as the
+        DQNs start from "stay": a logit margin giving "stay" `STAY_SHARE` of the
+        probability, or concentrations whose mean puts `STAY_SHARE` of the weight on it
+        (the sum of the concentrations kept). ``rebalance`` has no stay action: zeros."""
+        offset = np.zeros((self.n_zones, width), np.float32)
+        if not self.config.start_from_stay or self.decision == "rebalance" or width < 2:
+            return offset
+        zones = np.arange(self.n_zones)
+        if self.decision == "destination":
+            offset[zones, stay] = np.log(STAY_SHARE * (width - 1) / (1.0 - STAY_SHARE))
+            return offset
+        total = INITIAL_CONCENTRATION * width
+        others = (1.0 - STAY_SHARE) * total / (width - 1)
+        offset[:] = _inverse_softplus(others) - _inverse_softplus(INITIAL_CONCENTRATION)
+        offset[zones, stay] = _inverse_softplus(STAY_SHARE * total) - _inverse_softplus(
+            INITIAL_CONCENTRATION
+        )
+        return offset
+
     # --- acting
     def _tensor(self, array: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
         return torch.as_tensor(array, dtype=dtype, device=self.device)
 
     def _outputs(self, state: np.ndarray) -> torch.Tensor:
         with torch.no_grad():
-            return self.network.policy_outputs(self._tensor(state[None]))[0]
+            return self.network.policy_outputs(self._tensor(state[None]))[0] + self.stay_offset
 
     def _groups(self, masks: np.ndarray) -> np.ndarray:
         """The Dirichlet groups' masks: each zone's choices, or (rebalance) one over zones."""
@@ -332,6 +364,7 @@ class PPOLearner:
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Log-probabilities (B,), entropies (B,) and values (B,) of a batch."""
         outputs, values = self.network(states)
+        outputs = outputs + self.stay_offset
         if self.decision == "destination":
             log_probs = categorical_log_prob(outputs, masks, actions)
             return log_probs, categorical_entropy(outputs, masks), values
@@ -451,8 +484,9 @@ class PPOPolicy(Policy):
             raise ConfigError("checkpoint", str(context.checkpoint), "a PPO checkpoint's sizes")
         self.decision = decision
         self.learner = make_learner(
-            n, width, config, state_dim=state_dim, decision=decision, scenario=context.scenario
-        )
+            n, width, config, state_dim=state_dim, stay=stay_actions(context.action_table),
+            decision=decision, scenario=context.scenario,
+        )  # fmt: skip
         restore_learner(context.checkpoint, saved, self.learner)
         self.learner.network.eval()
 

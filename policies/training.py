@@ -240,8 +240,9 @@ def _make_beyond_the_study(n_zones, n_actions, config, state_dim, stay, decision
             raise ConfigError("scenario", None, "the scenario whose zone graph PPO runs on")
         adjacency = zone_adjacency(scenario, config.graph_neighbours)
     return PPOLearner(
-        n_zones, n_actions, config, state_dim=state_dim, decision=decision, adjacency=adjacency
-    )
+        n_zones, n_actions, config, state_dim=state_dim, decision=decision, adjacency=adjacency,
+        stay=stay,
+    )  # fmt: skip
 
 
 def learner_for_env(fleet_env: FleetParallelEnv | FleetPlannerParallelEnv, config: LearnerConfig):

@@ -234,6 +234,31 @@ def test_a_ppo_checkpoint_resumes_only_its_own_decision(tmp_path):
         make_policy("ppo", PolicyContext(scenario, table, str(dqn)))
 
 
+@pytest.mark.parametrize("decision", ["destination", "distribution"])
+@pytest.mark.parametrize("sharing", ["centralised", "shared", "independent"])
+def test_ppo_starts_from_stay_and_its_checkpoint_keeps_the_start(tmp_path, decision, sharing):
+    scenario = line_city(spaces=(5, 5, 5), initial=(2, 2, 2), fees=(1.0, 1.0, 1.0))
+    table = action_table(scenario, "all")  # zone z stays by action z, not 0
+    config = LearnerConfig(algorithm="ppo", sharing=sharing, weeks=1, episode_hours=1)
+    checkpoint = tmp_path / "ppo.pt"
+    train(scenario, config, env=EnvConfig(actions="all", decision=decision), checkpoint=checkpoint)
+    policy = make_policy("ppo", PolicyContext(scenario, table, str(checkpoint)))
+    action = policy.act(np.zeros(9, np.float32), np.ones((3, 3), np.int8), {})
+    if decision == "destination":
+        assert list(action) == [0, 1, 2]
+    else:  # one short update barely moves the 0.9 of each zone's weight on its own zone
+        assert np.diag(action) == pytest.approx([0.9] * 3, abs=0.02)
+    fresh = make_policy("ppo", PolicyContext(scenario, table, str(checkpoint)))
+    unbiased = LearnerConfig(algorithm="ppo", start_from_stay=False)
+    from savmarl.policies.training import make_learner
+
+    uniform = make_learner(3, 3, unbiased, 9, np.arange(3), decision=decision)
+    assert np.array_equal(fresh.act(np.zeros(9, np.float32), np.ones((3, 3), np.int8), {}), action)
+    if decision == "distribution":
+        weights = uniform.greedy(np.zeros(9, np.float32), np.ones((3, 3), np.int8))
+        assert weights == pytest.approx(np.full((3, 3), 1 / 3), abs=0.01)
+
+
 # ---------------------------------------------------------------- learning the one-way city
 class Fixed:
     """A fixed action under a given decision."""
