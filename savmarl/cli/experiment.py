@@ -92,7 +92,7 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
     for name in EXPERIMENTS:
         module = _module(name)
         parser = commands.add_parser(
-            name, help=module.HELP, description=(module.DESCRIPTION + RESUME).replace("%", "%%")
+            name, help=module.HELP, description=module.DESCRIPTION + RESUME
         )
         add_dataclass_options(parser, module.Args, TYPES)
         parser.add_argument(
