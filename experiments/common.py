@@ -14,7 +14,7 @@ from savmarl.experiments.backends import run_specs
 from savmarl.experiments.report import collect, collect_evaluations
 from savmarl.experiments.runs import SPEC_OWNED, Arm, RunSpec
 from savmarl.io import make_folder, remove_stale_temporaries
-from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings
+from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings, shipped_configs
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
@@ -73,6 +73,9 @@ class ExperimentArgs:
     set: tuple[str, ...] = field(default=(), metadata={"metavar": "KEY=VALUE", "append": True})
     """One setting over the file's, e.g. learner.gamma=0.5 or env.observation=study
     (repeatable)."""
+    tuned: bool = False
+    """Each learner starts from the tuned settings shipped for its algorithm on this scenario
+    (SCENARIO-ALGORITHM, docs/learners.md), under --config and --set."""
 
     def __post_init__(self) -> None:
         for name in ("seeds", "weeks", "workers"):
@@ -85,6 +88,9 @@ class ExperimentArgs:
             object.__setattr__(self, "scenario", scenario_key(self.scenario))
         object.__setattr__(self, "set", tuple(self.set))
         settings = self.settings  # read and checked now: a bad key stops before any run
+        if self.tuned:
+            for algorithm in getattr(self, "algorithms", ()):
+                tuned_settings(self.scenario, algorithm)  # shipped, or stop before any run
         for name in SPEC_OWNED:
             if name in settings.learner_values():
                 value = settings.learner_values()[name]
@@ -113,14 +119,29 @@ class ExperimentArgs:
         """The evaluation weeks of every run: the learner setting, else its default."""
         return self.settings.learner_config(algorithm="dqn").eval_weeks
 
-    def learner_settings(self) -> tuple[tuple[str, Any], ...]:
-        """The learner settings every training run's `RunSpec.learner` takes."""
-        return self.settings.learner
+    def learner_settings(self, algorithm: str) -> tuple[tuple[str, Any], ...]:
+        """The learner settings of ``algorithm``'s training runs (`RunSpec.learner`): under
+        ``tuned``, its shipped tuned settings with the experiment's over them."""
+        if not self.tuned:
+            return self.settings.learner
+        return tuned_settings(self.scenario, algorithm).merged(self.settings).learner
 
     @property
     def run_dir(self) -> Path:
         """The folder that holds the runs."""
         return Path(self.runs) if self.runs else Path(self.out) / "runs"
+
+
+def tuned_settings(scenario: str, algorithm: str) -> Settings:
+    """The learner settings shipped as tuned for ``algorithm`` on the built-in ``scenario``."""
+    name = f"{scenario}-{algorithm}"
+    if name not in shipped_configs():
+        tuned = [n for n in shipped_configs() if n != "study"]
+        raise ConfigError(
+            "tuned", f"{algorithm} on {scenario}",
+            f"a learner and scenario with shipped tuned settings ({', '.join(tuned)})",
+        )  # fmt: skip
+    return read_settings(name)
 
 
 def scenario_key(name_or_path: str) -> str:

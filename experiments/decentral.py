@@ -19,9 +19,9 @@ from savmarl.experiments.common import (
     BEST_SEEDS,
     NAMES,
     QUICK_BUDGET,
+    SIDE_BASELINES,
     TAIL_WEEKS,
     ExperimentArgs,
-    SIDE_BASELINES,
     action_name,
     baseline_arm,
     check_baselines,
@@ -113,7 +113,7 @@ def build_arms(args: Args) -> list[Arm]:
                 seed=seed,
                 weeks=args.weeks,
                 scenario=args.scenario,
-                learner=args.learner_settings(),
+                learner=args.learner_settings(algorithm),
             ),
         )
         for algorithm in args.algorithms

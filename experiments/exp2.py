@@ -102,7 +102,7 @@ def build_arms(args: Args) -> list[Arm]:
     def learner(algorithm: str, seed: int) -> Arm:
         spec = RunSpec(
             "train", algorithm, env=env, seed=seed, weeks=args.weeks, scenario=args.scenario,
-            learner=args.learner_settings(),
+            learner=args.learner_settings(algorithm),
         )  # fmt: skip
         return Arm(NAMES[algorithm], spec)
 

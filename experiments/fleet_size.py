@@ -86,6 +86,8 @@ class Args(ExperimentArgs):
                 f"none: only the trained policies ({', '.join(trained)}) take a checkpoint",
             )
         check_choice("actions", self.actions, ACTION_KINDS)
+        if self.tuned:
+            raise ConfigError("tuned", True, "no --tuned: fleet-size trains nothing")
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
             raise ConfigError("checkpoint", self.checkpoint, "an existing checkpoint file")
         if not self.fleets:

@@ -262,13 +262,13 @@ def evaluation_section(
     if not evaluations.rows:
         return "No evaluation was recorded for these runs.\n", []
     table, data = evaluation_table(evaluations, arms, reference)
-    text = f"""Every run's final policy (greedy for the DQNs, the most probable action for
-REINFORCE, the baselines as they are) on the same {evaluations.weeks()} evaluation weeks, whose
-clients no training week ever sees. Mean ± 95% interval over seeds of each run's mean over
-those weeks. Cost is the week's dollars (waiting, empty driving, parking; lower is better).
-Savings are paired by seed and positive where the method is cheaper; the best baseline is the
-cheapest fixed policy without perfect information, `stay` included. The study's reward is
-shown beside the dollars (higher is better) but does not track them.
+    text = f"""Every run's final policy (greedy for the DQNs, the most probable action or the mean
+for REINFORCE and PPO, the baselines as they are) on the same {evaluations.weeks()} evaluation
+weeks, whose clients no training week ever sees. Mean ± 95% interval over seeds of each
+run's mean over those weeks. Cost is the week's dollars (waiting, empty driving, parking;
+lower is better). Savings are paired by seed and positive where the method is cheaper; the
+best baseline is the cheapest fixed policy without perfect information, `stay` included.
+The study's reward is shown beside the dollars (higher is better) but does not track them.
 
 {table}
 """
