@@ -497,3 +497,16 @@ def test_exp2_references_play_the_evaluation_weeks_only(tmp_path):
     ]  # fmt: skip
     with pytest.raises(ConfigError, match="references"):
         exp2.Args(out=str(tmp_path), seeds=2, references=("stay",))  # already a baseline
+
+
+def test_tuned_runs_take_their_algorithms_shipped_settings_under_the_experiments(tmp_path):
+    from savmarl.experiments import exp2
+    from savmarl.policies.settings import read_settings
+
+    shipped = dict(read_settings("atlanta21-dqn").learner)
+    args = exp2.Args(out=str(tmp_path), algorithms=("dqn",), tuned=True, set=("gamma=0.5",))
+    dqn = next(arm.spec for arm in exp2.build_arms(args) if arm.spec.kind == "train")
+    assert dict(dqn.learner) == {**shipped, "gamma": 0.5}  # --set over the tuned file
+    assert dqn.learner_config().learning_rate == shipped["learning_rate"]
+    with pytest.raises(ConfigError, match="tuned"):  # no shipped file: stop before any run
+        exp2.Args(out=str(tmp_path), algorithms=("dqn", "vdn"), tuned=True)
