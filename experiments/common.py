@@ -105,10 +105,17 @@ class ExperimentArgs:
         """The ``--config`` file's settings with each ``--set`` over them."""
         return read_settings(self.config, self.set)
 
-    def learning_env(self, **options: Any) -> EnvConfig:
-        """The env of the training runs: `LEARNING_ENV`, the settings, then the experiment's
-        own ``options`` (its action space)."""
-        return self.settings.env_config(LEARNING_ENV).replace(**options)
+    def settings_for(self, algorithm: str | None) -> Settings:
+        """The settings of ``algorithm``'s training runs: under ``tuned``, its shipped tuned
+        settings with the experiment's over them."""
+        if not self.tuned or algorithm is None:
+            return self.settings
+        return tuned_settings(self.scenario, algorithm).merged(self.settings)
+
+    def learning_env(self, algorithm: str | None = None, **options: Any) -> EnvConfig:
+        """The env of ``algorithm``'s training runs: `LEARNING_ENV`, the settings, then the
+        experiment's own ``options`` (its action space)."""
+        return self.settings_for(algorithm).env_config(LEARNING_ENV).replace(**options)
 
     def baseline_env(self, **options: Any) -> EnvConfig:
         """The env of the baseline runs: the training runs' (the baselines read the study's
@@ -120,11 +127,8 @@ class ExperimentArgs:
         return self.settings.learner_config(algorithm="dqn").eval_weeks
 
     def learner_settings(self, algorithm: str) -> tuple[tuple[str, Any], ...]:
-        """The learner settings of ``algorithm``'s training runs (`RunSpec.learner`): under
-        ``tuned``, its shipped tuned settings with the experiment's over them."""
-        if not self.tuned:
-            return self.settings.learner
-        return tuned_settings(self.scenario, algorithm).merged(self.settings).learner
+        """The learner settings of ``algorithm``'s training runs (`RunSpec.learner`)."""
+        return self.settings_for(algorithm).learner
 
     @property
     def run_dir(self) -> Path:

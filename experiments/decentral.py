@@ -109,7 +109,7 @@ def build_arms(args: Args) -> list[Arm]:
                 "train",
                 algorithm,
                 sharing=sharing,
-                env=args.learning_env(actions=args.actions, k=args.k),
+                env=args.learning_env(algorithm, actions=args.actions, k=args.k),
                 seed=seed,
                 weeks=args.weeks,
                 scenario=args.scenario,

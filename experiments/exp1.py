@@ -93,7 +93,7 @@ def build_arms(args: Args) -> list[Arm]:
             RunSpec(
                 "train",
                 algorithm,
-                env=args.learning_env(actions=actions, k=args.k),
+                env=args.learning_env(algorithm, actions=actions, k=args.k),
                 seed=seed,
                 weeks=args.weeks,
                 scenario=args.scenario,

@@ -94,15 +94,14 @@ class Args(ExperimentArgs):
 
 def build_arms(args: Args) -> list[Arm]:
     """The reference first, then the learners, then the other baselines; all seeds of each."""
-    env = args.learning_env(k=args.k)
 
     def baseline(policy: str, seed: int, weeks: int | None = None) -> Arm:
         return baseline_arm(args, policy, seed, weeks, k=args.k)
 
     def learner(algorithm: str, seed: int) -> Arm:
         spec = RunSpec(
-            "train", algorithm, env=env, seed=seed, weeks=args.weeks, scenario=args.scenario,
-            learner=args.learner_settings(algorithm),
+            "train", algorithm, env=args.learning_env(algorithm, k=args.k), seed=seed,
+            weeks=args.weeks, scenario=args.scenario, learner=args.learner_settings(algorithm),
         )  # fmt: skip
         return Arm(NAMES[algorithm], spec)
 
