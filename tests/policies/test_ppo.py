@@ -301,7 +301,10 @@ REFERENCES = {
     ),
     "rebalance": (Fixed([0, 1], "rebalance"), Fixed([0.5, 0.5], "rebalance")),
 }
-DIRICHLET = {"learning_rate": 1e-3}  # steps of 1e-2 made the Dirichlets unstable
+# steps of 1e-2 made the Dirichlets unstable. The Dirichlets learn from uniform, as the test
+# measures: from the stay prior (0.9 of each zone's weight on staying, the worst choice here)
+# 100 weeks reached -1,106 against uniform's -1,014 and the optimum's -817
+DIRICHLET = {"learning_rate": 1e-3, "start_from_stay": False}
 SHORT = "known shortfall (docs/learners.md): about {} of the way from uniform at this budget"
 PPO_CASES = [
     ("destination", {"sharing": "centralised"}, 40),
