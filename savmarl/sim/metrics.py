@@ -129,7 +129,9 @@ class HourMetrics:
 
     def as_dict(self) -> dict[str, float | int]:
         """Every field plus both rewards, for logs and ``info``."""
-        values = dataclasses.asdict(self)
+        # the fields are scalars: read them directly (dataclasses.asdict deep-copies each one,
+        # half the cost of an env step's info)
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         values["paper_reward"] = self.paper_reward
         values["total_cost"] = self.total_cost
         return values
