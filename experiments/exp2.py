@@ -22,6 +22,7 @@ from savmarl.experiments.common import (
     ExperimentArgs,
     action_name,
     baseline_arm,
+    check_baselines,
     prepare,
     run_arms,
 )
@@ -79,15 +80,11 @@ class Args(ExperimentArgs):
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
             check_choice("algorithms", algorithm, ALGORITHMS)
-        fixed = fixed_policies()
-        for policy in self.baselines:
-            if policy not in fixed:
-                raise ConfigError("baselines", policy, f"a fixed policy, one of {fixed}")
+        check_baselines("baselines", self.baselines)
         if REFERENCE not in self.baselines:
             object.__setattr__(self, "baselines", (REFERENCE, *self.baselines))
+        check_baselines("references", self.references)
         for policy in self.references:
-            if policy not in fixed:
-                raise ConfigError("references", policy, f"a fixed policy, one of {fixed}")
             if policy in self.baselines:
                 raise ConfigError("references", policy, "a policy not among --baselines")
 
