@@ -203,7 +203,9 @@ def evaluation_table(
     stay, oracle = by_method.get("stay"), by_method.get("oracle")
     gap = cost[stay].mean() - cost[oracle].mean() if stay and oracle else 0.0
     comparisons = [(f"vs {reference} (%)", reference)] if reference in cost else []
-    if best is not None:
+    if best is not None and best == reference:
+        comparisons = [(f"vs {reference}, the best baseline (%)", reference)]
+    elif best is not None:
         comparisons.append((f"vs best baseline, {best} (%)", best))
 
     def saving(arm: str, other: str) -> Estimate | None:

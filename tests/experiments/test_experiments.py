@@ -205,6 +205,10 @@ def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
     assert by_method["oracle"]["stay_to_oracle_gap_closed_pct"]["mean"] == pytest.approx(100.0)
     assert by_method["stay"]["cost_saving_vs_stay_pct"] is None
     assert "vs best baseline, stay (%)" in table and "gap closed, stay to oracle (%)" in table
+    # the reference the best baseline: one column, and every row as wide as the header
+    table, _ = evaluation_table(evaluations, ["stay", "DQN"], "stay")
+    widths = {line.count("|") for line in table.splitlines()}
+    assert len(widths) == 1 and "vs stay, the best baseline (%)" in table
 
 
 def test_a_baseline_of_no_weeks_plays_only_the_evaluation_weeks(tmp_path):
