@@ -211,8 +211,11 @@ def evaluation_table(
     def saving(arm: str, other: str) -> Estimate | None:
         if arm == other:
             return None
+        theirs = cost[other]
+        if len(theirs) == 1:  # a policy played once (it draws nothing): the same every seed
+            theirs = np.repeat(theirs, len(cost[arm]))
         # a baseline's seeds may be fewer: pair what both have
-        return estimate([improvement(-a, -b) for a, b in zip(cost[arm], cost[other], strict=False)])
+        return estimate([improvement(-a, -b) for a, b in zip(cost[arm], theirs, strict=False)])
 
     header = ["method", "cost ($/week)", *[title for title, _ in comparisons]]
     if gap > 0:

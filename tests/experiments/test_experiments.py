@@ -204,6 +204,9 @@ def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
     assert dqn["stay_to_oracle_gap_closed_pct"]["mean"] == pytest.approx(20.0)  # 4 of 20 dollars
     assert by_method["oracle"]["stay_to_oracle_gap_closed_pct"]["mean"] == pytest.approx(100.0)
     assert by_method["stay"]["cost_saving_vs_stay_pct"] is None
+    # against a policy played once, every seed is paired with its one value
+    _, data = evaluation_table(evaluations, ["DQN"], "oracle")
+    assert data[0]["cost_saving_vs_oracle_pct"]["n"] == 2
     assert "vs best baseline, stay (%)" in table and "gap closed, stay to oracle (%)" in table
     # the reference the best baseline: one column, and every row as wide as the header
     table, _ = evaluation_table(evaluations, ["stay", "DQN"], "stay")
