@@ -14,6 +14,7 @@ from savmarl.experiments.backends import run_specs
 from savmarl.experiments.report import collect, collect_evaluations
 from savmarl.experiments.runs import SPEC_OWNED, Arm, RunSpec
 from savmarl.io import make_folder, remove_stale_temporaries
+from savmarl.policies import fixed_policies
 from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings, shipped_configs
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
@@ -139,8 +140,9 @@ class ExperimentArgs:
 def tuned_settings(scenario: str, algorithm: str) -> Settings:
     """The learner settings shipped as tuned for ``algorithm`` on the built-in ``scenario``."""
     name = f"{scenario}-{algorithm}"
-    if name not in shipped_configs():
-        tuned = [n for n in shipped_configs() if n != "study"]
+    shipped = shipped_configs()
+    if name not in shipped:
+        tuned = [n for n in shipped if n != "study"]
         raise ConfigError(
             "tuned", f"{algorithm} on {scenario}",
             f"a learner and scenario with shipped tuned settings ({', '.join(tuned)})",
@@ -191,8 +193,6 @@ learner against the best baseline, and never relocating is a strong one."""
 
 def check_baselines(name: str, policies: Sequence[str]) -> None:
     """Every name a fixed policy."""
-    from savmarl.policies import fixed_policies
-
     fixed = fixed_policies()
     for policy in policies:
         if policy not in fixed:
