@@ -126,7 +126,7 @@ def main(args: Args) -> Path:
 
 def write_report(results: Results, args: Args, out: Path) -> Path:
     """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
-    and ``evaluation.csv`` (the headline: the final greedy evaluation) alone."""
+    and ``evaluation.csv`` (the headline: the greedy evaluation each run reports) alone."""
     evaluations = Evaluations.read(out / "evaluation.csv")
     headline, headline_json = evaluation_section(evaluations, results.arms, REFERENCE)
     tail = min(TAIL_WEEKS, args.weeks)

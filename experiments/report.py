@@ -105,10 +105,11 @@ EVAL_KPIS = [
     "empty_cost", "parking_cost", "requests", "served", "abandoned", "mean_wait_min",
     "empty_km", "empty_km_share", "utilisation", "relocations",
 ]  # fmt: skip
-EVAL_COLUMNS = EVAL_IDENTITY + EVAL_KPIS
-"""The columns of an experiment's ``evaluation.csv``: one row per run and evaluation week."""
+EVAL_COLUMNS = [*EVAL_IDENTITY, *EVAL_KPIS, "reported"]
+"""The columns of an experiment's ``evaluation.csv``: one row per run and evaluation week;
+``reported`` is 1 in the rows of the evaluation its run reports, 0 elsewhere."""
 _EVAL_INTEGER = {"seed", "after_week", "eval_week", "requests", "served", "abandoned",
-                 "relocations"}  # fmt: skip
+                 "relocations", "reported"}  # fmt: skip
 
 
 def collect_evaluations(
@@ -123,14 +124,19 @@ def collect_evaluations(
         if not source.exists():  # a run completed before evaluations were recorded
             continue
         with open(source, newline="", encoding="utf-8") as handle:
-            for row in csv.DictReader(handle):
-                values = {
-                    "experiment": experiment, "scenario": done["scenario_name"],
-                    "arm": arm.label, "run_id": spec.run_id, "kind": spec.kind,
-                    "method": spec.method, "seed": spec.seed,
-                    **{name: row[name] for name in EVAL_KPIS},
-                }  # fmt: skip
-                rows.append([values[name] for name in EVAL_COLUMNS])
+            mine = list(csv.DictReader(handle))
+        # a run completed before runs named their reported evaluation reports its last
+        last = max((int(row["after_week"]) for row in mine), default=0)
+        reported = int(done.get("reported_after_week", last))
+        for row in mine:
+            values = {
+                "experiment": experiment, "scenario": done["scenario_name"],
+                "arm": arm.label, "run_id": spec.run_id, "kind": spec.kind,
+                "method": spec.method, "seed": spec.seed,
+                **{name: row[name] for name in EVAL_KPIS},
+                "reported": int(int(row["after_week"]) == reported),
+            }  # fmt: skip
+            rows.append([values[name] for name in EVAL_COLUMNS])
     return write_csv_atomic(path, EVAL_COLUMNS, rows)
 
 
@@ -158,14 +164,19 @@ class Evaluations:
             ]
         return cls(rows)
 
-    def final(self, arm: str, column: str = "total_cost") -> np.ndarray:
-        """Per seed (ascending), the column's mean over the final evaluation's weeks."""
+    def reported(self, arm: str, column: str = "total_cost") -> np.ndarray:
+        """Per seed (ascending), the column's mean over the weeks of the evaluation each run
+        reports: its final one, or the one its validation weeks chose."""
         rows = [row for row in self.rows if row["arm"] == arm]
         values = []
         for seed in sorted({row["seed"] for row in rows}):
             mine = [row for row in rows if row["seed"] == seed]
-            last = max(row["after_week"] for row in mine)
-            values.append(np.mean([row[column] for row in mine if row["after_week"] == last]))
+            if "reported" in mine[0]:
+                chosen = [row for row in mine if row["reported"] == 1]
+            else:  # written before the column: the final evaluation
+                last = max(row["after_week"] for row in mine)
+                chosen = [row for row in mine if row["after_week"] == last]
+            values.append(np.mean([row[column] for row in chosen]))
         return np.array(values)
 
     def weeks(self) -> int:
@@ -193,7 +204,7 @@ def evaluation_table(
     arms = [arm for arm in arms if arm in evaluations.arms]
     arms += [arm for arm in evaluations.arms if arm not in arms]
     kind = {row["arm"]: (row["kind"], row["method"]) for row in evaluations.rows}
-    cost = {arm: evaluations.final(arm) for arm in arms}
+    cost = {arm: evaluations.reported(arm) for arm in arms}
     baselines = [
         arm for arm in arms
         if kind[arm][0] == "baseline" and kind[arm][1] not in PERFECT_INFORMATION
@@ -225,7 +236,7 @@ def evaluation_table(
     for arm in arms:
         savings = {other: saving(arm, other) for _, other in comparisons}
         stats = {
-            name: estimate(evaluations.final(arm, name))
+            name: estimate(evaluations.reported(arm, name))
             for name in ("paper_reward", "mean_wait_min", "empty_km", "relocations")
         }
         row = [arm, interval(estimate(cost[arm]), 0)]
@@ -263,13 +274,15 @@ def evaluation_table(
 def evaluation_section(
     evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
 ) -> tuple[str, list[dict[str, Any]]]:
-    """The report's headline section (Markdown) and its JSON, from the final evaluation."""
+    """The report's headline section (Markdown) and its JSON, from the evaluation each run
+    reports."""
     if not evaluations.rows:
         return "No evaluation was recorded for these runs.\n", []
     table, data = evaluation_table(evaluations, arms, reference)
-    text = f"""Every run's final policy (greedy for the DQNs, the most probable action or the mean
-for REINFORCE and PPO, the baselines as they are) on the same {evaluations.weeks()} evaluation
-weeks, whose clients no training week ever sees. Mean ± 95% interval over seeds of each
+    text = f"""Every run's final policy, or the one its validation weeks chose where it had some
+(greedy for the DQNs, the most probable action or the mean for REINFORCE and PPO, the
+baselines as they are), on the same {evaluations.weeks()} evaluation weeks, whose clients no
+training or validation week ever sees. Mean ± 95% interval over seeds of each
 run's mean over those weeks. Cost is the week's dollars (waiting, empty driving, parking;
 lower is better). Savings are paired by seed and positive where the method is cheaper; the
 best baseline is the cheapest fixed policy without perfect information, `stay` included.

@@ -9,8 +9,12 @@ A run is either a training run of a learner or a week-by-week evaluation of a fi
 - ``evaluation.csv``: one row per evaluation week (the columns of
   `policies.training.EvalRecord`): a training run's greedy policy every ``eval_every`` weeks
   and after the last, a baseline's policy once after its weeks; written at the end;
+- ``validation.csv``: a training run with ``learner.validation_weeks``: the same rows on the
+  validation weeks, which choose the evaluation the run reports;
 - ``checkpoint.pt``: a training run's state after its last completed week;
-- ``done.json``: written atomically last. A run is complete when it exists.
+- ``done.json``: written atomically last, with ``reported_after_week``, the evaluation the
+  run reports (its last, unless validation weeks chose another). A run is complete when it
+  exists.
 
 Week ``w`` of any run with seed ``s`` simulates the env seeded with ``week_seed(s, w)``, so a
 baseline sees exactly the clients a learner sees in its training week ``w``, and runs compare
@@ -53,6 +57,7 @@ SPEC_OWNED = ("algorithm", "sharing", "weeks", "seed")
 DONE = "done.json"
 WEEKS = "weeks.csv"
 EVALUATION = "evaluation.csv"
+VALIDATION = "validation.csv"
 SPEC = "spec.json"
 CHECKPOINT = "checkpoint.pt"
 
@@ -318,15 +323,22 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
     )
     if spec.fleet_size is not None:
         scenario = scenario.with_fleet(spec.fleet_size)
+    validations: list = []
     if spec.kind == "train":
-        records, evaluations = _train(spec, scenario, folder, on_week)
+        result = _train(spec, scenario, folder, on_week)
+        records, evaluations, validations = result.weeks, result.evaluations, result.validations
+        reported_week = result.reported_week
     else:
         records, evaluations = _evaluate(spec, scenario, folder, on_week)
+        reported_week = spec.weeks
     write_weeks_csv(folder / WEEKS, records)
     write_evaluations_csv(folder / EVALUATION, evaluations)
+    if validations:
+        write_evaluations_csv(folder / VALIDATION, validations)
     done = {
         "run_id": spec.run_id,
         "weeks": len(records),
+        "reported_after_week": reported_week,
         "scenario_name": scenario.name,
         "fleet_size": scenario.fleet_size,
         "spec": spec.as_dict(),
@@ -334,7 +346,7 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
     write_json_atomic(folder / DONE, done)
 
 
-def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
+def _train(spec: RunSpec, scenario, folder: Path, on_week) -> Any:  # a TrainResult
     from savmarl.policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
 
     config = spec.learner_config()
@@ -351,10 +363,7 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> list:
         if on_week is not None:
             on_week(record)
 
-    result = train(
-        scenario, config, env=spec.env, checkpoint=folder / CHECKPOINT, on_week=after_week
-    )
-    return result.weeks, result.evaluations
+    return train(scenario, config, env=spec.env, checkpoint=folder / CHECKPOINT, on_week=after_week)
 
 
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:

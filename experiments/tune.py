@@ -3,7 +3,8 @@
 Recipe: each trial draws a configuration from the algorithm's search space (`SEARCH_SPACES`,
 documented in docs/learners.md), trains it on the scenario for ``weeks`` weeks, and every
 ``eval_every`` weeks and at the end evaluates the greedy (mode) policy on ``eval_weeks``
-evaluation weeks, whose env seeds never occur among the trial's training weeks. The objective
+tuning weeks from the validation stream (`policies.training.validation_seeds`), whose env
+seeds never occur among the trial's training weeks nor among the evaluation weeks. The objective
 is the mean weekly total cost in dollars of the last evaluation (lower is better); each
 evaluation is reported to Optuna's median pruner, which stops a trial whose cost is worse than
 the median of the earlier trials at the same week.
@@ -50,8 +51,6 @@ from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, BACKENDS, DECISIONS, NE
 
 STUDY_FILE = "study.db"
 BEST_FILE = "best.toml"
-EVALUATION_STREAM = 0x5EED_E7A1
-"""The first entropy word of the evaluation weeks' seeds: a stream apart from training's."""
 
 # ---------------------------------------------------------------- search spaces
 # name -> ("float" | "int", low, high, log) or ("categorical", choices); documented in
@@ -195,25 +194,6 @@ def _plain(value: Any) -> Any:
 
 
 # ---------------------------------------------------------------- evaluation
-def evaluation_seeds(count: int, training_seeds: set[int]) -> list[int]:
-    """``count`` env seeds from the evaluation stream, none of them a training week's."""
-    seeds: list[int] = []
-    index = 0
-    while len(seeds) < count:
-        seed = int(np.random.SeedSequence([EVALUATION_STREAM, index]).generate_state(1)[0])
-        if seed not in training_seeds:
-            seeds.append(seed)
-        index += 1
-    return seeds
-
-
-def training_seeds(seed: int, weeks: int) -> set[int]:
-    """The env seeds of a run's training weeks."""
-    from savmarl.policies.training import week_seed
-
-    return {week_seed(seed, week) for week in range(weeks)}
-
-
 def evaluation_cost(
     scenario: Scenario, algorithm: str, checkpoint: Path, env: EnvConfig, seeds: list[int]
 ) -> float:
@@ -267,12 +247,18 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
     """The objective of one trial: train, evaluate, report, maybe prune; the last cost."""
     optuna = _optuna()
     from savmarl.policies.learners import TrainingError
-    from savmarl.policies.training import train, write_weeks_csv
+    from savmarl.policies.training import (
+        train,
+        training_seeds,
+        validation_seeds,
+        write_weeks_csv,
+    )
 
     scenario = load_scenario(args.scenario)
     # a value the user fixed is not searched
     space = {k: v for k, v in SEARCH_SPACES[args.algorithm].items() if k not in args.extra}
-    seeds = evaluation_seeds(args.eval_weeks, training_seeds(args.seed, args.weeks))
+    # the tuning weeks: the validation stream's, never a training or an evaluation week
+    seeds = validation_seeds(args.eval_weeks, training_seeds(args.seed, args.weeks))
 
     def objective(trial) -> float:
         tuned = suggest(trial, space)

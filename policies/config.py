@@ -69,6 +69,11 @@ class LearnerConfig:
     """Training weeks between greedy evaluations (and one after the last week)."""
     eval_weeks: int = 5
     """Evaluation weeks per evaluation, the same fixed weeks for every run (0: none)."""
+    validation_weeks: int = 0
+    """Validation weeks played at each evaluation, from a seed stream apart from the training
+    and evaluation weeks (0: none). With any, the run reports the evaluation where the
+    validation cost was lowest, and its checkpoint acts with that network: checkpoint
+    selection by early stopping, blind to the evaluation weeks."""
     # PPO (savmarl.policies.ppo); docs/learners.md
     rollout_hours: int = HOURS_PER_WEEK
     """PPO: hourly steps per rollout; a rollout also ends with every episode."""
@@ -105,6 +110,7 @@ class LearnerConfig:
         check_integer("update_hours", self.update_hours, 1)
         check_integer("episodes_per_batch", self.episodes_per_batch, 1)
         check_integer("eval_weeks", self.eval_weeks, 0)
+        check_integer("validation_weeks", self.validation_weeks, 0)
         if not isinstance(self.hidden, tuple) or not self.hidden:
             raise ConfigError("hidden", self.hidden, "a non-empty tuple of layer sizes")
         for size in self.hidden:
@@ -140,9 +146,13 @@ class LearnerConfig:
                 )  # fmt: skip
 
     def as_dict(self) -> dict[str, Any]:
-        """A JSON-ready copy."""
+        """A JSON-ready copy. A field of `ADDED_LATER` appears only where it differs from its
+        default, so the runs and checkpoints made before it came keep their ids and resume."""
         values = dataclasses.asdict(self)
         values["hidden"] = list(self.hidden)
+        for name, default in ADDED_LATER.items():
+            if values[name] == default:
+                del values[name]
         return values
 
     @classmethod
@@ -158,3 +168,8 @@ class LearnerConfig:
         if "hidden" in values and isinstance(values["hidden"], list):
             values["hidden"] = tuple(values["hidden"])
         return cls(**values)
+
+
+ADDED_LATER = {"validation_weeks": 0}
+"""Fields that came after runs were stored, with their defaults: `LearnerConfig.as_dict`
+leaves them out at their default, as every run made before them had it."""

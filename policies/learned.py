@@ -11,13 +11,19 @@ from savmarl.envs.planner import observation_size
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import load_checkpoint, make_learner, restore_learner
+from savmarl.policies.training import (
+    load_checkpoint,
+    make_learner,
+    restore_learner,
+    use_selected_network,
+)
 from savmarl.validation import check_choice
 from savmarl.vocabulary import OBSERVATIONS
 
 
 class LearnedPolicy(Policy):
-    """A DQN, Double DQN or REINFORCE network from ``context.checkpoint``.
+    """A DQN, Double DQN or REINFORCE network from ``context.checkpoint``: the one its run
+    chose on validation weeks where it chose one, its last otherwise.
 
     DQNs take each zone's best allowed action; REINFORCE takes each zone's most probable one.
     """
@@ -51,6 +57,7 @@ class LearnedPolicy(Policy):
         state_dim = observation_size(n, self.observation)
         self.learner = make_learner(n, width, config, state_dim)
         restore_learner(context.checkpoint, saved, self.learner)
+        use_selected_network(context.checkpoint, saved, self.learner)
         self.learner.network.eval()
 
     def act(

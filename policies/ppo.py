@@ -459,7 +459,12 @@ class PPOPolicy(Policy):
 
     def __init__(self, context: PolicyContext) -> None:
         super().__init__(context)
-        from savmarl.policies.training import load_checkpoint, make_learner, restore_learner
+        from savmarl.policies.training import (
+            load_checkpoint,
+            make_learner,
+            restore_learner,
+            use_selected_network,
+        )
 
         if context.checkpoint is None:
             raise ConfigError(
@@ -488,6 +493,7 @@ class PPOPolicy(Policy):
             decision=decision, scenario=context.scenario,
         )  # fmt: skip
         restore_learner(context.checkpoint, saved, self.learner)
+        use_selected_network(context.checkpoint, saved, self.learner)
         self.learner.network.eval()
 
     def act(

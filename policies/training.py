@@ -121,10 +121,36 @@ def evaluation_seed(index: int) -> int:
     return EVAL_SEED_OFFSET + int(index)
 
 
+VALIDATION_STREAM = 0x5EED_E7A1
+"""The first entropy word of the validation weeks' seeds (`validation_seeds`): a stream apart
+from training's. Its values are below 2**32, so no validation week is an evaluation week."""
+
+
+def training_seeds(run_seed: int, weeks: int) -> set[int]:
+    """The env seeds of a run's training weeks."""
+    return {week_seed(run_seed, week) for week in range(weeks)}
+
+
+def validation_seeds(count: int, training: set[int]) -> list[int]:
+    """``count`` env seeds from the validation stream, none of them in ``training``.
+
+    The weeks a run chooses its checkpoint on (``validation_weeks``) and a tuning study
+    chooses its settings on: never trained on, and never the evaluation weeks that report.
+    """
+    seeds: list[int] = []
+    index = 0
+    while len(seeds) < count:
+        seed = int(np.random.SeedSequence([VALIDATION_STREAM, index]).generate_state(1)[0])
+        if seed not in training:
+            seeds.append(seed)
+        index += 1
+    return seeds
+
+
 def evaluation_due(weeks_done: int, config: LearnerConfig) -> bool:
     """Whether a run evaluates after ``weeks_done`` training weeks: every ``eval_every`` weeks
     and after the last."""
-    if config.eval_weeks == 0:
+    if config.eval_weeks == 0 and config.validation_weeks == 0:
         return False
     return weeks_done % config.eval_every == 0 or weeks_done == config.weeks
 
@@ -138,11 +164,32 @@ class TrainResult:
     checkpoint: Path | None
     evaluations: list[EvalRecord] = dataclasses.field(default_factory=list)
     """Every evaluation week of every evaluation, in order."""
+    validations: list[EvalRecord] = dataclasses.field(default_factory=list)
+    """Every validation week of every evaluation, in order (none without ``validation_weeks``)."""
+    selected_week: int | None = None
+    """The training weeks done at the evaluation whose validation cost was lowest (None
+    without validation weeks)."""
 
     def final_evaluation(self) -> list[EvalRecord]:
         """The evaluation after the last training week (empty if there is none)."""
         last = len(self.weeks)
         return [r for r in self.evaluations if r.after_week == last]
+
+    @property
+    def reported_week(self) -> int:
+        """The training weeks done at the evaluation the run reports: the selected one, or
+        the last."""
+        return len(self.weeks) if self.selected_week is None else self.selected_week
+
+    def reported_evaluation(self) -> list[EvalRecord]:
+        """The evaluation the run reports: the one chosen on the validation weeks, or the
+        final one without them."""
+        return [r for r in self.evaluations if r.after_week == self.reported_week]
+
+
+def mean_cost(records: list[EvalRecord]) -> float:
+    """The mean weekly total cost of some evaluation weeks."""
+    return float(np.mean([r.total_cost for r in records]))
 
 
 class _PlannerView:
@@ -280,6 +327,8 @@ def train(
     meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
     evaluations: list[EvalRecord] = []
+    validations: list[EvalRecord] = []
+    selected: dict[str, Any] | None = None  # the network of the best validation so far
     path = Path(checkpoint) if checkpoint is not None else None
     if path is not None and path.exists():
         saved = load_checkpoint(path)
@@ -287,6 +336,11 @@ def train(
         restore_learner(path, saved, learner)
         records = saved_weeks(path, saved)
         evaluations = saved_evaluations(path, saved)
+        validations = saved_evaluations(path, saved, "validations")
+        selected = saved.get("selected")
+    trained_on = training_seeds(config.seed, config.weeks)
+    validation = validation_seeds(config.validation_weeks, trained_on)
+    testing = [evaluation_seed(index) for index in range(config.eval_weeks)]
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
         hours: list[HourMetrics] = []
@@ -305,25 +359,41 @@ def train(
         record = WeekRecord.from_summary(week, total, summary, epsilon, learner.last_loss)
         records.append(record)
         if evaluation_due(week + 1, config):
-            evaluations += evaluate_learner(view, learner, scenario, week + 1, config.eval_weeks)
+            evaluations += evaluate_learner(view, learner, scenario, week + 1, testing)
+            if validation:
+                played = evaluate_learner(view, learner, scenario, week + 1, validation)
+                validations += played
+                # the first of equal costs stays: the earlier network is the simpler choice
+                if selected is None or mean_cost(played) < selected["cost"]:
+                    selected = {"after_week": week + 1, "cost": mean_cost(played),
+                                "network": network_copy(learner)}  # fmt: skip
         if path is not None:
-            save_checkpoint(path, config, meta, learner, records, evaluations)
+            save_checkpoint(path, config, meta, learner, records, evaluations, validations,
+                            selected)  # fmt: skip
         if on_week is not None:
             on_week(record)
-    return TrainResult(config, records, path, evaluations)
+    chosen = None if selected is None else selected["after_week"]
+    return TrainResult(config, records, path, evaluations, validations, chosen)
+
+
+def network_copy(learner) -> dict[str, torch.Tensor]:
+    """A copy of the learner's acting network's weights, on the CPU."""
+    return {name: tensor.detach().cpu().clone()
+            for name, tensor in learner.network.state_dict().items()}  # fmt: skip
 
 
 def evaluate_learner(
-    view: _PlannerView, learner, scenario: Scenario, after_week: int, weeks: int
+    view: _PlannerView, learner, scenario: Scenario, after_week: int, seeds: list[int]
 ) -> list[EvalRecord]:
-    """Play the evaluation weeks with the learner's greedy (DQN) or mode (REINFORCE) actions.
+    """Play the weeks of env ``seeds`` with the learner's greedy (DQN) or mode (REINFORCE)
+    actions; a record's ``eval_week`` is its index in ``seeds``.
 
     Nothing of the learner changes: no step, no update, no draw from its generator, so the
     training that follows is the same as without the evaluation.
     """
     rows = []
-    for index in range(weeks):
-        state, mask = view.reset(evaluation_seed(index))
+    for index, seed in enumerate(seeds):
+        state, mask = view.reset(seed)
         hours: list[HourMetrics] = []
         total = 0.0
         over = False
@@ -357,8 +427,13 @@ def save_checkpoint(
     learner,
     records: list[WeekRecord],
     evaluations: list[EvalRecord] = (),
+    validations: list[EvalRecord] = (),
+    selected: dict[str, Any] | None = None,
 ) -> None:
-    """Write the whole training state to ``path`` atomically (temp file, then rename)."""
+    """Write the whole training state to ``path`` atomically (temp file, then rename).
+
+    ``selected`` is the network chosen on the validation weeks so far: its ``after_week``,
+    ``cost`` and ``network`` weights."""
     make_folder(path.parent)
     payload = {
         "format": CHECKPOINT_FORMAT,
@@ -370,6 +445,10 @@ def save_checkpoint(
         "weeks": [dataclasses.asdict(r) for r in records],
         "evaluations": [dataclasses.asdict(r) for r in evaluations],
     }
+    if validations:  # absent, as in checkpoints from before validation weeks, without them
+        payload["validations"] = [dataclasses.asdict(r) for r in validations]
+    if selected is not None:
+        payload["selected"] = selected
     with atomic_output(path) as temporary:
         try:
             torch.save(payload, temporary)
@@ -382,7 +461,8 @@ def save_checkpoint(
 
 CHECKPOINT_KEYS = ("format", "config", "scenario", "n_zones", "n_actions", "learner", "weeks")
 """The keys every checkpoint holds (it may hold the env options of `env_meta`, the
-scenario's ``scenario_sha256`` and the ``evaluations`` too)."""
+scenario's ``scenario_sha256``, the ``evaluations``, the ``validations`` and the ``selected``
+network too)."""
 
 CHECKPOINT_GLOBALS = (
     np._core.multiarray._reconstruct,
@@ -459,15 +539,21 @@ def _check_structure(path: Path, saved: dict[str, Any]) -> None:
     for week, record in enumerate(saved["weeks"]):
         if not isinstance(record, dict) or set(record) != names:
             raise SavmarlError(f"checkpoint {path}: week {week} is not a week record")
-    evaluations = saved.get("evaluations", [])
-    if not isinstance(evaluations, list):
-        raise SavmarlError(
-            f"checkpoint {path}: key 'evaluations' is a {type(evaluations).__name__}"
-        )
     names = {f.name for f in dataclasses.fields(EvalRecord)}
-    for row, record in enumerate(evaluations):
-        if not isinstance(record, dict) or set(record) != names:
-            raise SavmarlError(f"checkpoint {path}: evaluation row {row} is not a record")
+    for key in ("evaluations", "validations"):
+        rows = saved.get(key, [])
+        if not isinstance(rows, list):
+            raise SavmarlError(f"checkpoint {path}: key {key!r} is a {type(rows).__name__}")
+        for row, record in enumerate(rows):
+            if not isinstance(record, dict) or set(record) != names:
+                raise SavmarlError(f"checkpoint {path}: {key} row {row} is not a record")
+    if "selected" in saved:
+        selected = need(saved, "selected", dict, "key 'selected'")
+        need(selected, "after_week", int, "key 'selected.after_week'")
+        need(selected, "cost", float, "key 'selected.cost'")
+        for name, tensor in need(selected, "network", dict, "key 'selected.network'").items():
+            if not isinstance(tensor, torch.Tensor):
+                raise SavmarlError(f"checkpoint {path}: selected weight {name} is not a tensor")
 
 
 def restore_learner(path: str | os.PathLike, saved: dict[str, Any], learner) -> None:
@@ -501,12 +587,35 @@ def saved_weeks(path: str | os.PathLike, saved: dict[str, Any]) -> list[WeekReco
         raise SavmarlError(f"checkpoint {path}: a week record is damaged ({error})") from None
 
 
-def saved_evaluations(path: str | os.PathLike, saved: dict[str, Any]) -> list[EvalRecord]:
-    """The evaluation records of a checkpoint (none in one written before evaluations)."""
+def saved_evaluations(
+    path: str | os.PathLike, saved: dict[str, Any], key: str = "evaluations"
+) -> list[EvalRecord]:
+    """The evaluation records of a checkpoint, or with ``key="validations"`` its validation
+    records (none in one written before either)."""
     try:
-        return [EvalRecord(**r) for r in saved.get("evaluations", [])]
+        return [EvalRecord(**r) for r in saved.get(key, [])]
     except TypeError as error:
         raise SavmarlError(f"checkpoint {path}: an evaluation is damaged ({error})") from None
+
+
+def use_selected_network(path: str | os.PathLike, saved: dict[str, Any], learner) -> None:
+    """Make a restored learner act with the network its run chose on the validation weeks,
+    where the checkpoint holds one (its training state stays the last week's)."""
+    selected = saved.get("selected")
+    if selected is None:
+        return
+    for name, tensor in selected["network"].items():
+        if tensor.is_floating_point() and not torch.isfinite(tensor).all():
+            raise SavmarlError(
+                f"checkpoint {path}: weight selected.{name} holds NaN or infinite values"
+            )
+    try:
+        learner.network.load_state_dict(selected["network"])
+    except (RuntimeError, KeyError) as error:
+        cause = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise SavmarlError(
+            f"checkpoint {path}: its selected network does not fit ({short_text(cause)})"
+        ) from None
 
 
 def short_text(text: str, limit: int = 160) -> str:

@@ -36,8 +36,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         help="train DQN, Double DQN, REINFORCE, PPO or VDN",
         description="Train a learner week by week. Outputs go to --out: checkpoint.pt (resumed "
         "when the same command runs again), weeks.csv (training weeks), evaluation.csv (the "
-        "greedy policy on the fixed evaluation weeks, every eval_every weeks and at the end) "
-        "and config.json.",
+        "greedy policy on the fixed evaluation weeks, every eval_every weeks and at the end), "
+        "validation.csv (with learner.validation_weeks: the weeks the reported network is "
+        "chosen on) and config.json.",
     )
     train.add_argument("algorithm", choices=ALGORITHMS)
     train.add_argument(
@@ -158,13 +159,20 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
     result = train(scenario, config, env=env, checkpoint=checkpoint, on_week=on_week)
     write_weeks_csv(out / "weeks.csv", result.weeks)
     write_evaluations_csv(out / "evaluation.csv", result.evaluations)
-    final = result.final_evaluation()
-    if final:  # the headline is the greedy evaluation, dollars first
-        cost = sum(r.total_cost for r in final) / len(final)
-        paper = sum(r.paper_reward for r in final) / len(final)
+    if result.validations:
+        write_evaluations_csv(out / "validation.csv", result.validations)
+    reported = result.reported_evaluation()
+    if reported:  # the headline is the greedy evaluation, dollars first
+        cost = sum(r.total_cost for r in reported) / len(reported)
+        paper = sum(r.paper_reward for r in reported) / len(reported)
+        chosen = (
+            "" if result.selected_week is None
+            else f" of the network after week {result.selected_week}, chosen on "
+            f"{config.validation_weeks} validation weeks"
+        )  # fmt: skip
         headline = (
-            f"greedy evaluation on {len(final)} weeks: cost ${cost:,.0f} a week, study reward "
-            f"{paper:.2f}"
+            f"greedy evaluation{chosen} on {len(reported)} weeks: cost ${cost:,.0f} a week, "
+            f"study reward {paper:.2f}"
         )
     else:
         last = result.weeks[-1]

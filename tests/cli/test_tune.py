@@ -13,12 +13,11 @@ from savmarl import ConfigError
 from savmarl.experiments.tune import (
     SEARCH_SPACES,
     TuneArgs,
-    evaluation_seeds,
     read_trials_csv,
-    training_seeds,
     tune,
 )
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.training import EVAL_SEED_OFFSET, training_seeds, validation_seeds
 from tests.policies.test_learners import one_way_city
 
 pytest.importorskip("optuna")
@@ -29,12 +28,13 @@ def city(tmp_path):
     return str(one_way_city().save(tmp_path / "one_way"))
 
 
-def test_evaluation_weeks_never_are_training_weeks():
+def test_tuning_weeks_are_neither_training_nor_evaluation_weeks():
     training = training_seeds(0, 200)
-    seeds = evaluation_seeds(5, training)
+    seeds = validation_seeds(5, training)
     assert len(set(seeds)) == 5 and not set(seeds) & training
+    assert max(seeds) < EVAL_SEED_OFFSET  # the evaluation weeks' seeds start there
     # a seed that collides is skipped, whatever the training set holds
-    assert evaluation_seeds(2, {seeds[0]}) == seeds[1:3]
+    assert validation_seeds(2, {seeds[0]}) == seeds[1:3]
 
 
 @pytest.mark.parametrize("algorithm", sorted(SEARCH_SPACES))

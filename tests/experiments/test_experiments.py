@@ -19,8 +19,13 @@ from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
-from savmarl.experiments.report import COLUMNS, Evaluations, evaluation_table
-from savmarl.experiments.runs import RunSpec, execute, read_weeks_csv
+from savmarl.experiments.report import (
+    COLUMNS,
+    Evaluations,
+    collect_evaluations,
+    evaluation_table,
+)
+from savmarl.experiments.runs import Arm, RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.training import week_seed
@@ -184,6 +189,29 @@ def evaluation_rows(arm: str, kind: str, method: str, costs: list[float]) -> lis
          "empty_km": 2.0, "relocations": 3}
         for seed, cost in enumerate(costs)
     ]  # fmt: skip
+
+
+def test_the_headline_reports_the_evaluation_a_runs_validation_weeks_chose(tmp_path):
+    tiny3 = str(Path(__file__).resolve().parents[2] / "examples" / "tiny3")
+    settings = (("episode_hours", 24), ("eval_every", 1), ("eval_weeks", 1),
+                ("learning_starts", 10), ("validation_weeks", 1))  # fmt: skip
+    spec = RunSpec("train", "dqn", weeks=4, scenario=tiny3, env=EnvConfig(k=2), learner=settings)
+    folder = execute(spec, tmp_path / "runs")
+    with open(folder / "validation.csv", newline="", encoding="utf-8") as handle:
+        validation = {int(r["after_week"]): float(r["total_cost"]) for r in csv.DictReader(handle)}
+    done = json.loads((folder / "done.json").read_text())
+    assert done["reported_after_week"] == min(validation, key=validation.get)
+    path = tmp_path / "evaluation.csv"
+    collect_evaluations([Arm("DQN", spec)], tmp_path / "runs", path, "exp2")
+    evaluations = Evaluations.read(path)
+    reported = [row for row in evaluations.rows if row["reported"] == 1]
+    assert [row["after_week"] for row in reported] == [done["reported_after_week"]]
+    assert evaluations.reported("DQN").tolist() == [reported[0]["total_cost"]]
+    # an evaluation.csv from before the column: the final evaluation
+    for row in evaluations.rows:
+        del row["reported"]
+    last = max(evaluations.rows, key=lambda row: row["after_week"])
+    assert evaluations.reported("DQN").tolist() == [last["total_cost"]]
 
 
 def test_the_headline_judges_against_the_best_baseline_and_the_oracle():

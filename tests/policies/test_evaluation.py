@@ -18,7 +18,10 @@ from savmarl.policies.training import (
     _PlannerView,
     evaluation_seed,
     load_checkpoint,
+    mean_cost,
     train,
+    training_seeds,
+    validation_seeds,
     week_seed,
 )
 from savmarl.sim import summarize
@@ -103,3 +106,72 @@ def test_the_recorded_evaluation_is_the_trained_policys_on_the_evaluation_week(a
     assert final.paper_reward == pytest.approx(summary.paper_reward, rel=1e-12)
     assert final.reward == pytest.approx(episode.reward, rel=1e-12)
     assert np.isfinite(final.mean_wait_min) and final.requests > 0
+
+
+# ------------------------------------------------ checkpoint selection on validation weeks
+CHOOSING = dict(algorithm="dqn", weeks=6, eval_every=1, eval_weeks=1, validation_weeks=2, **SMALL)
+"""A run whose validation weeks choose its third network, not its last (checked below)."""
+
+
+def test_validation_weeks_are_neither_training_nor_evaluation_weeks(monkeypatch):
+    scenario = one_way_city()
+    config = LearnerConfig(seed=5, weeks=4, eval_every=2, eval_weeks=2, validation_weeks=2, **SMALL)
+    used = seeds_used(monkeypatch, scenario, config)
+    training = [week_seed(5, w) for w in range(4)]
+    evaluation = [evaluation_seed(i) for i in range(2)]
+    validation = validation_seeds(2, training_seeds(5, 4))
+    # each evaluation plays the evaluation weeks, then the validation weeks
+    assert used == training[:2] + evaluation + validation + training[2:] + evaluation + validation
+    assert len(set(validation)) == 2
+    assert not set(validation) & (set(training) | set(evaluation))
+
+
+def test_the_run_reports_and_acts_with_the_network_its_validation_weeks_chose(tmp_path):
+    scenario = one_way_city()
+    checkpoint = tmp_path / "run.pt"
+    result = train(scenario, LearnerConfig(**CHOOSING), env=ENV, checkpoint=checkpoint)
+    by_week = {
+        week: mean_cost([r for r in result.validations if r.after_week == week])
+        for week in range(1, 7)
+    }
+    assert result.selected_week == min(by_week, key=by_week.get)  # the first of equals
+    assert result.selected_week != 6, "the test needs a run that does not choose its last"
+    assert result.reported_week == result.selected_week
+    reported = result.reported_evaluation()
+    assert [r.after_week for r in reported] == [result.selected_week]
+    assert reported[0].total_cost != result.final_evaluation()[0].total_cost
+    # the checkpoint keeps training's last state, and acts with the chosen network
+    saved = load_checkpoint(checkpoint)
+    assert saved["selected"]["after_week"] == result.selected_week
+    policy = make_policy("dqn", PolicyContext(scenario, action_table(scenario, "all"), checkpoint))
+    planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, ENV, 24))
+    episode = play_episode(planner, policy, evaluation_seed(0), 0)
+    cost = summarize(episode.hours, scenario.fleet_size).total_cost
+    assert cost == pytest.approx(reported[0].total_cost, rel=1e-12)
+
+
+def test_an_interrupted_run_resumes_its_validations_and_its_choice(tmp_path):
+    scenario = one_way_city()
+    whole = train(scenario, LearnerConfig(**CHOOSING), env=ENV)
+    path = tmp_path / "run.pt"
+    with pytest.raises(KeyboardInterrupt):
+
+        def stop(record):
+            if record.week == 3:  # after the chosen network's evaluation
+                raise KeyboardInterrupt
+
+        train(scenario, LearnerConfig(**CHOOSING), env=ENV, checkpoint=path, on_week=stop)
+    second = train(scenario, LearnerConfig(**CHOOSING), env=ENV, checkpoint=path)
+    assert second.validations == whole.validations
+    assert second.selected_week == whole.selected_week
+    assert second.evaluations == whole.evaluations
+
+
+def test_validation_weeks_leave_the_ids_of_older_runs_alone():
+    """A field added later is recorded only where set: the configs, and so the run ids and
+    checkpoints, of runs made before it stay as they were."""
+    assert "validation_weeks" not in LearnerConfig().as_dict()
+    chosen = LearnerConfig(validation_weeks=3)
+    assert chosen.as_dict()["validation_weeks"] == 3
+    assert LearnerConfig.from_dict(chosen.as_dict()) == chosen
+    assert LearnerConfig.from_dict(LearnerConfig().as_dict()) == LearnerConfig()
