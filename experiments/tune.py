@@ -44,13 +44,26 @@ from savmarl.io import (
     write_csv_atomic,
     write_text_atomic,
 )
+from savmarl.policies.settings import LEARNING_ENV
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, load_scenario
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
-from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, BACKENDS, DECISIONS, NETWORKS, SHARING
+from savmarl.vocabulary import (
+    ACTION_KINDS,
+    ALGORITHMS,
+    BACKENDS,
+    DECISIONS,
+    NETWORKS,
+    OBSERVATIONS,
+    REWARDS,
+    SHARING,
+)
 
 STUDY_FILE = "study.db"
 BEST_FILE = "best.toml"
+SETTINGS_BEFORE_RECORDED = {"observation": "study", "reward": "paper"}
+"""What the studies made before a study recorded these settings ran on: the env's defaults,
+the study's observation and reward."""
 
 # ---------------------------------------------------------------- search spaces
 # name -> ("float" | "int", low, high, log) or ("categorical", choices); documented in
@@ -127,6 +140,10 @@ class TuneArgs:
     decision: str = "destination"
     actions: str = "nearest"
     k: int = 4
+    observation: str = LEARNING_ENV.observation
+    """What the trials' learners see: as `savmarl train`, the extended observation."""
+    reward: str = LEARNING_ENV.reward
+    """What the trials' learners learn from: as `savmarl train`, the hour's dollars per SAV."""
     eval_every: int = 5
     """Weeks between evaluations (each one a pruning step); the last week is always one."""
     eval_weeks: int = 2
@@ -146,6 +163,8 @@ class TuneArgs:
         check_choice("decision", self.decision, DECISIONS)
         check_choice("backend", self.backend, BACKENDS)
         check_choice("actions", self.actions, ACTION_KINDS)
+        check_choice("observation", self.observation, OBSERVATIONS)
+        check_choice("reward", self.reward, REWARDS)
         check_integer("k", self.k, 1)
         for name in ("trials", "weeks", "eval_every", "eval_weeks", "workers"):
             check_integer(name, getattr(self, name), 1)
@@ -165,8 +184,12 @@ class TuneArgs:
 
     @property
     def env(self) -> EnvConfig:
-        """The env every trial trains and is evaluated on."""
-        return EnvConfig(actions=self.actions, k=self.k, decision=self.decision)
+        """The env every trial trains and is evaluated on: `savmarl train`'s, with the
+        study's options."""
+        return LEARNING_ENV.replace(
+            actions=self.actions, k=self.k, decision=self.decision,
+            observation=self.observation, reward=self.reward,
+        )  # fmt: skip
 
     def config(self, tuned: dict[str, Any]):
         """The `LearnerConfig` of a trial with the ``tuned`` values."""
@@ -184,6 +207,7 @@ class TuneArgs:
             "algorithm": self.algorithm, "scenario": self.scenario, "weeks": self.weeks,
             "seed": self.seed, "sharing": self.sharing, "network": self.network,
             "decision": self.decision, "actions": self.actions, "k": self.k,
+            "observation": self.observation, "reward": self.reward,
             "eval_every": self.eval_every,
             "eval_weeks": self.eval_weeks, "extra": {k: _plain(v) for k, v in self.extra.items()},
         }  # fmt: skip
@@ -304,10 +328,11 @@ def _open_study(optuna, args: TuneArgs, out: Path):
         study.set_user_attr("settings", settings)
     else:
         for key in sorted(settings):
-            if before.get(key) != settings[key]:
+            made = before.get(key, SETTINGS_BEFORE_RECORDED.get(key))
+            if made != settings[key]:
                 raise ConfigError(
                     f"{key} (resuming {out / STUDY_FILE})", settings[key],
-                    f"{before.get(key)!r}, as when the study was made",
+                    f"{made!r}, as when the study was made",
                 )  # fmt: skip
     return study
 

@@ -32,13 +32,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from savmarl.envs.planner import stay_actions
+from savmarl.envs.planner import observation_size, stay_actions
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import check_finite
 from savmarl.policies.networks import _mlp, _ZoneLinear, masked
-from savmarl.vocabulary import DECISIONS
+from savmarl.validation import check_choice
+from savmarl.vocabulary import DECISIONS, OBSERVATIONS
 
 MIN_CONCENTRATION = 0.1
 """The Dirichlet's concentrations are softplus(output) + this: smaller ones draw shares that
@@ -487,6 +488,16 @@ class PPOPolicy(Policy):
         state_dim, decision = learner_state.get("state_dim"), learner_state.get("decision")
         if not isinstance(state_dim, int) or decision not in DECISIONS:
             raise ConfigError("checkpoint", str(context.checkpoint), "a PPO checkpoint's sizes")
+        # the observation it learnt from, which the rollout runs the env in (checkpoints that
+        # do not record it had the study's)
+        self.observation = saved.get("observation", "study")
+        check_choice("observation", self.observation, OBSERVATIONS)
+        if observation_size(n, self.observation) != state_dim:
+            raise ConfigError(
+                "checkpoint", str(context.checkpoint),
+                f"a PPO network of the {self.observation} observation's width, "
+                f"{observation_size(n, self.observation)}, not {state_dim}",
+            )  # fmt: skip
         self.decision = decision
         self.learner = make_learner(
             n, width, config, state_dim=state_dim, stay=stay_actions(context.action_table),

@@ -7,7 +7,16 @@ import tomllib
 from typing import Any
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
-from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, BACKENDS, DECISIONS, NETWORKS, SHARING
+from savmarl.vocabulary import (
+    ACTION_KINDS,
+    ALGORITHMS,
+    BACKENDS,
+    DECISIONS,
+    NETWORKS,
+    OBSERVATIONS,
+    REWARDS,
+    SHARING,
+)
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -32,6 +41,14 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     tune.add_argument("--decision", default="destination", choices=DECISIONS)
     tune.add_argument("--actions", default="nearest", choices=ACTION_KINDS)
     tune.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
+    tune.add_argument(
+        "--observation", default="extended", choices=OBSERVATIONS,
+        help="what the learners see (as savmarl train; study: the study's 3n state)",
+    )  # fmt: skip
+    tune.add_argument(
+        "--reward", default="cost_per_vehicle", choices=REWARDS,
+        help="what the learners learn from (as savmarl train; paper: the study's reward)",
+    )  # fmt: skip
     tune.add_argument(
         "--set", dest="fixed", action="append", type=setting_arg, default=[],
         metavar="KEY=VALUE", help="a LearnerConfig value every trial keeps (repeatable; the "
@@ -59,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
         weeks=args.weeks, seed=args.seed, sharing=args.sharing, network=args.network,
         decision=args.decision, eval_every=args.eval_every, eval_weeks=args.eval_weeks,
         backend=args.backend, workers=args.workers, address=args.address,
-        actions=args.actions, k=args.k, extra=dict(args.fixed),
+        actions=args.actions, k=args.k, observation=args.observation, reward=args.reward,
+        extra=dict(args.fixed),
     )  # fmt: skip
     best = tune(options)
     print(f"best configuration: {best}")

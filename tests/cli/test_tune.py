@@ -17,7 +17,12 @@ from savmarl.experiments.tune import (
     tune,
 )
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import EVAL_SEED_OFFSET, training_seeds, validation_seeds
+from savmarl.policies.training import (
+    EVAL_SEED_OFFSET,
+    load_checkpoint,
+    training_seeds,
+    validation_seeds,
+)
 from tests.policies.test_learners import one_way_city
 
 pytest.importorskip("optuna")
@@ -64,7 +69,15 @@ def _check_best(out) -> None:
         best = tomllib.load(handle)
     config = LearnerConfig.from_dict(best["learner"])
     assert config.algorithm == "ppo" and config.hidden == (16, 16)
-    assert best["env"] == {"actions": "all"}  # the env options that differ from the defaults
+    # the env options that differ from EnvConfig's defaults: the trials ran on savmarl
+    # train's env, the extended observation and the dollars per SAV
+    assert best["env"] == {
+        "actions": "all",
+        "observation": "extended",
+        "reward": "cost_per_vehicle",
+    }
+    trial = load_checkpoint(out / "trials" / "0" / "checkpoint.pt")
+    assert (trial["observation"], trial["reward"]) == ("extended", "cost_per_vehicle")
     best_row = min(rows, key=lambda row: float(row["cost"]))
     assert config.learning_rate == float(best_row["learning_rate"])
     assert config.ppo_epochs == int(best_row["ppo_epochs"])
@@ -103,6 +116,14 @@ def test_a_resumed_study_refuses_other_settings(tmp_path, city):
     tune(TuneArgs(trials=1, **args, extra=extra))
     with pytest.raises(ConfigError, match=r"weeks \(resuming .*study.db\): got 2"):
         tune(TuneArgs(trials=2, **{**args, "weeks": 2}, extra=extra))
+    # a study made before it recorded its env ran on the study's observation and reward
+    optuna = pytest.importorskip("optuna")
+    study = optuna.load_study(study_name="savmarl-vdn", storage=f"sqlite:///{out / 'study.db'}")
+    settings = study.user_attrs["settings"]
+    study.set_user_attr("settings", {k: v for k, v in settings.items() if k != "observation"})
+    with pytest.raises(ConfigError, match=r"observation \(resuming .*\): got 'extended'.*'study'"):
+        tune(TuneArgs(trials=2, **args, extra=extra))
+    tune(TuneArgs(trials=2, **args, observation="study", extra=extra))  # as it was made
 
 
 def test_an_interrupted_trial_is_retried_with_its_parameters(tmp_path, city):

@@ -110,7 +110,7 @@ def test_the_recorded_evaluation_is_the_trained_policys_on_the_evaluation_week(a
 
 # ------------------------------------------------ checkpoint selection on validation weeks
 CHOOSING = dict(algorithm="dqn", weeks=6, eval_every=1, eval_weeks=1, validation_weeks=2, **SMALL)
-"""A run whose validation weeks choose its third network, not its last (checked below)."""
+"""A run whose validation weeks choose an earlier network than its last (checked below)."""
 
 
 def test_validation_weeks_are_neither_training_nor_evaluation_weeks(monkeypatch):
@@ -126,10 +126,14 @@ def test_validation_weeks_are_neither_training_nor_evaluation_weeks(monkeypatch)
     assert not set(validation) & (set(training) | set(evaluation))
 
 
-def test_the_run_reports_and_acts_with_the_network_its_validation_weeks_chose(tmp_path):
+@pytest.mark.parametrize("algorithm", ["dqn", "ppo"])
+def test_the_run_reports_and_acts_with_the_network_its_validation_weeks_chose(algorithm, tmp_path):
+    """Played from its checkpoint, in the observation it learnt on, the chosen network
+    replays the reported evaluation to the last digit."""
     scenario = one_way_city()
     checkpoint = tmp_path / "run.pt"
-    result = train(scenario, LearnerConfig(**CHOOSING), env=ENV, checkpoint=checkpoint)
+    config = LearnerConfig(**{**CHOOSING, "algorithm": algorithm})
+    result = train(scenario, config, env=ENV, checkpoint=checkpoint)
     by_week = {
         week: mean_cost([r for r in result.validations if r.after_week == week])
         for week in range(1, 7)
@@ -143,7 +147,9 @@ def test_the_run_reports_and_acts_with_the_network_its_validation_weeks_chose(tm
     # the checkpoint keeps training's last state, and acts with the chosen network
     saved = load_checkpoint(checkpoint)
     assert saved["selected"]["after_week"] == result.selected_week
-    policy = make_policy("dqn", PolicyContext(scenario, action_table(scenario, "all"), checkpoint))
+    policy = make_policy(
+        algorithm, PolicyContext(scenario, action_table(scenario, "all"), checkpoint)
+    )
     planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, ENV, 24))
     episode = play_episode(planner, policy, evaluation_seed(0), 0)
     cost = summarize(episode.hours, scenario.fleet_size).total_cost
