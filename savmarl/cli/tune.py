@@ -42,12 +42,14 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     tune.add_argument("--actions", default="nearest", choices=ACTION_KINDS)
     tune.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
     tune.add_argument(
-        "--observation", default="extended", choices=OBSERVATIONS,
-        help="what the learners see (as savmarl train; study: the study's 3n state)",
+        "--observation", choices=OBSERVATIONS,
+        help="what the learners see (default extended, as savmarl train; study: the study's 3n "
+        "state)",
     )  # fmt: skip
     tune.add_argument(
-        "--reward", default="cost_per_vehicle", choices=REWARDS,
-        help="what the learners learn from (as savmarl train; paper: the study's reward)",
+        "--reward", choices=REWARDS,
+        help="what the learners learn from (default cost_per_vehicle, as savmarl train; paper: "
+        "the study's reward)",
     )  # fmt: skip
     tune.add_argument(
         "--set", dest="fixed", action="append", type=setting_arg, default=[],
@@ -76,8 +78,9 @@ def run(args: argparse.Namespace) -> int:
         weeks=args.weeks, seed=args.seed, sharing=args.sharing, network=args.network,
         decision=args.decision, eval_every=args.eval_every, eval_weeks=args.eval_weeks,
         backend=args.backend, workers=args.workers, address=args.address,
-        actions=args.actions, k=args.k, observation=args.observation, reward=args.reward,
-        extra=dict(args.fixed),
+        actions=args.actions, k=args.k, extra=dict(args.fixed),
+        **{name: getattr(args, name) for name in ("observation", "reward")
+           if getattr(args, name) is not None},  # unset: savmarl train's env
     )  # fmt: skip
     best = tune(options)
     print(f"best configuration: {best}")
