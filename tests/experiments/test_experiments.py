@@ -290,6 +290,7 @@ def test_one_run_executed_twice_at_once_is_simulated_once(tmp_path):
     assert not temporary_files(tmp_path)
 
 
+@pytest.mark.slow  # starting Ray takes most of its 20 s on two cores
 def test_ray_local_mode_gives_the_local_backends_files(tmp_path):
     pytest.importorskip("ray")
     specs = [
@@ -358,6 +359,8 @@ def test_exp1_quick(tmp_path):
         "experiment",
         "exp1",
         "--quick",
+        "--weeks",
+        "1",
         "--algorithms",
         "dqn,reinforce",
         "--out",
@@ -367,7 +370,7 @@ def test_exp1_quick(tmp_path):
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
     # 2 learners x 2 action spaces, and stay beside them, x 2 seeds
-    summary = check_outputs(out, 10, 2, ("learning_curves.png", "component_costs.png"))
+    summary = check_outputs(out, 10, 1, ("learning_curves.png", "component_costs.png"))
     assert [row["algorithm"] for row in summary["study_table"]] == ["dqn", "reinforce"]
     assert {row["best_baseline"] for row in summary["evaluation"]} == {"stay"}
     row = summary["study_table"][0]

@@ -274,7 +274,9 @@ def _weeks_done(out) -> int:
         return 0
 
 
-@pytest.mark.parametrize("algorithm", ["dqn", "reinforce"])
+# REINFORCE's pending episodes resuming across sittings is also checked in-process
+# (test_study_learners), so its kill test runs with the slow ones
+@pytest.mark.parametrize("algorithm", ["dqn", pytest.param("reinforce", marks=pytest.mark.slow)])
 def test_a_killed_training_run_resumes_bit_for_bit(tmp_path, algorithm):
     weeks = 5
     whole, killed = tmp_path / "whole", tmp_path / "killed"
