@@ -184,8 +184,8 @@ class TuneArgs:
 
     @property
     def env(self) -> EnvConfig:
-        """The env every trial trains and is evaluated on: `savmarl train`'s, with the
-        study's options."""
+        """The env every trial trains and is evaluated on: `savmarl train`'s, with this
+        tuning study's options."""
         return LEARNING_ENV.replace(
             actions=self.actions, k=self.k, decision=self.decision,
             observation=self.observation, reward=self.reward,

@@ -15,10 +15,9 @@ from savmarl.policies.training import (
     load_checkpoint,
     make_learner,
     restore_learner,
+    saved_observation,
     use_selected_network,
 )
-from savmarl.validation import check_choice
-from savmarl.vocabulary import OBSERVATIONS
 
 
 class LearnedPolicy(Policy):
@@ -50,10 +49,7 @@ class LearnedPolicy(Policy):
                 f"a network for {n} zones x {width} actions, not {saved['n_zones']} x "
                 f"{saved['n_actions']} (check --scenario, --actions and --k)",
             )  # fmt: skip
-        # the observation the network learnt from; checkpoints that do not record it had the
-        # study's; the rollout runs the env in it (`savmarl.envs.rollout.policy_env_config`)
-        self.observation = saved.get("observation", "study")
-        check_choice("observation", self.observation, OBSERVATIONS)
+        self.observation = saved_observation(saved)
         state_dim = observation_size(n, self.observation)
         self.learner = make_learner(n, width, config, state_dim)
         restore_learner(context.checkpoint, saved, self.learner)

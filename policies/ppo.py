@@ -38,8 +38,7 @@ from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import check_finite
 from savmarl.policies.networks import _mlp, _ZoneLinear, masked
-from savmarl.validation import check_choice
-from savmarl.vocabulary import DECISIONS, OBSERVATIONS
+from savmarl.vocabulary import DECISIONS
 
 MIN_CONCENTRATION = 0.1
 """The Dirichlet's concentrations are softplus(output) + this: smaller ones draw shares that
@@ -464,6 +463,7 @@ class PPOPolicy(Policy):
             load_checkpoint,
             make_learner,
             restore_learner,
+            saved_observation,
             use_selected_network,
         )
 
@@ -488,10 +488,7 @@ class PPOPolicy(Policy):
         state_dim, decision = learner_state.get("state_dim"), learner_state.get("decision")
         if not isinstance(state_dim, int) or decision not in DECISIONS:
             raise ConfigError("checkpoint", str(context.checkpoint), "a PPO checkpoint's sizes")
-        # the observation it learnt from, which the rollout runs the env in (checkpoints that
-        # do not record it had the study's)
-        self.observation = saved.get("observation", "study")
-        check_choice("observation", self.observation, OBSERVATIONS)
+        self.observation = saved_observation(saved)
         if observation_size(n, self.observation) != state_dim:
             raise ConfigError(
                 "checkpoint", str(context.checkpoint),

@@ -24,6 +24,8 @@ from savmarl.policies.learners import DQNLearner, ReinforceLearner, check_finite
 from savmarl.policies.settings import LEARNING_ENV
 from savmarl.scenario import Scenario
 from savmarl.sim import EpisodeSummary, HourMetrics, summarize
+from savmarl.validation import check_choice
+from savmarl.vocabulary import OBSERVATIONS
 
 CHECKPOINT_FORMAT = 1
 
@@ -338,8 +340,11 @@ def train(
         evaluations = saved_evaluations(path, saved)
         validations = saved_evaluations(path, saved, "validations")
         selected = saved.get("selected")
-    trained_on = training_seeds(config.seed, config.weeks)
-    validation = validation_seeds(config.validation_weeks, trained_on)
+    validation = (
+        validation_seeds(config.validation_weeks, training_seeds(config.seed, config.weeks))
+        if config.validation_weeks
+        else []
+    )
     testing = [evaluation_seed(index) for index in range(config.eval_weeks)]
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
@@ -363,9 +368,10 @@ def train(
             if validation:
                 played = evaluate_learner(view, learner, scenario, week + 1, validation)
                 validations += played
+                cost = mean_cost(played)
                 # the first of equal costs stays: the earlier network is the simpler choice
-                if selected is None or mean_cost(played) < selected["cost"]:
-                    selected = {"after_week": week + 1, "cost": mean_cost(played),
+                if selected is None or cost < selected["cost"]:
+                    selected = {"after_week": week + 1, "cost": cost,
                                 "network": network_copy(learner)}  # fmt: skip
         if path is not None:
             save_checkpoint(path, config, meta, learner, records, evaluations, validations,
@@ -453,9 +459,9 @@ def save_checkpoint(
         try:
             torch.save(payload, temporary)
         except RuntimeError as error:  # torch reports a full disk as a RuntimeError
-            cause = str(error).strip().splitlines()[0] if str(error).strip() else "write failed"
             raise SavmarlError(
-                f"checkpoint {path}: could not be written ({short_text(cause)}); is the disk full?"
+                f"checkpoint {path}: could not be written ({error_cause(error, 'write failed')}); "
+                "is the disk full?"
             ) from None
 
 
@@ -564,19 +570,31 @@ def restore_learner(path: str | os.PathLike, saved: dict[str, Any], learner) -> 
     """
     state = saved["learner"]
     for group in ("network", "target", "value"):
-        for name, tensor in (state.get(group) or {}).items():
-            if isinstance(tensor, torch.Tensor) and tensor.is_floating_point():
-                if not torch.isfinite(tensor).all():
-                    raise SavmarlError(
-                        f"checkpoint {path}: weight {group}.{name} holds NaN or infinite values"
-                    )
+        check_finite_weights(path, group, state.get(group) or {})
     try:
         learner.load_state_dict(state)
     except (RuntimeError, KeyError, ValueError, TypeError, IndexError) as error:
-        cause = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise SavmarlError(
-            f"checkpoint {path}: does not fit this learner ({short_text(cause)})"
+            f"checkpoint {path}: does not fit this learner ({error_cause(error)})"
         ) from None
+
+
+def check_finite_weights(path: str | os.PathLike, group: str, weights: dict[str, Any]) -> None:
+    """A NaN or infinite weight among a checkpoint's ``group`` is one `SavmarlError`."""
+    for name, tensor in weights.items():
+        if isinstance(tensor, torch.Tensor) and tensor.is_floating_point():
+            if not torch.isfinite(tensor).all():
+                raise SavmarlError(
+                    f"checkpoint {path}: weight {group}.{name} holds NaN or infinite values"
+                )
+
+
+def error_cause(error: Exception, default: str | None = None) -> str:
+    """The first line of an error's message, cut for a one-line message (``default``, or the
+    error's type, where it has none)."""
+    text = str(error).strip()
+    cause = text.splitlines()[0] if text else default or type(error).__name__
+    return short_text(cause)
 
 
 def saved_weeks(path: str | os.PathLike, saved: dict[str, Any]) -> list[WeekRecord]:
@@ -604,18 +622,22 @@ def use_selected_network(path: str | os.PathLike, saved: dict[str, Any], learner
     selected = saved.get("selected")
     if selected is None:
         return
-    for name, tensor in selected["network"].items():
-        if tensor.is_floating_point() and not torch.isfinite(tensor).all():
-            raise SavmarlError(
-                f"checkpoint {path}: weight selected.{name} holds NaN or infinite values"
-            )
+    check_finite_weights(path, "selected", selected["network"])
     try:
         learner.network.load_state_dict(selected["network"])
     except (RuntimeError, KeyError) as error:
-        cause = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise SavmarlError(
-            f"checkpoint {path}: its selected network does not fit ({short_text(cause)})"
+            f"checkpoint {path}: its selected network does not fit ({error_cause(error)})"
         ) from None
+
+
+def saved_observation(saved: dict[str, Any]) -> str:
+    """The observation a checkpoint's network learnt from, which a policy playing it runs the
+    env in (`savmarl.envs.rollout.policy_env_config`); checkpoints that do not record it had
+    the study's."""
+    observation = saved.get("observation", "study")
+    check_choice("observation", observation, OBSERVATIONS)
+    return observation
 
 
 def short_text(text: str, limit: int = 160) -> str:
