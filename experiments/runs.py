@@ -310,7 +310,7 @@ def execute(
 
 
 def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None) -> None:
-    from savmarl.policies.training import write_evaluations_csv, write_weeks_csv
+    from savmarl.policies.records import write_evaluations_csv, write_weeks_csv
 
     scenario = load_scenario(spec.scenario)
     if spec.scenario_sha256 is not None and scenario.content_digest() != spec.scenario_sha256:
@@ -347,7 +347,9 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
 
 
 def _train(spec: RunSpec, scenario, folder: Path, on_week) -> Any:  # a TrainResult
-    from savmarl.policies.training import WeekRecord, load_checkpoint, train, write_weeks_csv
+    from savmarl.policies.checkpoint import load_checkpoint
+    from savmarl.policies.records import WeekRecord, write_weeks_csv
+    from savmarl.policies.training import train
 
     config = spec.learner_config()
     records: list = []
@@ -369,13 +371,8 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> Any:  # a TrainRes
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:
     """Simulate the policy for each week on the training weeks' env seeds, then on the
     evaluation weeks every learner is evaluated on."""
-    from savmarl.policies.training import (
-        EvalRecord,
-        WeekRecord,
-        evaluation_seed,
-        week_seed,
-        write_weeks_csv,
-    )
+    from savmarl.policies.records import EvalRecord, WeekRecord, write_weeks_csv
+    from savmarl.policies.seeds import evaluation_seed, week_seed
 
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
@@ -409,7 +406,7 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
 
 def read_weeks_csv(path: str | os.PathLike) -> list:
     """The `WeekRecord`s of a ``weeks.csv``, with the exact values written (floats round-trip)."""
-    from savmarl.policies.training import WeekRecord
+    from savmarl.policies.records import WeekRecord
 
     fields = dataclasses.fields(WeekRecord)
     # WeekRecord's annotations are strings under postponed evaluation

@@ -68,7 +68,8 @@ def measure(
     from savmarl.experiments.bench import run_bench
     from savmarl.policies import training
     from savmarl.policies.config import LearnerConfig
-    from savmarl.policies.training import learner_for_env, make_env, train
+    from savmarl.policies.factory import learner_for_env, make_env
+    from savmarl.policies.training import train
     from savmarl.scenario import load_scenario
 
     torch.set_num_threads(1)

@@ -271,12 +271,9 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
     """The objective of one trial: train, evaluate, report, maybe prune; the last cost."""
     optuna = _optuna()
     from savmarl.policies.learners import TrainingError
-    from savmarl.policies.training import (
-        train,
-        training_seeds,
-        validation_seeds,
-        write_weeks_csv,
-    )
+    from savmarl.policies.records import write_weeks_csv
+    from savmarl.policies.seeds import training_seeds, validation_seeds
+    from savmarl.policies.training import train
 
     scenario = load_scenario(args.scenario)
     # a value the user fixed is not searched

@@ -10,14 +10,14 @@ import numpy as np
 from savmarl.envs.planner import observation_size
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
-from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import (
+from savmarl.policies.checkpoint import (
     load_checkpoint,
-    make_learner,
     restore_learner,
     saved_observation,
     use_selected_network,
 )
+from savmarl.policies.config import LearnerConfig
+from savmarl.policies.factory import make_learner
 
 
 class LearnedPolicy(Policy):

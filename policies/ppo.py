@@ -459,13 +459,13 @@ class PPOPolicy(Policy):
 
     def __init__(self, context: PolicyContext) -> None:
         super().__init__(context)
-        from savmarl.policies.training import (
+        from savmarl.policies.checkpoint import (
             load_checkpoint,
-            make_learner,
             restore_learner,
             saved_observation,
             use_selected_network,
         )
+        from savmarl.policies.factory import make_learner
 
         if context.checkpoint is None:
             raise ConfigError(

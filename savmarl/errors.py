@@ -11,6 +11,19 @@ def short(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def short_text(text: str, limit: int = 160) -> str:
+    """``text`` cut to ``limit`` characters for a one-line message."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def error_cause(error: Exception, default: str | None = None) -> str:
+    """The first line of an error's message, cut for a one-line message (``default``, or the
+    error's type, where it has none)."""
+    text = str(error).strip()
+    cause = text.splitlines()[0] if text else default or type(error).__name__
+    return short_text(cause)
+
+
 class SavmarlError(Exception):
     """Base class of every error savmarl raises on purpose."""
 

@@ -114,12 +114,8 @@ def resolve_run(args: argparse.Namespace, base_env: EnvConfig) -> tuple[LearnerC
 
 
 def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path) -> int:
-    from savmarl.policies.training import (
-        check_resumable,
-        train,
-        write_evaluations_csv,
-        write_weeks_csv,
-    )
+    from savmarl.policies.records import write_evaluations_csv, write_weeks_csv
+    from savmarl.policies.training import check_resumable, train
 
     started = time.perf_counter()
     checkpoint = out / "checkpoint.pt"

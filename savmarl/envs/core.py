@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -81,6 +81,13 @@ def resolve_scenario(scenario: str | Scenario) -> Scenario:
     raise ConfigError("scenario", scenario, "a built-in scenario name or a Scenario")
 
 
+NOT_LEARNT = {"learnt": False}
+"""The metadata of an `EnvConfig` field that does not change what a learner learns: where the
+mask is handed out, rendering, and the episode length (a learner's own, `LearnerConfig`). Every
+other field, those added later included, is one a checkpoint records and a resume compares
+(`EnvConfig.learnt`)."""
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """The options of every savmarl env, validated on construction.
@@ -108,13 +115,13 @@ class EnvConfig:
     observation: str = "study"
     """``"study"`` (the study's 3n state, which the baselines read) or ``"extended"`` (counts,
     queues, expected requests and the clock; what the learners see by default)."""
-    mask_mode: str = "dict"
+    mask_mode: str = field(default="dict", metadata=NOT_LEARNT)
     """``"dict"``: Dict observations with an ``action_mask``; ``"info"``: mask in the info."""
-    episode_hours: int = HOURS_PER_WEEK
+    episode_hours: int = field(default=HOURS_PER_WEEK, metadata=NOT_LEARNT)
     """Hourly steps per episode, ended by truncation."""
     start_hour: int = 0
     """Hour of week of the first step (0 = Monday 00:00)."""
-    render_mode: str | None = None
+    render_mode: str | None = field(default=None, metadata=NOT_LEARNT)
     """``None``, ``"rgb_array"`` or ``"human"``."""
 
     def __post_init__(self) -> None:
@@ -153,6 +160,14 @@ class EnvConfig:
     def as_dict(self) -> dict[str, Any]:
         """The options as a JSON-ready dict."""
         return dataclasses.asdict(self)
+
+    def learnt(self) -> dict[str, Any]:
+        """The options that change what a learner learns: every field but the `NOT_LEARNT`."""
+        return {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.metadata.get("learnt", True)
+        }
 
     def changed(self) -> dict[str, Any]:
         """The options that differ from their defaults."""

@@ -15,8 +15,9 @@ import torch
 from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
+from savmarl.policies.checkpoint import run_meta, save_checkpoint
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import make_learner, run_meta, save_checkpoint
+from savmarl.policies.factory import make_learner
 from savmarl.scenario import load_scenario
 from tests.payloads import Payload
 

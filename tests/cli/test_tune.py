@@ -16,13 +16,9 @@ from savmarl.experiments.tune import (
     read_trials_csv,
     tune,
 )
+from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import (
-    EVAL_SEED_OFFSET,
-    load_checkpoint,
-    training_seeds,
-    validation_seeds,
-)
+from savmarl.policies.seeds import EVAL_SEED_OFFSET, training_seeds, validation_seeds
 from tests.policies.test_learners import one_way_city
 
 pytest.importorskip("optuna")

@@ -28,7 +28,7 @@ from savmarl.experiments.report import (
 from savmarl.experiments.runs import Arm, RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import week_seed
+from savmarl.policies.seeds import week_seed
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

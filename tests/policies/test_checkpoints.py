@@ -12,15 +12,10 @@ from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.errors import SavmarlError
 from savmarl.policies import PolicyContext, make_policy
+from savmarl.policies.checkpoint import CHECKPOINT_KEYS, load_checkpoint, restore_learner
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.training import (
-    CHECKPOINT_KEYS,
-    check_resumable,
-    load_checkpoint,
-    make_learner,
-    restore_learner,
-    train,
-)
+from savmarl.policies.factory import make_learner
+from savmarl.policies.training import check_resumable, train
 from tests.payloads import Payload
 from tests.policies.test_learners import one_way_city
 
@@ -189,3 +184,37 @@ def test_a_checkpoint_that_cannot_be_written_leaves_no_temporary_file(tmp_path, 
     with pytest.raises(SavmarlError, match=r"dqn\.pt: could not be written .*disk full"):
         train(one_way_city(), CONFIG, env=ALL_ZONES, checkpoint=tmp_path / "dqn.pt")
     assert list(tmp_path.iterdir()) == []
+
+
+CHANGED_OPTION = {
+    "actions": "nearest",  # the checkpoint's run had "all" (and k=4, too many for 2 zones)
+    "k": 2,
+    "decision": "distribution",
+    "move_parked": True,
+    "reward": "total_cost",
+    "observation": "extended",
+    "start_hour": 5,
+}
+"""One other valid value for every env option that changes what is learnt."""
+
+
+def test_every_learnt_env_option_is_one_a_resume_compares():
+    """A field added to `EnvConfig` is compared on resume unless it is marked NOT_LEARNT: this
+    list must then grow with it, and the test below covers it."""
+    assert sorted(EnvConfig().learnt()) == sorted(CHANGED_OPTION)
+
+
+@pytest.mark.parametrize("option", sorted(CHANGED_OPTION))
+def test_resuming_with_any_changed_env_option_is_refused(checkpoint, option):
+    """The checkpoint's run is done; the same run with one env option changed must not be
+    answered with its old result (``move_parked`` once was), whatever the option."""
+    changes = {option: CHANGED_OPTION[option]} | ({"k": 2} if option == "actions" else {})
+    changed = ALL_ZONES.replace(**changes)
+    with pytest.raises(SavmarlError) as refused:
+        check_resumable(checkpoint, one_way_city(), CONFIG, changed)
+    message = str(refused.value)
+    assert message.startswith((f"env.{option} (resuming", f"{option}:")), message
+    assert "\n" not in message
+    with pytest.raises(SavmarlError, match=rf"^(env\.)?{option}\b"):
+        train(one_way_city(), CONFIG, env=changed, checkpoint=checkpoint)
+    assert len(check_resumable(checkpoint, one_way_city(), CONFIG, ALL_ZONES)) == 1

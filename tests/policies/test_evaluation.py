@@ -11,19 +11,18 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.policies import PolicyContext, make_policy
+from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.settings import LEARNING_ENV
-from savmarl.policies.training import (
+from savmarl.policies.records import mean_cost
+from savmarl.policies.seeds import (
     EVAL_SEED_OFFSET,
-    _PlannerView,
     evaluation_seed,
-    load_checkpoint,
-    mean_cost,
-    train,
     training_seeds,
     validation_seeds,
     week_seed,
 )
+from savmarl.policies.settings import LEARNING_ENV
+from savmarl.policies.training import _PlannerView, train
 from savmarl.sim import summarize
 from tests.policies.test_learners import one_way_city
 

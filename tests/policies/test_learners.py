@@ -21,6 +21,7 @@ from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, make_policy
+from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import (
     TrainingError,
@@ -32,7 +33,7 @@ from savmarl.policies.learners import (
 from savmarl.policies.networks import ZoneNetwork
 from savmarl.policies.replay import ReplayBuffer
 from savmarl.policies.settings import LEARNING_ENV
-from savmarl.policies.training import load_checkpoint, train
+from savmarl.policies.training import train
 
 
 # ---------------------------------------------------------------- targets and losses

@@ -15,6 +15,7 @@ from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, make_policy
+from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.graph import GraphActorCritic, node_features, zone_adjacency
 from savmarl.policies.ppo import (
@@ -26,7 +27,7 @@ from savmarl.policies.ppo import (
     gae,
     sample_dirichlet,
 )
-from savmarl.policies.training import load_checkpoint, train
+from savmarl.policies.training import train
 from savmarl.policies.vdn import joint_values, vdn_targets
 from tests.cities import line_city
 from tests.policies.test_learners import FixedDestinations, one_way_city
@@ -250,7 +251,7 @@ def test_ppo_starts_from_stay_and_its_checkpoint_keeps_the_start(tmp_path, decis
         assert np.diag(action) == pytest.approx([0.9] * 3, abs=0.02)
     fresh = make_policy("ppo", PolicyContext(scenario, table, str(checkpoint)))
     unbiased = LearnerConfig(algorithm="ppo", start_from_stay=False)
-    from savmarl.policies.training import make_learner
+    from savmarl.policies.factory import make_learner
 
     uniform = make_learner(3, 3, unbiased, 9, np.arange(3), decision=decision)
     assert np.array_equal(fresh.act(np.zeros(9, np.float32), np.ones((3, 3), np.int8), {}), action)

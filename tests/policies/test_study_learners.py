@@ -8,9 +8,11 @@ import pytest
 import torch
 
 from savmarl.envs.planner import action_table, stay_actions
+from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.factory import make_learner
 from savmarl.policies.settings import LEARNING_ENV
-from savmarl.policies.training import load_checkpoint, make_learner, train
+from savmarl.policies.training import train
 from savmarl.scenario import get_builtin
 from tests.policies.test_learners import one_way_city
 
