@@ -1,4 +1,4 @@
-"""`savmarl train` into a folder that holds a run: the same run resumes, a changed one is refused."""
+"""`savmarl train` into a folder holding a run: the same run resumes, a changed one is refused."""
 
 from __future__ import annotations
 
