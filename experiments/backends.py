@@ -19,12 +19,14 @@ from pathlib import Path
 from savmarl.errors import SavmarlError
 from savmarl.experiments.runs import RunSpec, execute, is_done
 from savmarl.io import make_folder
+from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
 
 # Rough seconds per simulated week of atlanta21 on one core, to start the longest runs first
 # so that no worker is left with a long run at the end. Results do not depend on the order.
-_WEEK_COST = {"dqn": 1.2, "ddqn": 1.2, "reinforce": 0.4, "lp": 1.4, "imbalance": 0.3}
+# A learner's is in its registry entry.
+_WEEK_COST = {"lp": 1.4, "imbalance": 0.3}
 
 
 def setup_worker() -> None:
@@ -114,7 +116,9 @@ def longest_first(specs: Sequence[RunSpec]) -> list[RunSpec]:
     def cost(spec: RunSpec) -> float:
         # zone agents run their network once per zone: about 2.5 times the planner's time
         per_zone = 2.5 if spec.sharing != "centralised" else 1.0
-        return spec.weeks * _WEEK_COST.get(spec.method, 0.2) * per_zone
+        learner = ALGORITHMS.get(spec.method) if spec.kind == "train" else None
+        week = learner.week_cost_s if learner else _WEEK_COST.get(spec.method, 0.2)
+        return spec.weeks * week * per_zone
 
     return sorted(specs, key=lambda spec: -cost(spec))
 

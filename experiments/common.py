@@ -15,6 +15,7 @@ from savmarl.experiments.report import collect, collect_evaluations
 from savmarl.experiments.runs import SPEC_OWNED, Arm, RunSpec
 from savmarl.io import make_folder, remove_stale_temporaries
 from savmarl.policies import fixed_policies
+from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings, shipped_configs
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
@@ -24,10 +25,9 @@ TAIL_WEEKS = 10
 """The honest tables also average each run's last 10 weeks: one week is one demand draw."""
 BEST_SEEDS = 2
 """The study's protocol: the best of two seeds, week by week."""
-NAMES = {
-    "dqn": "DQN", "ddqn": "DDQN", "reinforce": "REINFORCE", "lp": "LP", "ppo": "PPO", "vdn": "VDN",
-}  # fmt: skip
-"""Display names; a policy not listed is shown by its registered name."""
+NAMES = {**{name: entry.label for name, entry in ALGORITHMS.items()}, "lp": "LP"}
+"""Display names: every learner's label (`savmarl.policies.algorithms`), and the LP's; a
+policy not listed is shown by its registered name."""
 ACTION_NAMES = {"all": "all zones", "nearest": "{k} nearest"}
 QUICK_BUDGET = {"weeks": 2, "seeds": 2}
 """``--quick``: the smallest budgets that still give every table (best of 2 needs 2 seeds)."""

@@ -46,8 +46,9 @@ from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import fixed_policies
+from savmarl.policies.algorithms import ALGORITHM_NAMES
 from savmarl.validation import check_choice
-from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, SHARING
+from savmarl.vocabulary import ACTION_KINDS, SHARING
 
 QUICK = QUICK_BUDGET
 HELP = "the centralised planner against decentralised zone agents"
@@ -66,7 +67,7 @@ SHARING_NAMES = {
 class Args(ExperimentArgs):
     """decentral's options."""
 
-    algorithms: tuple[str, ...] = field(default=("dqn",), metadata={"choices": ALGORITHMS})
+    algorithms: tuple[str, ...] = field(default=("dqn",), metadata={"choices": ALGORITHM_NAMES})
     """The learners: dqn by default; ddqn, reinforce, ppo (its actor shared as each variant
     says, one critic of the global state) and vdn too."""
     sharing: tuple[str, ...] = field(default=SHARING, metadata={"choices": SHARING})
@@ -86,7 +87,7 @@ class Args(ExperimentArgs):
         if self.seeds < BEST_SEEDS:
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
-            check_choice("algorithms", algorithm, ALGORITHMS)
+            check_choice("algorithms", algorithm, ALGORITHM_NAMES)
         check_baselines("baselines", self.baselines)
         for sharing in self.sharing:
             check_choice("sharing", sharing, SHARING)

@@ -44,8 +44,8 @@ from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import fixed_policies
+from savmarl.policies.algorithms import STUDY_ALGORITHMS
 from savmarl.validation import check_choice
-from savmarl.vocabulary import STUDY_ALGORITHMS as ALGORITHMS
 
 SPACES = ("all", "nearest")
 QUICK = QUICK_BUDGET
@@ -61,7 +61,9 @@ DESCRIPTION = (
 class Args(ExperimentArgs):
     """exp1's options."""
 
-    algorithms: tuple[str, ...] = field(default=ALGORITHMS, metadata={"choices": ALGORITHMS})
+    algorithms: tuple[str, ...] = field(
+        default=STUDY_ALGORITHMS, metadata={"choices": STUDY_ALGORITHMS}
+    )
     """The learners."""
     baselines: tuple[str, ...] = field(
         default=SIDE_BASELINES, metadata={"choices": tuple(fixed_policies())}
@@ -76,7 +78,7 @@ class Args(ExperimentArgs):
         if self.seeds < BEST_SEEDS:
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
-            check_choice("algorithms", algorithm, ALGORITHMS)
+            check_choice("algorithms", algorithm, STUDY_ALGORITHMS)
         check_baselines("baselines", self.baselines)
 
 

@@ -44,8 +44,8 @@ from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import POLICIES, fixed_policies
+from savmarl.policies.algorithms import ALGORITHM_NAMES, STUDY_ALGORITHMS
 from savmarl.validation import check_choice
-from savmarl.vocabulary import ALGORITHMS, STUDY_ALGORITHMS
 
 BASELINES = ("imbalance", "lp", "stay")
 REFERENCE = "imbalance"
@@ -62,7 +62,9 @@ DESCRIPTION = (
 class Args(ExperimentArgs):
     """exp2's options."""
 
-    algorithms: tuple[str, ...] = field(default=STUDY_ALGORITHMS, metadata={"choices": ALGORITHMS})
+    algorithms: tuple[str, ...] = field(
+        default=STUDY_ALGORITHMS, metadata={"choices": ALGORITHM_NAMES}
+    )
     """The learners: the study's three by default; ppo and vdn too."""
     baselines: tuple[str, ...] = field(
         default=BASELINES, metadata={"choices": tuple(fixed_policies())}
@@ -79,7 +81,7 @@ class Args(ExperimentArgs):
         if self.seeds < BEST_SEEDS:
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
-            check_choice("algorithms", algorithm, ALGORITHMS)
+            check_choice("algorithms", algorithm, ALGORITHM_NAMES)
         check_baselines("baselines", self.baselines)
         if REFERENCE not in self.baselines:
             object.__setattr__(self, "baselines", (REFERENCE, *self.baselines))

@@ -45,11 +45,12 @@ from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
 from savmarl.policies import POLICIES, PolicyContext, make_policy
+from savmarl.policies.algorithms import ALGORITHM_NAMES
 from savmarl.scenario import HOURS_PER_WEEK, get_builtin, list_scenarios, load_scenario
 from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
-from savmarl.vocabulary import ALGORITHMS, SHARING
+from savmarl.vocabulary import SHARING
 
 KINDS = ("train", "baseline")
 SPEC_OWNED = ("algorithm", "sharing", "weeks", "seed")
@@ -102,8 +103,8 @@ class RunSpec:
 
     def __post_init__(self) -> None:
         check_choice("kind", self.kind, KINDS)
-        if self.kind == "train" and self.method not in ALGORITHMS:
-            raise ConfigError("method", self.method, f"a learner, one of {ALGORITHMS}")
+        if self.kind == "train" and self.method not in ALGORITHM_NAMES:
+            raise ConfigError("method", self.method, f"a learner, one of {ALGORITHM_NAMES}")
         if self.kind == "baseline" and self.method not in POLICIES:
             raise ConfigError("method", self.method, f"a policy, one of {tuple(POLICIES)}")
         check_choice("sharing", self.sharing, SHARING)

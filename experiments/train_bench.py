@@ -18,7 +18,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from savmarl.vocabulary import ALGORITHMS, DECISIONS, NETWORKS
+from savmarl.policies.algorithms import ALGORITHM_NAMES
+from savmarl.vocabulary import DECISIONS, NETWORKS
 
 
 def _timed(owner: type, name: str, into: dict[str, float], key: str) -> Callable[[], None]:
@@ -108,7 +109,7 @@ def measure(
 def main(argv: list[str] | None = None) -> int:
     """Parse the options and print the figures."""
     parser = argparse.ArgumentParser(prog="python -m savmarl.experiments.train_bench")
-    parser.add_argument("algorithm", choices=ALGORITHMS)
+    parser.add_argument("algorithm", choices=ALGORITHM_NAMES)
     parser.add_argument("--weeks", type=int, default=100)
     parser.add_argument("--scenario", default="atlanta21")
     parser.add_argument("--decision", default="destination", choices=DECISIONS)

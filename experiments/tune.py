@@ -1,7 +1,8 @@
 """Hyperparameter search for one learner with Optuna: TPE sampling, median pruning.
 
-Recipe: each trial draws a configuration from the algorithm's search space (`SEARCH_SPACES`,
-documented in docs/learners.md), trains it on the scenario for ``weeks`` weeks, and every
+Recipe: each trial draws a configuration from the algorithm's search space (its registry
+entry's ``search_space``, documented in docs/learners.md), trains it on the scenario for
+``weeks`` weeks, and every
 ``eval_every`` weeks and at the end evaluates the greedy (mode) policy on ``eval_weeks``
 tuning weeks from the validation stream (`policies.training.validation_seeds`), whose env
 seeds never occur among the trial's training weeks nor among the evaluation weeks. The objective
@@ -44,13 +45,13 @@ from savmarl.io import (
     write_csv_atomic,
     write_text_atomic,
 )
+from savmarl.policies.algorithms import ALGORITHM_NAMES, ALGORITHMS, check_supported
 from savmarl.policies.settings import LEARNING_ENV
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, load_scenario
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import (
     ACTION_KINDS,
-    ALGORITHMS,
     BACKENDS,
     DECISIONS,
     NETWORKS,
@@ -64,40 +65,6 @@ BEST_FILE = "best.toml"
 SETTINGS_BEFORE_RECORDED = {"observation": "study", "reward": "paper"}
 """What the studies made before a study recorded these settings ran on: the env's defaults,
 the study's observation and reward."""
-
-# ---------------------------------------------------------------- search spaces
-# name -> ("float" | "int", low, high, log) or ("categorical", choices); documented in
-# docs/learners.md. ``hidden`` is drawn as text ("120,120") and read back as a tuple.
-COMMON = {
-    "learning_rate": ("float", 1e-4, 1e-2, True),
-    "gamma": ("float", 0.5, 0.99, False),
-    "reward_scale": ("float", 0.01, 1.0, True),
-    "hidden": ("categorical", ("64,64", "120,120", "256,256")),
-}
-DQN_SPACE = {
-    **COMMON,
-    "batch_size": ("categorical", (32, 64, 128)),
-    "target_update_every": ("int", 100, 2000, True),
-    "epsilon_fraction": ("float", 0.05, 0.5, False),
-    "epsilon_end": ("float", 0.01, 0.2, True),
-}
-SEARCH_SPACES: dict[str, dict[str, tuple]] = {
-    "dqn": DQN_SPACE,
-    "ddqn": DQN_SPACE,
-    "vdn": DQN_SPACE,
-    "reinforce": {**COMMON, "baseline": ("categorical", ("none", "hour", "value"))},
-    "ppo": {
-        **COMMON,
-        "rollout_hours": ("categorical", (24, 84, 168)),
-        "ppo_epochs": ("int", 2, 15, False),
-        "minibatch_size": ("categorical", (24, 42, 84)),
-        "clip_range": ("float", 0.1, 0.3, False),
-        "gae_lambda": ("float", 0.8, 1.0, False),
-        "entropy_coef": ("float", 1e-4, 0.05, True),
-        "value_coef": ("float", 0.25, 1.0, False),
-    },
-}
-"""Each algorithm's search space (docs/learners.md)."""
 
 
 def suggest(trial, space: dict[str, tuple]) -> dict[str, Any]:
@@ -157,7 +124,7 @@ class TuneArgs:
     """Fixed `LearnerConfig` values for every trial, besides the tuned ones."""
 
     def __post_init__(self) -> None:
-        check_choice("algorithm", self.algorithm, ALGORITHMS)
+        check_choice("algorithm", self.algorithm, ALGORITHM_NAMES)
         check_choice("sharing", self.sharing, SHARING)
         check_choice("network", self.network, NETWORKS)
         check_choice("decision", self.decision, DECISIONS)
@@ -169,8 +136,9 @@ class TuneArgs:
         for name in ("trials", "weeks", "eval_every", "eval_weeks", "workers"):
             check_integer(name, getattr(self, name), 1)
         check_integer("seed", self.seed, 0)
-        if self.decision != "destination" and self.algorithm != "ppo":
-            raise ConfigError("decision", self.decision, "'destination' unless algorithm='ppo'")
+        check_supported(
+            self.algorithm, decision=self.decision, sharing=self.sharing, network=self.network
+        )
         if self.backend == "local" and self.workers != 1:
             raise ConfigError("workers", self.workers, "1 with --backend local")
         if self.address is not None and self.backend != "ray":
@@ -270,14 +238,16 @@ def _pruner(optuna):
 def make_objective(args: TuneArgs, out: Path) -> Callable:
     """The objective of one trial: train, evaluate, report, maybe prune; the last cost."""
     optuna = _optuna()
-    from savmarl.policies.learners import TrainingError
+    from savmarl.policies.learning import TrainingError
     from savmarl.policies.records import write_weeks_csv
     from savmarl.policies.seeds import training_seeds, validation_seeds
     from savmarl.policies.training import train
 
     scenario = load_scenario(args.scenario)
     # a value the user fixed is not searched
-    space = {k: v for k, v in SEARCH_SPACES[args.algorithm].items() if k not in args.extra}
+    space = {
+        k: v for k, v in ALGORITHMS[args.algorithm].search_space.items() if k not in args.extra
+    }
     # the tuning weeks: the validation stream's, never a training or an evaluation week
     seeds = validation_seeds(args.eval_weeks, training_seeds(args.seed, args.weeks))
 
@@ -365,7 +335,7 @@ def run_trials(args: TuneArgs, out: str, count: int) -> int:
 
     torch.set_num_threads(1)
     optuna = _optuna()
-    from savmarl.policies.learners import TrainingError
+    from savmarl.policies.learning import TrainingError
 
     study = _open_study(optuna, args, Path(out))
     study.optimize(make_objective(args, Path(out)), n_trials=count, catch=(TrainingError,))

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from savmarl.errors import ConfigError
+from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.policies.base import Policy, PolicyContext
 
 
@@ -79,13 +80,11 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
             "savmarl.policies.rebalancing:OraclePolicy",
             summary="the same, simulated on the actual coming clients: an upper reference",
         ),
-        "dqn": PolicyEntry("savmarl.policies.learned:DQNPolicy", True, "a trained DQN"),
-        "ddqn": PolicyEntry("savmarl.policies.learned:DoubleDQNPolicy", True, "a trained DDQN"),
-        "reinforce": PolicyEntry(
-            "savmarl.policies.learned:ReinforcePolicy", True, "a trained REINFORCE policy"
-        ),
-        "ppo": PolicyEntry("savmarl.policies.ppo:PPOPolicy", True, "a trained PPO actor"),
-        "vdn": PolicyEntry("savmarl.policies.learned:VDNPolicy", True, "a trained VDN"),
+        # every learner's trained policy, from its registry entry
+        **{
+            name: PolicyEntry(entry.policy, trained=True, summary=entry.summary)
+            for name, entry in ALGORITHMS.items()
+        },
     }
 )
 """Registered name -> `PolicyEntry`."""
@@ -107,11 +106,12 @@ def fixed_policies() -> list[str]:
 
 
 def policy_class(name: str) -> type[Policy]:
-    """The class registered as ``name``."""
+    """The class registered as ``name`` (a trained policy's: its algorithm's own class)."""
     if name not in POLICIES:
         raise ConfigError("policy", name, f"one of: {', '.join(POLICIES)}")
     module, attribute = POLICIES[name].target.split(":")
-    return getattr(importlib.import_module(module), attribute)
+    found = getattr(importlib.import_module(module), attribute)
+    return found.of(name) if POLICIES[name].trained else found
 
 
 def make_policy(name: str, context: PolicyContext) -> Policy:

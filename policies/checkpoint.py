@@ -19,13 +19,16 @@ import numpy as np
 import torch
 
 from savmarl.envs.core import EnvConfig
+from savmarl.envs.planner import observation_size, stay_actions
 from savmarl.errors import ConfigError, SavmarlError, error_cause
 from savmarl.io import atomic_output, make_folder
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.factory import make_learner
+from savmarl.policies.learning import Learner
 from savmarl.policies.records import EvalRecord, WeekRecord
 from savmarl.scenario import Scenario
 from savmarl.validation import check_choice
-from savmarl.vocabulary import OBSERVATIONS
+from savmarl.vocabulary import DECISIONS, OBSERVATIONS
 
 CHECKPOINT_FORMAT = 1
 
@@ -292,3 +295,44 @@ def check_compatible(
                 f"{name} (resuming {path})", value, f"{before!r}, as when it was made (train "
                 "into a new folder to change it)",
             )  # fmt: skip
+
+
+def load_trained(
+    path: str | os.PathLike | None, algorithm: str, context_table: np.ndarray, scenario: Scenario
+) -> tuple[Learner, str, str]:
+    """The learner of ``algorithm``'s checkpoint at ``path``, ready to act, with the
+    observation and the decision it learnt on: the one loader of every trained policy.
+
+    The learner acts with the network its run chose on validation weeks where it chose one,
+    its last otherwise. A checkpoint of another algorithm, of other sizes than the action
+    table ``context_table``, or of another observation's width is one `ConfigError`.
+    """
+    if path is None:
+        raise ConfigError(
+            "checkpoint", None, f"a checkpoint path for policy {algorithm!r} (savmarl train)"
+        )
+    saved = load_checkpoint(path)
+    config = LearnerConfig.from_dict({**saved["config"], "device": "cpu"})
+    if config.algorithm != algorithm:
+        raise ConfigError(
+            "checkpoint", str(path), f"a {algorithm} checkpoint, not {config.algorithm}"
+        )
+    n, width = context_table.shape
+    if (saved["n_zones"], saved["n_actions"]) != (n, width):
+        raise ConfigError(
+            "checkpoint", str(path),
+            f"a network for {n} zones x {width} actions, not {saved['n_zones']} x "
+            f"{saved['n_actions']} (check --scenario, --actions and --k)",
+        )  # fmt: skip
+    observation = saved_observation(saved)
+    # checkpoints from before the Box decisions were trained on "destination"
+    decision = saved.get("decision", "destination")
+    check_choice("decision", decision, DECISIONS)
+    learner = make_learner(
+        n, width, config, observation_size(n, observation), stay_actions(context_table),
+        decision=decision, scenario=scenario,
+    )  # fmt: skip
+    restore_learner(path, saved, learner)
+    use_selected_network(path, saved, learner)
+    learner.network.eval()
+    return learner, observation, decision

@@ -7,9 +7,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from savmarl.errors import ConfigError
+from savmarl.policies.algorithms import ALGORITHM_NAMES, check_supported
 from savmarl.scenario import HOURS_PER_WEEK
 from savmarl.validation import check_choice, check_flag, check_integer, check_number
-from savmarl.vocabulary import ALGORITHMS, NETWORKS, REINFORCE_BASELINES, SHARING
+from savmarl.vocabulary import NETWORKS, REINFORCE_BASELINES, SHARING
 
 
 @dataclass(frozen=True)
@@ -22,7 +23,8 @@ class LearnerConfig:
     """
 
     algorithm: str = "dqn"
-    """``"dqn"``, ``"ddqn"`` (Double DQN) or ``"reinforce"``."""
+    """A registered algorithm (`savmarl.policies.algorithms.ALGORITHMS`): ``"dqn"``,
+    ``"ddqn"`` (Double DQN), ``"reinforce"``, ``"ppo"`` or ``"vdn"``."""
     sharing: str = "centralised"
     """``"centralised"`` (the study's planner), ``"shared"`` or ``"independent"`` per zone."""
     weeks: int = 100
@@ -97,7 +99,7 @@ class LearnerConfig:
     """PPO with ``network="graph"``: a zone's edges go to its nearest zones by travel time."""
 
     def __post_init__(self) -> None:
-        check_choice("algorithm", self.algorithm, ALGORITHMS)
+        check_choice("algorithm", self.algorithm, ALGORITHM_NAMES)
         check_choice("sharing", self.sharing, SHARING)
         if self.device not in ("cpu", "cuda") and not str(self.device).startswith("cuda:"):
             raise ConfigError("device", self.device, "'cpu' or 'cuda'")
@@ -136,9 +138,8 @@ class LearnerConfig:
         check_number("entropy_coef", self.entropy_coef, 0.0)
         check_number("value_coef", self.value_coef, 0.0, open_low=True)
         check_choice("network", self.network, NETWORKS)
+        check_supported(self.algorithm, network=self.network)
         if self.network == "graph":
-            if self.algorithm != "ppo":
-                raise ConfigError("network", self.network, "'mlp' unless algorithm='ppo'")
             if self.sharing == "independent":
                 raise ConfigError(
                     "sharing", self.sharing, "'centralised' or 'shared' with network='graph' "

@@ -2,85 +2,43 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from savmarl.envs.planner import observation_size
-from savmarl.errors import ConfigError
+from savmarl.policies.algorithms import algorithm
 from savmarl.policies.base import Policy, PolicyContext
-from savmarl.policies.checkpoint import (
-    load_checkpoint,
-    restore_learner,
-    saved_observation,
-    use_selected_network,
-)
-from savmarl.policies.config import LearnerConfig
-from savmarl.policies.factory import make_learner
+from savmarl.policies.checkpoint import load_trained
 
 
-class LearnedPolicy(Policy):
-    """A DQN, Double DQN or REINFORCE network from ``context.checkpoint``: the one its run
-    chose on validation weeks where it chose one, its last otherwise.
+class TrainedPolicy(Policy):
+    """A trained network from ``context.checkpoint``: the one its run chose on validation
+    weeks where it chose one, its last otherwise (`savmarl.policies.checkpoint.load_trained`).
 
-    DQNs take each zone's best allowed action; REINFORCE takes each zone's most probable one.
+    It acts greedily: the DQNs take each zone's best allowed action, REINFORCE and PPO their
+    policy's mode (a Dirichlet's mean under the Box decisions). It reads the observation and
+    runs the env under the decision its run learnt on. `of` gives the class of one algorithm,
+    which ``make_policy`` builds.
     """
 
-    algorithm = ""
+    algorithm: ClassVar[str] = ""
 
     def __init__(self, context: PolicyContext) -> None:
         super().__init__(context)
-        if context.checkpoint is None:
-            raise ConfigError(
-                "checkpoint", None, f"a checkpoint path for policy {self.name!r} (savmarl train)"
-            )
-        saved = load_checkpoint(context.checkpoint)
-        config = LearnerConfig.from_dict({**saved["config"], "device": "cpu"})
-        if config.algorithm != self.algorithm:
-            raise ConfigError(
-                "checkpoint", str(context.checkpoint), f"a {self.algorithm} checkpoint, "
-                f"not {config.algorithm}",
-            )  # fmt: skip
-        n, width = context.action_table.shape
-        if (saved["n_zones"], saved["n_actions"]) != (n, width):
-            raise ConfigError(
-                "checkpoint", str(context.checkpoint),
-                f"a network for {n} zones x {width} actions, not {saved['n_zones']} x "
-                f"{saved['n_actions']} (check --scenario, --actions and --k)",
-            )  # fmt: skip
-        self.observation = saved_observation(saved)
-        state_dim = observation_size(n, self.observation)
-        self.learner = make_learner(n, width, config, state_dim)
-        restore_learner(context.checkpoint, saved, self.learner)
-        use_selected_network(context.checkpoint, saved, self.learner)
-        self.learner.network.eval()
+        self.learner, self.observation, self.decision = load_trained(
+            context.checkpoint, self.algorithm, context.action_table, context.scenario
+        )
+
+    @classmethod
+    @functools.cache
+    def of(cls, name: str) -> type[TrainedPolicy]:
+        """The policy class of algorithm ``name``'s checkpoints."""
+        label = algorithm(name).label.replace(" ", "")
+        return type(f"{label}Policy", (cls,), {"name": name, "algorithm": name})
 
     def act(
         self, observation: np.ndarray, action_mask: np.ndarray, info: Mapping[str, Any]
     ) -> np.ndarray:
         return self.learner.greedy(observation, action_mask)
-
-
-class DQNPolicy(LearnedPolicy):
-    """A trained DQN."""
-
-    name = algorithm = "dqn"
-
-
-class DoubleDQNPolicy(LearnedPolicy):
-    """A trained Double DQN."""
-
-    name = algorithm = "ddqn"
-
-
-class ReinforcePolicy(LearnedPolicy):
-    """A trained REINFORCE policy."""
-
-    name = algorithm = "reinforce"
-
-
-class VDNPolicy(LearnedPolicy):
-    """A trained VDN: each zone's best allowed action by its own head."""
-
-    name = algorithm = "vdn"

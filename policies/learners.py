@@ -12,30 +12,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from savmarl.errors import SavmarlError
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.learning import TorchLearner, as_array, check_finite, make_adam
 from savmarl.policies.networks import ZoneNetwork, masked, mlp
 from savmarl.policies.replay import ReplayBuffer
-
-
-class TrainingError(SavmarlError, RuntimeError):
-    """Training produced a non-finite loss or reward."""
-
-
-def check_finite(value: float, what: str, step: int) -> None:
-    """Stop training with a clear error if ``value`` is NaN or infinite."""
-    if not np.isfinite(value):
-        raise TrainingError(f"{what} is {value} at training step {step}; training stopped")
-
-
-def as_array(value: Any, dtype: Any) -> np.ndarray:
-    """A saved array (a tensor, or a numpy array in older checkpoints) as numpy, exactly."""
-    if isinstance(value, torch.Tensor):
-        value = value.detach().cpu().numpy()
-    array = np.asarray(value)
-    if array.dtype != np.dtype(dtype):
-        raise ValueError(f"an array of dtype {array.dtype}, expected {np.dtype(dtype)}")
-    return array.copy()
 
 
 # ---------------------------------------------------------------- targets and losses
@@ -91,17 +71,6 @@ def reinforce_advantages(
     return advantages, baseline + rate * (returns - baseline)
 
 
-def make_adam(parameters, learning_rate: float) -> torch.optim.Adam:
-    """Adam with its fused kernel (one call for every tensor: about a third faster than the
-    per-tensor loop for these small networks), or the multi-tensor one where fused is not
-    available."""
-    parameters = list(parameters)
-    try:
-        return torch.optim.Adam(parameters, lr=learning_rate, fused=True)
-    except (RuntimeError, TypeError, ValueError):
-        return torch.optim.Adam(parameters, lr=learning_rate, foreach=True)
-
-
 STAY_MARGIN = 1.0
 """The output bias by which "stay" starts ahead of each zone's other actions."""
 STAY_SHRINK = 0.01
@@ -110,8 +79,9 @@ state moves the initial outputs by far less than the margin."""
 
 
 # ---------------------------------------------------------------- learners
-class _Learner:
-    """The network, its optimiser and the learner's own generator; see `state_dict`."""
+class ZoneLearner(TorchLearner):
+    """A learner over `ZoneNetwork`'s per-zone outputs (B, n, A): DQN, Double DQN, VDN and
+    REINFORCE."""
 
     def __init__(
         self,
@@ -123,34 +93,21 @@ class _Learner:
         stay: np.ndarray | None = None,
         zone_bias: bool = False,
     ) -> None:
-        self.config = config
-        self.n_zones, self.n_actions = n_zones, n_actions
-        self.state_dim = 3 * n_zones if state_dim is None else state_dim
-        """Width of the global state the learner reads (3n: the study's observation)."""
-        self.device = torch.device(config.device)
+        super().__init__(n_zones, n_actions, config, state_dim)
         self.zone_bias = zone_bias
-        # initialise from the run's seed without touching torch's global generator
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(config.seed)
-            self.network = ZoneNetwork(
+        network = self.seeded(
+            lambda: ZoneNetwork(
                 n_zones, n_actions, sharing, config.hidden, self.state_dim, zone_bias
             )
+        )
         if zone_bias:
             # "stay" is action 0 of a nearest-zones table; a caller with another table says so
             stay = np.zeros(n_zones, np.int64) if stay is None else np.asarray(stay)
             with torch.no_grad():
-                self.network.zone_bias[torch.arange(n_zones), torch.as_tensor(stay)] = STAY_MARGIN
-                for parameter in self.network.body[-1].parameters():
+                network.zone_bias[torch.arange(n_zones), torch.as_tensor(stay)] = STAY_MARGIN
+                for parameter in network.body[-1].parameters():
                     parameter.mul_(STAY_SHRINK)
-        self.network.to(self.device)
-        self.optimizer = make_adam(self.network.parameters(), config.learning_rate)
-        self.rng = np.random.default_rng(config.seed)
-        self.steps = 0
-        self.updates = 0
-        self.last_loss = float("nan")
-
-    def _tensor(self, array: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-        return torch.as_tensor(array, dtype=dtype, device=self.device)
+        self.set_network(network)
 
     def _outputs(self, state: np.ndarray) -> torch.Tensor:
         with torch.no_grad():
@@ -161,35 +118,12 @@ class _Learner:
         values = masked(self._outputs(state), self._tensor(mask, torch.int8))
         return values.argmax(dim=1).cpu().numpy()
 
-    def _step_optimizer(self, loss: torch.Tensor) -> None:
-        self.last_loss = float(loss.detach())
-        check_finite(self.last_loss, "the loss", self.steps)
-        self.optimizer.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.network.parameters(), self.config.max_grad_norm)
-        self.optimizer.step()
-        self.updates += 1
 
-    def state_dict(self) -> dict[str, Any]:
-        """Networks, optimiser, generator, counters: everything resuming needs."""
-        return {
-            "network": self.network.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "rng": self.rng.bit_generator.state,
-            "steps": self.steps,
-            "updates": self.updates,
-        }
+class DQNLearner(ZoneLearner):
+    """DQN with a target network and a replay buffer."""
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what `state_dict` saved."""
-        self.network.load_state_dict(state["network"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.rng.bit_generator.state = state["rng"]
-        self.steps, self.updates = state["steps"], state["updates"]
-
-
-class DQNLearner(_Learner):
-    """DQN with a target network and a replay buffer; Double DQN with ``algorithm="ddqn"``."""
+    double: bool = False
+    """Double DQN: the online network chooses the next action, the target network values it."""
 
     def __init__(
         self,
@@ -203,18 +137,17 @@ class DQNLearner(_Learner):
         favoured at the start under ``config.start_from_stay``."""
         bias = config.start_from_stay
         super().__init__(n_zones, n_actions, config, config.sharing, state_dim, stay, bias)
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(config.seed)
-            self.target = ZoneNetwork(
+        self.target = self.seeded(
+            lambda: ZoneNetwork(
                 n_zones, n_actions, config.sharing, config.hidden, self.state_dim, bias
             )
-        self.target.to(self.device)
+        ).to(self.device)
         self.target.load_state_dict(self.network.state_dict())
         self.buffer = ReplayBuffer(config.buffer_size, self.state_dim, n_zones, n_actions)
         self.total_steps = config.weeks * config.episode_hours
 
-    def epsilon(self) -> float:
-        """Exploration rate now: linear decay over ``epsilon_fraction`` of the run."""
+    def exploration(self) -> float:
+        """Epsilon now: linear decay over ``epsilon_fraction`` of the run."""
         c = self.config
         span = max(1.0, c.epsilon_fraction * self.total_steps)
         progress = min(1.0, self.steps / span)
@@ -223,7 +156,7 @@ class DQNLearner(_Learner):
     def act(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """epsilon-greedy per zone over the allowed actions."""
         actions = self.greedy(state, mask)
-        explore = self.rng.random(self.n_zones) < self.epsilon()
+        explore = self.rng.random(self.n_zones) < self.exploration()
         keys = np.where(mask == 1, self.rng.random(mask.shape), -1.0)
         return np.where(explore, keys.argmax(axis=1), actions)
 
@@ -251,7 +184,7 @@ class DQNLearner(_Learner):
         states = self._tensor(batch["states"])
         next_states = self._tensor(batch["next_states"])
         actions = self._tensor(batch["actions"], torch.int64)
-        double = self.config.algorithm == "ddqn"
+        double = self.double
         if double:  # one pass of the online network over both halves of the batch
             both = self.network(torch.cat([states, next_states]))
             online, next_online = both[: len(states)], both[len(states) :].detach()
@@ -265,7 +198,7 @@ class DQNLearner(_Learner):
                 self._tensor(batch["rewards"]), next_online, next_target,
                 self._tensor(batch["next_masks"], torch.int8), self.config.gamma, double,
             )  # fmt: skip
-        self._step_optimizer(F.smooth_l1_loss(q, targets))
+        self.step_optimizer(F.smooth_l1_loss(q, targets))
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
@@ -279,7 +212,14 @@ class DQNLearner(_Learner):
         self.buffer.load_state_dict(state["buffer"])
 
 
-class ReinforceLearner(_Learner):
+class DoubleDQNLearner(DQNLearner):
+    """Double DQN (van Hasselt et al. 2016): DQN with the online network's choice of the next
+    action, valued by the target network."""
+
+    double = True
+
+
+class ReinforceLearner(ZoneLearner):
     """REINFORCE: a softmax policy per zone, learnt from whole episodes' returns to go.
 
     Once ``episodes_per_batch`` episodes are gathered, their returns to go are computed over
@@ -306,9 +246,8 @@ class ReinforceLearner(_Learner):
         self._pending: list[dict[str, np.ndarray]] = []
         self.value: torch.nn.Module | None = None
         if config.baseline == "value":
-            with torch.random.fork_rng(devices=[]):
-                torch.manual_seed(config.seed + 1)  # apart from the policy's initialisation
-                self.value = mlp((self.state_dim, *config.hidden, 1))
+            # seeded apart from the policy's initialisation
+            self.value = self.seeded(lambda: mlp((self.state_dim, *config.hidden, 1)), 1)
             self.value.to(self.device)
             self.value_optimizer = make_adam(self.value.parameters(), config.learning_rate)
 
@@ -380,7 +319,7 @@ class ReinforceLearner(_Learner):
                 log_probs = torch.log_softmax(logits, dim=2)
                 chosen = self._tensor(episode["actions"][chunk], torch.int64).unsqueeze(2)
                 joint = log_probs.gather(2, chosen).squeeze(2).sum(dim=1)  # zones independent
-                self._step_optimizer(reinforce_loss(joint, self._tensor(advantages[chunk])))
+                self.step_optimizer(reinforce_loss(joint, self._tensor(advantages[chunk])))
                 if self.value is not None:
                     self._fit_value(states, returns[chunk])
 

@@ -25,19 +25,17 @@ The surrogate, GAE and the distributions' densities are plain functions, checked
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from savmarl.envs.planner import observation_size, stay_actions
 from savmarl.errors import ConfigError
-from savmarl.policies.base import Policy, PolicyContext
 from savmarl.policies.config import LearnerConfig
-from savmarl.policies.learners import check_finite
+from savmarl.policies.learning import TorchLearner
 from savmarl.policies.networks import _mlp, _ZoneLinear, masked
+from savmarl.scenario import Scenario
 from savmarl.vocabulary import DECISIONS
 
 MIN_CONCENTRATION = 0.1
@@ -213,12 +211,16 @@ class ActorCritic(nn.Module):
 
 
 # ---------------------------------------------------------------- the learner
-class PPOLearner:
-    """PPO for one of the env's decisions; the interface of `savmarl.policies.learners`.
+class PPOLearner(TorchLearner):
+    """PPO for one of the env's decisions (the `savmarl.policies.learning.Learner` interface).
 
     ``act`` and ``greedy`` return the action as the env takes it: (n,) indices for
     ``"destination"``, (n, A) weights for ``"distribution"``, (n,) shares for ``"rebalance"``.
     """
+
+    fused_adam = False
+    """torch's per-tensor Adam, as PPO has always had: the fused kernel moves the loss in its
+    last bits, so the shipped tuned PPO's results would change with it."""
 
     def __init__(
         self,
@@ -237,31 +239,29 @@ class PPOLearner:
             raise ConfigError("decision", decision, f"one of {DECISIONS}")
         if config.network == "graph" and adjacency is None:
             raise ConfigError("network", "graph", "a zone adjacency (make_learner builds it)")
-        self.config = config
-        self.n_zones, self.n_actions = n_zones, n_actions
-        self.state_dim, self.decision = int(state_dim), decision
-        self.device = torch.device(config.device)
+        super().__init__(n_zones, n_actions, config, state_dim)
+        self.decision = decision
         width = 1 if decision == "rebalance" else n_actions
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(config.seed)
-            if config.network == "graph":
-                from savmarl.policies.graph import GraphActorCritic
+        if config.network == "graph":
+            from savmarl.policies.graph import GraphActorCritic
 
-                self.network = GraphActorCritic(
+            network = self.seeded(
+                lambda: GraphActorCritic(
                     n_zones, self.state_dim, width, adjacency, config.hidden, config.graph_layers
                 )
-            else:
-                self.network = ActorCritic(
-                    n_zones, self.state_dim, width, config.sharing, config.hidden
-                )
-            # a small last actor layer starts every zone near its uniform policy; a Dirichlet
-            # starts at concentrations of INITIAL_CONCENTRATION
-            start = 0.0 if decision == "destination" else _inverse_softplus(INITIAL_CONCENTRATION)
-            with torch.no_grad():
-                for layer in self.network.output_layers():
-                    layer.weight.mul_(0.01)
-                    layer.bias.fill_(start)
-        self.network.to(self.device)
+            )
+        else:
+            network = self.seeded(
+                lambda: ActorCritic(n_zones, self.state_dim, width, config.sharing, config.hidden)
+            )
+        # a small last actor layer starts every zone near its uniform policy; a Dirichlet
+        # starts at concentrations of INITIAL_CONCENTRATION
+        start = 0.0 if decision == "destination" else _inverse_softplus(INITIAL_CONCENTRATION)
+        with torch.no_grad():
+            for layer in network.output_layers():
+                layer.weight.mul_(0.01)
+                layer.bias.fill_(start)
+        self.set_network(network)
         stay = np.zeros(n_zones, np.int64) if stay is None else np.asarray(stay, np.int64)
         self.stay_offset = self._tensor(self._initial_offset(width, stay))
         """(n, width) added to the actor's outputs: a fixed prior, learnt around like a bias."""
@@ -271,15 +271,31 @@ class PPOLearner:
         self.critic_parameters = [
             p for name, p in self.network.named_parameters() if name.startswith("critic")
         ]
-        self.optimizer = torch.optim.Adam(self.network.parameters(), lr=config.learning_rate)
-        self.rng = np.random.default_rng(config.seed)
-        self.steps = 0
-        self.updates = 0
-        self.last_loss = float("nan")
         # the running rollout; rollouts end with episodes, where checkpoints are taken, so it
         # is never part of a checkpoint
         self._rollout: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, bool]]
         self._rollout = []
+
+    @classmethod
+    def build(
+        cls, n_zones: int, n_actions: int, config: LearnerConfig, *, state_dim: int | None,
+        stay: np.ndarray | None, decision: str, scenario: Scenario | None,
+    ) -> PPOLearner:  # fmt: skip
+        """A PPO learner for an env of these sizes, its graph network over ``scenario``'s
+        zones (`savmarl.policies.factory.make_learner`)."""
+        if state_dim is None:
+            raise ConfigError("state_dim", None, "the length of the env's state, for PPO")
+        adjacency = None
+        if config.network == "graph":
+            from savmarl.policies.graph import zone_adjacency
+
+            if scenario is None:
+                raise ConfigError("scenario", None, "the scenario whose zone graph PPO runs on")
+            adjacency = zone_adjacency(scenario, config.graph_neighbours)
+        return cls(
+            n_zones, n_actions, config, state_dim=state_dim, decision=decision,
+            adjacency=adjacency, stay=stay,
+        )  # fmt: skip
 
     def _initial_offset(self, width: int, stay: np.ndarray) -> np.ndarray:
         """Under ``start_from_stay``, what makes each zone start by mostly staying, as the
@@ -302,9 +318,6 @@ class PPOLearner:
         return offset
 
     # --- acting
-    def _tensor(self, array: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-        return torch.as_tensor(array, dtype=dtype, device=self.device)
-
     def _outputs(self, state: np.ndarray) -> torch.Tensor:
         with torch.no_grad():
             return self.network.policy_outputs(self._tensor(state[None]))[0] + self.stay_offset
@@ -412,99 +425,18 @@ class PPOLearner:
                     + c.value_coef * value_loss
                     - (c.entropy_coef * entropy.mean().float())
                 )
-                self._step(loss)
-
-    def _step(self, loss: torch.Tensor) -> None:
-        self.last_loss = float(loss.detach())
-        check_finite(self.last_loss, "the loss", self.steps)
-        self.optimizer.zero_grad()
-        loss.backward()
-        # actor and critic apart: the critic's errors (values of about -100) must not shrink
-        # the actor's steps
-        for group in (self.actor_parameters, self.critic_parameters):
-            torch.nn.utils.clip_grad_norm_(group, self.config.max_grad_norm)
-        self.optimizer.step()
-        self.updates += 1
+                # actor and critic clipped apart: the critic's errors (values of about -100)
+                # must not shrink the actor's steps
+                self.step_optimizer(loss, (self.actor_parameters, self.critic_parameters))
 
     # --- checkpoints
     def state_dict(self) -> dict[str, Any]:
         """Network, optimiser, generator, counters and the sizes it was built for."""
-        return {
-            "network": self.network.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "rng": self.rng.bit_generator.state,
-            "steps": self.steps,
-            "updates": self.updates,
-            "state_dim": self.state_dim,
-            "decision": self.decision,
-        }
+        return {**super().state_dict(), "state_dim": self.state_dim, "decision": self.decision}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore what `state_dict` saved; a checkpoint of other sizes is a `ValueError`."""
         for key, mine in (("state_dim", self.state_dim), ("decision", self.decision)):
             if state.get(key) != mine:
                 raise ValueError(f"learner.{key} is {state.get(key)!r}, expected {mine!r}")
-        self.network.load_state_dict(state["network"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.rng.bit_generator.state = state["rng"]
-        self.steps, self.updates = state["steps"], state["updates"]
-
-
-# ---------------------------------------------------------------- as a policy
-class PPOPolicy(Policy):
-    """A trained PPO actor from ``context.checkpoint``, acting by its mode (its mean for the
-    Dirichlet decisions). Its ``decision`` is the one it was trained on."""
-
-    name = algorithm = "ppo"
-
-    def __init__(self, context: PolicyContext) -> None:
-        super().__init__(context)
-        from savmarl.policies.checkpoint import (
-            load_checkpoint,
-            restore_learner,
-            saved_observation,
-            use_selected_network,
-        )
-        from savmarl.policies.factory import make_learner
-
-        if context.checkpoint is None:
-            raise ConfigError(
-                "checkpoint", None, f"a checkpoint path for policy {self.name!r} (savmarl train)"
-            )
-        saved = load_checkpoint(context.checkpoint)
-        config = LearnerConfig.from_dict({**saved["config"], "device": "cpu"})
-        if config.algorithm != self.algorithm:
-            raise ConfigError(
-                "checkpoint", str(context.checkpoint), f"a ppo checkpoint, not {config.algorithm}"
-            )
-        n, width = context.action_table.shape
-        if (saved["n_zones"], saved["n_actions"]) != (n, width):
-            raise ConfigError(
-                "checkpoint", str(context.checkpoint),
-                f"a network for {n} zones x {width} actions, not {saved['n_zones']} x "
-                f"{saved['n_actions']} (check --scenario, --actions and --k)",
-            )  # fmt: skip
-        learner_state = saved["learner"]
-        state_dim, decision = learner_state.get("state_dim"), learner_state.get("decision")
-        if not isinstance(state_dim, int) or decision not in DECISIONS:
-            raise ConfigError("checkpoint", str(context.checkpoint), "a PPO checkpoint's sizes")
-        self.observation = saved_observation(saved)
-        if observation_size(n, self.observation) != state_dim:
-            raise ConfigError(
-                "checkpoint", str(context.checkpoint),
-                f"a PPO network of the {self.observation} observation's width, "
-                f"{observation_size(n, self.observation)}, not {state_dim}",
-            )  # fmt: skip
-        self.decision = decision
-        self.learner = make_learner(
-            n, width, config, state_dim=state_dim, stay=stay_actions(context.action_table),
-            decision=decision, scenario=context.scenario,
-        )  # fmt: skip
-        restore_learner(context.checkpoint, saved, self.learner)
-        use_selected_network(context.checkpoint, saved, self.learner)
-        self.learner.network.eval()
-
-    def act(
-        self, observation: np.ndarray, action_mask: np.ndarray, info: Mapping[str, Any]
-    ) -> np.ndarray:
-        return self.learner.greedy(observation, action_mask)
+        super().load_state_dict(state)

@@ -23,7 +23,7 @@ from savmarl.policies.checkpoint import (
 )
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.factory import learner_for_env, make_env
-from savmarl.policies.learners import DQNLearner, check_finite
+from savmarl.policies.learning import check_finite
 from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, mean_cost
 from savmarl.policies.seeds import evaluation_seed, training_seeds, validation_seeds, week_seed
 from savmarl.scenario import Scenario
@@ -120,8 +120,9 @@ def train(
             total += hour_reward
             state, mask = next_state, next_mask
         summary = summarize(hours, scenario.fleet_size)
-        epsilon = learner.epsilon() if isinstance(learner, DQNLearner) else float("nan")
-        record = WeekRecord.from_summary(week, total, summary, epsilon, learner.last_loss)
+        record = WeekRecord.from_summary(
+            week, total, summary, learner.exploration(), learner.last_loss
+        )
         records.append(record)
         if evaluation_due(week + 1, config):
             evaluations += evaluate_learner(view, learner, scenario, week + 1, testing)

@@ -29,15 +29,9 @@ MASK_MODES = ("dict", "info")
 
 RENDER_MODES = ("human", "rgb_array")
 
-STUDY_ALGORITHMS = ("dqn", "ddqn", "reinforce")
-"""The study's learners: DQN, Double DQN and REINFORCE."""
-
-ALGORITHMS = (*STUDY_ALGORITHMS, "ppo", "vdn")
-"""Every learner: the study's, PPO (clipped actor-critic) and VDN (the DQN whose per-zone values
-sum to the joint value)."""
-
 NETWORKS = ("mlp", "graph")
-"""The PPO actor-critic's network: fully connected, or message passing over the zone graph."""
+"""A learner's network: fully connected, or message passing over the zone graph (the learners
+are registered, with the networks each supports, in `savmarl.policies.algorithms`)."""
 REINFORCE_BASELINES = ("none", "hour", "value")
 """What REINFORCE subtracts from its returns: nothing, a per-hour moving average, or a learned
 value of the state (a value head)."""

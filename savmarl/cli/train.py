@@ -24,9 +24,10 @@ from savmarl.io import (
     remove_stale_temporaries,
     write_json_atomic,
 )
+from savmarl.policies.algorithms import ALGORITHM_NAMES
 from savmarl.policies.config import LearnerConfig
 from savmarl.scenario import load_scenario
-from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, DECISIONS, NETWORKS, REWARDS, SHARING
+from savmarl.vocabulary import ACTION_KINDS, DECISIONS, NETWORKS, REWARDS, SHARING
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -40,7 +41,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "validation.csv (with learner.validation_weeks: the weeks the reported network is "
         "chosen on) and config.json.",
     )
-    train.add_argument("algorithm", choices=ALGORITHMS)
+    train.add_argument("algorithm", choices=ALGORITHM_NAMES)
     train.add_argument(
         "--sharing",
         choices=SHARING,

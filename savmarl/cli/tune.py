@@ -7,9 +7,9 @@ import tomllib
 from typing import Any
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
+from savmarl.policies.algorithms import ALGORITHM_NAMES
 from savmarl.vocabulary import (
     ACTION_KINDS,
-    ALGORITHMS,
     BACKENDS,
     DECISIONS,
     NETWORKS,
@@ -30,7 +30,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "the same command again resumes it), best.toml (the best configuration, [learner] keys "
         "of LearnerConfig), trials.csv, trials.png and trials/. Search spaces: docs/learners.md.",
     )
-    tune.add_argument("algorithm", choices=ALGORITHMS)
+    tune.add_argument("algorithm", choices=ALGORITHM_NAMES)
     add_scenario_option(tune)
     tune.add_argument("--trials", type=positive_int, default=20, help="trials in all")
     tune.add_argument("--out", required=True, help="study directory")

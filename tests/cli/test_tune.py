@@ -11,11 +11,11 @@ import pytest
 
 from savmarl import ConfigError
 from savmarl.experiments.tune import (
-    SEARCH_SPACES,
     TuneArgs,
     read_trials_csv,
     tune,
 )
+from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.seeds import EVAL_SEED_OFFSET, training_seeds, validation_seeds
@@ -38,7 +38,7 @@ def test_tuning_weeks_are_neither_training_nor_evaluation_weeks():
     assert validation_seeds(2, {seeds[0]}) == seeds[1:3]
 
 
-@pytest.mark.parametrize("algorithm", sorted(SEARCH_SPACES))
+@pytest.mark.parametrize("algorithm", sorted(ALGORITHMS))
 def test_every_search_space_draws_valid_configurations(algorithm):
     optuna = pytest.importorskip("optuna")
     from savmarl.experiments.tune import suggest
@@ -46,7 +46,7 @@ def test_every_search_space_draws_valid_configurations(algorithm):
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
     for _ in range(20):
         trial = study.ask()
-        LearnerConfig(algorithm=algorithm, **suggest(trial, SEARCH_SPACES[algorithm]))
+        LearnerConfig(algorithm=algorithm, **suggest(trial, ALGORITHMS[algorithm].search_space))
         study.tell(trial, 0.0)
 
 
@@ -161,7 +161,7 @@ def test_set_cannot_override_the_studys_own_options(tmp_path):
 
 
 def test_dqn_cannot_be_tuned_on_a_box_decision(tmp_path):
-    with pytest.raises(ConfigError, match="unless algorithm='ppo'"):
+    with pytest.raises(ConfigError, match="is learnt by ppo"):
         TuneArgs(algorithm="dqn", out=str(tmp_path), decision="rebalance")
 
 

@@ -24,12 +24,12 @@ from savmarl.policies import PolicyContext, make_policy
 from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import (
-    TrainingError,
     discounted_returns,
     dqn_targets,
     reinforce_advantages,
     reinforce_loss,
 )
+from savmarl.policies.learning import TrainingError
 from savmarl.policies.networks import ZoneNetwork
 from savmarl.policies.replay import ReplayBuffer
 from savmarl.policies.settings import LEARNING_ENV

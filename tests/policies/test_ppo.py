@@ -171,7 +171,7 @@ def test_invalid_ppo_settings_are_config_errors(field, value, extra):
 
 def test_the_other_learners_still_refuse_the_box_decisions():
     config = LearnerConfig(algorithm="dqn", weeks=1, episode_hours=2)
-    with pytest.raises(ConfigError, match="PPO also learns"):
+    with pytest.raises(ConfigError, match="is learnt by ppo"):
         train(one_way_city(), config, env=EnvConfig(actions="all", decision="rebalance"))
 
 
