@@ -48,4 +48,4 @@ class VDNLearner(DQNLearner):
                 self._tensor(batch["rewards"]), next_target,
                 self._tensor(batch["next_masks"], torch.int8), self.config.gamma,
             )  # fmt: skip
-        self._step_optimizer(F.smooth_l1_loss(q_total, targets))
+        self.step_optimizer(F.smooth_l1_loss(q_total, targets))
