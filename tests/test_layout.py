@@ -9,7 +9,9 @@ The layers, from the bottom up (README, "Layout"):
 4. ``savmarl.experiments``;
 5. ``savmarl.cli``, the ``savmarl`` command.
 
-Every import counts, including those inside functions: a lazy import upwards is still a cycle.
+Every import counts, including those inside functions: a lazy import upwards is still a cycle,
+and so is a lazy import between two modules of one layer that import each other
+(`test_no_import_cycles`).
 """
 
 from __future__ import annotations
@@ -182,3 +184,79 @@ def test_the_checks_see_an_upward_import(tmp_path):
     assert layer_of("savmarl.sim.core") < layer_of("savmarl.policies")
     planted.write_text('import policies\nTARGET = "experiments.runs:execute"\n')
     assert len(bare_imports(planted)) == 2
+
+
+def import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
+    """savmarl module -> the savmarl modules it imports, lazily or not.
+
+    ``from package import submodule`` is an edge to the submodule alone: Python runs the
+    package's ``__init__`` first, but the statement asks for the submodule.
+    """
+    graph: dict[str, set[str]] = {}
+    for module, path in modules.items():
+        package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+        edges: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                edges |= {alias.name for alias in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*anchor, base] if base else anchor)
+                for alias in node.names:
+                    child = f"{base}.{alias.name}"
+                    edges.add(child if child in modules else base)
+        graph[module] = {name for name in edges if name in modules and name != module}
+    return graph
+
+
+def cycles_of(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected groups of more than one module (Tarjan's algorithm)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        for other in sorted(graph[node]):
+            if other not in index:
+                visit(other)
+                low[node] = min(low[node], low[other])
+            elif other in stack:
+                low[node] = min(low[node], index[other])
+        if low[node] == index[node]:
+            group = []
+            while True:
+                other = stack.pop()
+                group.append(other)
+                if other == node:
+                    break
+            if len(group) > 1:
+                found.append(sorted(group))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return found
+
+
+def test_no_import_cycles():
+    """No two savmarl modules import each other, directly or round a loop, lazily or not."""
+    graph = import_graph(module_files())
+    loops = [
+        " <-> ".join(group) + ": " + "; ".join(
+            f"{a} imports {sorted(graph[a] & set(group))}" for a in group
+        )
+        for group in cycles_of(graph)
+    ]  # fmt: skip
+    assert not loops, "\n".join(loops)
+
+
+def test_the_cycle_check_sees_a_lazy_cycle():
+    """Two modules that import each other, one of them inside a function, are a cycle."""
+    graph = {"savmarl.a": {"savmarl.b"}, "savmarl.b": {"savmarl.a"}, "savmarl.c": {"savmarl.a"}}
+    assert cycles_of(graph) == [["savmarl.a", "savmarl.b"]]
+    assert cycles_of({"savmarl.a": {"savmarl.b"}, "savmarl.b": set()}) == []
