@@ -18,11 +18,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/savmarl experiment exp2 --quick --scenario atlanta21 --out runs/demo
 
+# both cores (pytest-xdist), and the 15 slowest tests printed at the end
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --durations=15
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -m "not clients"
+	$(BIN)/python -m pytest -n 2 --durations=15 -m "not clients"
 
 # The RL libraries of examples/, each example trained for a handful of steps (pytest -m clients).
 # Their venvs are apart from .venv: RLlib pins gymnasium==1.2.2 and gets one of its own. torch
