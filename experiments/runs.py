@@ -70,8 +70,8 @@ class RunSpec:
     kind: str
     """``"train"`` (a learner trained week by week) or ``"baseline"`` (a fixed policy)."""
     method: str
-    """The algorithm of a training run (dqn, ddqn, reinforce) or the policy of a baseline run
-    (a name registered in `policies.POLICIES`)."""
+    """The algorithm of a training run (a name in `policies.algorithms.ALGORITHMS`) or the
+    policy of a baseline run (a name registered in `policies.POLICIES`)."""
     sharing: str = "centralised"
     """How a learner shares its network: centralised, shared or independent. Baselines always
     decide as the centralised planner."""
