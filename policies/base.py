@@ -1,4 +1,4 @@
-"""What every savmarl policy is: observations and masks in, one action per zone out."""
+"""What every savmarl policy is: observations and masks in, the zones' joint action out."""
 
 from __future__ import annotations
 
@@ -24,7 +24,9 @@ class PolicyContext:
 
 
 class Policy(ABC):
-    """Maps the planner's view of an hour to one action index per zone.
+    """Maps the planner's view of an hour to the zones' joint action, in the form of its
+    `decision`: one action index per zone (``"destination"``), weights over each zone's choices
+    (``"distribution"``) or each zone's desired share of the idle fleet (``"rebalance"``).
 
     ``observation`` is the global state of kind `observation` (the study's (3n,) state for the
     baselines), ``action_mask`` the (n, A) int8 mask and ``info`` the env's info of the previous
@@ -34,8 +36,9 @@ class Policy(ABC):
 
     name: str = ""
     decision: str = "destination"
-    """What `act` returns: per-zone action indices (``"destination"``) or desired shares of the
-    idle fleet (``"rebalance"``); the env runs under this decision (`savmarl.envs.decisions`)."""
+    """What `act` returns: (n,) action indices (``"destination"``), (n, A) weights over the
+    zones' choices (``"distribution"``) or (n,) desired shares of the idle fleet
+    (``"rebalance"``); the env runs under this decision (`savmarl.envs.decisions`)."""
     observation: str = "study"
     """The observation `act` reads (`savmarl.vocabulary.OBSERVATIONS`); the rollout runs the
     env in it. The baselines read the study's shares; a learned policy the one it learnt on."""
@@ -55,4 +58,4 @@ class Policy(ABC):
     def act(
         self, observation: np.ndarray, action_mask: np.ndarray, info: Mapping[str, Any]
     ) -> np.ndarray:
-        """(n,) action indices for the coming hour."""
+        """The coming hour's joint action, in the form of `decision` (see the class)."""

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from savmarl.envs.decisions import decision_mode
 from savmarl.envs.planner import observation_size, stay_actions
 from savmarl.errors import ConfigError
 from savmarl.policies.base import Policy, PolicyContext
@@ -240,8 +241,10 @@ class PPOLearner:
         self.config = config
         self.n_zones, self.n_actions = n_zones, n_actions
         self.state_dim, self.decision = int(state_dim), decision
+        self.mode = decision_mode(decision)
+        """The decision's object: the form of the actor's outputs and of the action."""
         self.device = torch.device(config.device)
-        width = 1 if decision == "rebalance" else n_actions
+        width = self.mode.zone_width(n_actions)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
             if config.network == "graph":
@@ -256,7 +259,7 @@ class PPOLearner:
                 )
             # a small last actor layer starts every zone near its uniform policy; a Dirichlet
             # starts at concentrations of INITIAL_CONCENTRATION
-            start = 0.0 if decision == "destination" else _inverse_softplus(INITIAL_CONCENTRATION)
+            start = 0.0 if self.mode.discrete else _inverse_softplus(INITIAL_CONCENTRATION)
             with torch.no_grad():
                 for layer in self.network.output_layers():
                     layer.weight.mul_(0.01)
@@ -285,12 +288,13 @@ class PPOLearner:
         """Under ``start_from_stay``, what makes each zone start by mostly staying, as the
         DQNs start from "stay": a logit margin giving "stay" `STAY_SHARE` of the
         probability, or concentrations whose mean puts `STAY_SHARE` of the weight on it
-        (the sum of the concentrations kept). ``rebalance`` has no stay action: zeros."""
+        (the sum of the concentrations kept). A decision without a stay action (``rebalance``):
+        zeros."""
         offset = np.zeros((self.n_zones, width), np.float32)
-        if not self.config.start_from_stay or self.decision == "rebalance" or width < 2:
+        if not self.config.start_from_stay or not self.mode.has_stay or width < 2:
             return offset
         zones = np.arange(self.n_zones)
-        if self.decision == "destination":
+        if self.mode.discrete:
             offset[zones, stay] = np.log(STAY_SHARE * (width - 1) / (1.0 - STAY_SHARE))
             return offset
         total = INITIAL_CONCENTRATION * width
@@ -311,14 +315,14 @@ class PPOLearner:
 
     def _groups(self, masks: np.ndarray) -> np.ndarray:
         """The Dirichlet groups' masks: each zone's choices, or (rebalance) one over zones."""
-        if self.decision == "rebalance":
+        if self.mode.simplex_over_zones:
             return np.ones((*masks.shape[:-2], 1, self.n_zones), np.int8)
         return masks
 
     def act(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Sample each zone's action from the policy, with the learner's generator."""
         outputs = self._outputs(state)
-        if self.decision == "destination":
+        if self.mode.discrete:
             logits = masked(outputs, self._tensor(mask, torch.int8))
             probabilities = torch.softmax(logits.double(), dim=1).cpu().numpy()
             cumulative = probabilities.cumsum(axis=1)
@@ -327,18 +331,18 @@ class PPOLearner:
             return np.where(mask[np.arange(self.n_zones), chosen] == 1, chosen, mask.argmax(1))
         alpha = concentrations(outputs).cpu().numpy().reshape(self._groups(mask).shape)
         weights = sample_dirichlet(alpha, self._groups(mask), self.rng)
-        return weights.reshape(-1) if self.decision == "rebalance" else weights
+        return weights.reshape(-1) if self.mode.simplex_over_zones else weights
 
     def greedy(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """The mode of each zone's categorical, or each Dirichlet's mean."""
         outputs = self._outputs(state)
-        if self.decision == "destination":
+        if self.mode.discrete:
             return masked(outputs, self._tensor(mask, torch.int8)).argmax(dim=1).cpu().numpy()
         groups = self._groups(mask)
         alpha = concentrations(outputs).cpu().numpy().reshape(groups.shape)
         alpha = np.where(groups == 1, alpha, 0.0)
         weights = alpha / alpha.sum(axis=1, keepdims=True)
-        return weights.reshape(-1) if self.decision == "rebalance" else weights
+        return weights.reshape(-1) if self.mode.simplex_over_zones else weights
 
     # --- learning
     def observe(
@@ -365,7 +369,7 @@ class PPOLearner:
         """Log-probabilities (B,), entropies (B,) and values (B,) of a batch."""
         outputs, values = self.network(states)
         outputs = outputs + self.stay_offset
-        if self.decision == "destination":
+        if self.mode.discrete:
             log_probs = categorical_log_prob(outputs, masks, actions)
             return log_probs, categorical_entropy(outputs, masks), values
         alpha = concentrations(outputs).reshape(masks.shape)
@@ -376,7 +380,7 @@ class PPOLearner:
         states, masks, actions, rewards, next_states, ends = zip(*self._rollout, strict=True)
         states = self._tensor(np.stack(states))
         masks_array = np.stack(masks)
-        if self.decision == "destination":
+        if self.mode.discrete:
             masks_t = self._tensor(masks_array, torch.int8)
             actions_t = self._tensor(np.stack(actions), torch.int64)
         else:

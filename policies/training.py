@@ -53,10 +53,8 @@ class _PlannerView:
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, bool, dict]:
         if self.centralised:
             joint = {"planner": actions}
-        elif self.env.config.decision == "destination":
-            joint = {agent: int(a) for agent, a in zip(self.agents, actions, strict=True)}
-        else:  # weights over a zone's choices, or its desired share
-            joint = dict(zip(self.agents, actions, strict=True))
+        else:  # an index, weights over a zone's choices, or its desired share: the decision's
+            joint = self.env.core.decision.agent_actions(self.agents, actions)
         _, rewards, _, truncations, infos = self.env.step(joint)
         agent = self.agents[0]
         info = infos[agent]

@@ -14,18 +14,17 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from savmarl.envs.decisions import RebalanceFlow, desired_counts, to_routing
+from savmarl.envs.decisions import Decision, decision_mode, decisions_where
 from savmarl.envs.planner import (
     action_mask,
     action_table,
     global_observation,
     observation_bounds,
-    to_destinations,
 )
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
 from savmarl.sim import HourMetrics, Simulator, sample_hours
-from savmarl.validation import check_choice, check_flag, check_integer, is_integer
+from savmarl.validation import check_choice, check_flag, check_integer
 from savmarl.vocabulary import (
     ACTION_KINDS,
     DECISIONS,
@@ -129,8 +128,10 @@ class EnvConfig:
         check_integer("k", self.k, 1)
         check_choice("decision", self.decision, DECISIONS)
         check_flag("move_parked", self.move_parked)
-        if self.move_parked and self.decision != "destination":
-            raise ConfigError("move_parked", True, "False unless decision='destination'")
+        if self.move_parked and not decision_mode(self.decision).allows_move_parked:
+            names = decisions_where("allows_move_parked")
+            allowed = " or ".join(f"decision={name!r}" for name in names)
+            raise ConfigError("move_parked", True, f"False unless {allowed}")
         check_choice("reward", self.reward, REWARDS)
         check_choice("observation", self.observation, OBSERVATIONS)
         check_choice("mask_mode", self.mask_mode, MASK_MODES)
@@ -175,15 +176,6 @@ class EnvConfig:
         return {k: v for k, v in self.as_dict().items() if getattr(default, k) != v}
 
 
-def _as_index(value: Any, n_actions: int) -> int:
-    """An action index, or -1 (applied as "stay") for anything that is not a valid index."""
-    if isinstance(value, np.ndarray) and value.shape == ():
-        value = value.item()
-    if is_integer(value) and 0 <= value < n_actions:
-        return int(value)
-    return -1
-
-
 class FleetCore:
     """One simulation seen as the study's hourly decision problem."""
 
@@ -198,19 +190,17 @@ class FleetCore:
         self.last_metrics: HourMetrics | None = None
         self._mask: np.ndarray | None = None
         self._renderer = None
+        self.decision: Decision = decision_mode(config.decision)
+        """The decision's object (`savmarl.envs.decisions`): spaces, mask form, conversion."""
         # parked vehicles move only under the study's reading or through rebalancing
-        self._parked_move = config.move_parked or config.decision == "rebalance"
-        self._flow = (
-            RebalanceFlow(self.table, scenario.distance_km)
-            if config.decision == "rebalance"
-            else None
-        )
+        self._parked_move = self.decision.parked_move(config.move_parked)
+        self._flow = self.decision.flow(self.table, scenario.distance_km)
 
     @property
     def mask_key(self) -> str:
-        """Where the mask is handed out: ``"action_mask"`` for the discrete ``"destination"``,
-        whose spaces sample with it; ``"choice_mask"`` for the Box decisions, which do not."""
-        return "action_mask" if self.config.decision == "destination" else "choice_mask"
+        """Where the mask is handed out (`Decision.mask_key`): ``"action_mask"`` for a discrete
+        decision, whose spaces sample with it; ``"choice_mask"`` for a Box one, which does not."""
+        return self.decision.mask_key
 
     @property
     def n_zones(self) -> int:
@@ -224,43 +214,19 @@ class FleetCore:
 
     def zone_action_space(self) -> spaces.Space:
         """One zone's action: an index, weights over its choices, or a desired share."""
-        width = self.n_actions
-        if self.config.decision == "destination":
-            return spaces.Discrete(width)
-        if self.config.decision == "distribution":
-            return spaces.Box(0.0, 1.0, (width,), np.float32)
-        return spaces.Box(0.0, 1.0, (1,), np.float32)
+        return self.decision.zone_space(self.n_actions)
 
     def planner_action_space(self) -> spaces.Space:
         """The one planner's action: every zone's, stacked."""
-        n, width = self.n_zones, self.n_actions
-        if self.config.decision == "destination":
-            return spaces.MultiDiscrete([width] * n)
-        if self.config.decision == "distribution":
-            return spaces.Box(0.0, 1.0, (n, width), np.float32)
-        return spaces.Box(0.0, 1.0, (n,), np.float32)
+        return self.decision.planner_space(self.n_zones, self.n_actions)
 
     def no_action(self) -> np.ndarray:
         """The joint action that stands for a missing or malformed one (counted as illegal)."""
-        n, width = self.n_zones, self.n_actions
-        if self.config.decision == "destination":
-            return np.full(n, -1, np.int64)
-        if self.config.decision == "distribution":
-            return np.full((n, width), np.nan)
-        return np.full(n, np.nan)
+        return self.decision.no_action(self.n_zones, self.n_actions)
 
     def zone_action(self, value: Any) -> Any:
         """One zone's action as the joint action holds it; malformed: the missing value."""
-        if self.config.decision == "destination":
-            return _as_index(value, self.n_actions)
-        width = self.n_actions if self.config.decision == "distribution" else 1
-        try:
-            array = np.asarray(value, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            array = np.empty(0)
-        if array.shape != (width,):
-            array = np.full(width, np.nan)
-        return array if width > 1 else array[0]
+        return self.decision.zone_action(value, self.n_actions)
 
     def reset(self, rng: np.random.Generator, episode_hours: int) -> None:
         """Start an episode drawing from ``rng`` (the env's ``np_random``)."""
@@ -310,22 +276,18 @@ class FleetCore:
         """
         self.require_reset("step()")
         sim = self.sim
-        decision = self.config.decision
-        if decision == "destination":
-            destinations, illegal = to_destinations(self.table, actions, self._mask)
-            moves = sim.parked_moves(destinations) if self.config.move_parked else None
-            metrics = sim.step(destinations, rebalance=moves)
-        elif decision == "distribution":
-            route, illegal = to_routing(self.table, actions, self._mask)
-            metrics = sim.step(route)
-        else:
-            idle = sim.parked_per_zone()
-            desired, illegal = desired_counts(actions, idle)
-            moves = self._flow.solve(idle, desired)
-            metrics = sim.step(np.arange(self.n_zones), rebalance=moves)
+        plan = self.decision.plan(
+            sim,
+            self.table,
+            actions,
+            self._mask,
+            move_parked=self.config.move_parked,
+            flow=self._flow,
+        )
+        metrics = sim.step(plan.routing, rebalance=plan.moves)
         self.last_metrics = metrics
         self._mask = action_mask(sim, self.table, self._parked_move)
-        info = self.info(illegal)
+        info = self.info(plan.illegal)
         return self.hour_reward(metrics), info, self.sim.hour >= self.episode_hours
 
     def info(self, illegal_actions: int = 0) -> dict[str, Any]:
@@ -393,18 +355,7 @@ class FleetCore:
 
     def planner_actions(self, action: Any) -> np.ndarray:
         """A planner's joint action as the core takes it; malformed: `no_action` (illegal)."""
-        n, width = self.n_zones, self.n_actions
-        try:
-            array = np.asarray(action)
-        except (TypeError, ValueError):
-            array = np.empty(0)
-        if self.config.decision != "destination":
-            shape = (n, width) if self.config.decision == "distribution" else (n,)
-            number = array.shape == shape and np.issubdtype(array.dtype, np.number)
-            return array.astype(np.float64) if number else self.no_action()
-        if array.shape != (n,) or not np.issubdtype(array.dtype, np.integer):
-            return self.no_action()
-        return np.where((array >= 0) & (array < width), array, -1).astype(np.int64)
+        return self.decision.planner_action(action, self.n_zones, self.n_actions)
 
     def render(self) -> np.ndarray | None:
         """Draw the current state in the configured render mode (None: no rendering)."""

@@ -12,18 +12,32 @@ decisions on top of it (``EnvConfig.decision``; docs/envs.md):
 * ``"rebalance"``: the planner gives each zone's desired share of the idle (parked) fleet; a
   min-cost flow over the allowed moves turns it into whole vehicles at least empty-km cost
   (HiGHS, through its own bindings). Freed vehicles stay where they drop their clients.
+
+Each decision is one `Decision` object (`DECISION_MODES`, `decision_mode`): its action spaces,
+its mask's form, its conversion of an action into the routing and rebalancing, and what a
+learner needs to know of its action's form. The envs and the learners ask it; no other code
+tells the decisions apart by name.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
+from gymnasium import spaces
 from scipy.sparse import coo_array, hstack, identity, vstack
 
-from savmarl.envs.planner import stay_actions
-from savmarl.errors import SavmarlError
+from savmarl.envs.planner import stay_actions, to_destinations
+from savmarl.errors import ConfigError, SavmarlError
+from savmarl.validation import is_integer
+from savmarl.vocabulary import DECISIONS
+
+if TYPE_CHECKING:
+    from savmarl.sim import Simulator
 
 
 def to_routing(table: np.ndarray, weights: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
@@ -213,3 +227,279 @@ class RebalanceFlow:
         except SavmarlError as error:
             raise SavmarlError(f"rebalancing flow: {error}") from None
         return as_moves(self.n, self.sources, self.targets, x[: len(self.sources)])
+
+
+# ---------------------------------------------------------------- the decision objects
+class HourPlan(NamedTuple):
+    """What a joint action asks of the simulator's hour (`savmarl.sim.Simulator.step`)."""
+
+    routing: np.ndarray
+    """(n,) a destination per zone, or an (n, n) routing matrix of probabilities."""
+    moves: np.ndarray | None
+    """(n, n) int64 parked vehicles moved at the hour's start, or None (none move)."""
+    illegal: int
+    """Zones whose action was applied as "stay" (or "no change")."""
+
+
+def _as_index(value: Any, n_actions: int) -> int:
+    """An action index, or -1 (applied as "stay") for anything that is not a valid index."""
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value.item()
+    if is_integer(value) and 0 <= value < n_actions:
+        return int(value)
+    return -1
+
+
+def _as_array(value: Any) -> np.ndarray:
+    """``value`` as an array; anything numpy cannot read: an empty one (malformed)."""
+    try:
+        return np.asarray(value)
+    except (TypeError, ValueError):
+        return np.empty(0)
+
+
+class Decision(ABC):
+    """What a zone's (or the planner's) action is, and how the env carries it out.
+
+    One object per decision name, stateless and shared (`DECISION_MODES`): the env keeps its
+    own state (the action table, the mask, the rebalancing flow) and passes it in. Sizes are
+    ``n_zones`` (n) and ``n_actions`` (A, the choices per zone of the action table).
+    """
+
+    name: str
+    """The decision's name, one of `savmarl.vocabulary.DECISIONS`."""
+    discrete: bool
+    """True for one action index per zone (a ``Discrete`` space that samples with its mask):
+    the form the study's learners (DQN, REINFORCE, VDN) pick. False: a Box of numbers."""
+    mask_key: str
+    """The observation or info key of the (A,) int8 mask of each zone: ``"action_mask"`` for a
+    discrete decision, whose spaces sample with it; ``"choice_mask"`` for a Box decision, which
+    does not (PettingZoo's and Gymnasium's checkers read ``action_mask`` as a sampling mask)."""
+    allows_move_parked: bool = False
+    """Whether ``EnvConfig.move_parked`` (parked vehicles follow the zone's choice) applies."""
+    simplex_over_zones: bool = False
+    """True when the joint action is one simplex over the zones (shares of the idle fleet);
+    False when each zone's choices are its own (one index, or weights over its A choices)."""
+    has_stay: bool = True
+    """Whether a zone's action has a "stay" choice a learner may favour at the start."""
+
+    # --- spaces
+    def zone_width(self, n_actions: int) -> int:
+        """The length of one zone's action, and of a learner's output per zone (A, or 1)."""
+        return n_actions
+
+    @abstractmethod
+    def zone_space(self, n_actions: int) -> spaces.Space:
+        """One zone agent's action space."""
+
+    @abstractmethod
+    def planner_space(self, n_zones: int, n_actions: int) -> spaces.Space:
+        """The planner's action space: every zone's, stacked."""
+
+    def zone_mask_space(self, n_actions: int) -> spaces.Box:
+        """One zone's mask under `mask_key`: (A,) int8, 1 for an allowed choice."""
+        return spaces.Box(0, 1, (n_actions,), np.int8)
+
+    def planner_mask_space(self, n_zones: int, n_actions: int) -> spaces.Tuple:
+        """The planner's masks under `mask_key`: one `zone_mask_space` per zone, the tuple
+        form ``MultiDiscrete.sample(mask=...)`` takes."""
+        return spaces.Tuple([self.zone_mask_space(n_actions)] * n_zones)
+
+    # --- actions as the core takes them
+    @abstractmethod
+    def no_action(self, n_zones: int, n_actions: int) -> np.ndarray:
+        """The joint action that stands for a missing or malformed one (counted as illegal)."""
+
+    @abstractmethod
+    def stay_action(self, table: np.ndarray) -> np.ndarray:
+        """A legal joint action that moves no vehicle (``table``: the (n, A) action table)."""
+
+    @abstractmethod
+    def zone_action(self, value: Any, n_actions: int) -> Any:
+        """One zone's action as the joint action holds it; malformed: the missing value."""
+
+    @abstractmethod
+    def planner_action(self, action: Any, n_zones: int, n_actions: int) -> np.ndarray:
+        """A planner's joint action as the core takes it; malformed: `no_action` (illegal)."""
+
+    def agent_actions(self, agents: Sequence[str], actions: np.ndarray) -> dict[str, Any]:
+        """The zone agents' actions of a learner's joint (n, ...) action, row i for agent i."""
+        return dict(zip(agents, actions, strict=True))
+
+    # --- carrying the action out
+    def parked_move(self, move_parked: bool) -> bool:
+        """Whether the hour's decision moves parked vehicles (it then masks by them too)."""
+        return move_parked
+
+    def flow(self, table: np.ndarray, distance_km: np.ndarray) -> RebalanceFlow | None:
+        """The env's rebalancing flow over the table's moves, for a decision that needs one."""
+        return None
+
+    @abstractmethod
+    def plan(
+        self,
+        sim: Simulator,
+        table: np.ndarray,
+        actions: np.ndarray,
+        mask: np.ndarray,
+        *,
+        move_parked: bool = False,
+        flow: RebalanceFlow | None = None,
+    ) -> HourPlan:
+        """The coming hour's routing and rebalancing under the joint action ``actions``, as
+        `no_action` or `planner_action` shape it; ``mask`` is the hour's (n, A) mask."""
+
+    def __reduce__(self) -> tuple[Any, tuple[str]]:
+        # a pickled env's decision is the shared object again, not a copy
+        return decision_mode, (self.name,)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class Destination(Decision):
+    """Each zone names one of its A choices; its freed vehicles drive there. Parked vehicles
+    stay, unless ``move_parked`` (the study's reading) sends them along."""
+
+    name = "destination"
+    discrete = True
+    mask_key = "action_mask"
+    allows_move_parked = True
+
+    def zone_space(self, n_actions: int) -> spaces.Discrete:
+        return spaces.Discrete(n_actions)
+
+    def planner_space(self, n_zones: int, n_actions: int) -> spaces.MultiDiscrete:
+        return spaces.MultiDiscrete([n_actions] * n_zones)
+
+    def no_action(self, n_zones: int, n_actions: int) -> np.ndarray:
+        return np.full(n_zones, -1, np.int64)
+
+    def stay_action(self, table: np.ndarray) -> np.ndarray:
+        return stay_actions(table).astype(np.int64)
+
+    def zone_action(self, value: Any, n_actions: int) -> int:
+        return _as_index(value, n_actions)
+
+    def planner_action(self, action: Any, n_zones: int, n_actions: int) -> np.ndarray:
+        array = _as_array(action)
+        if array.shape != (n_zones,) or not np.issubdtype(array.dtype, np.integer):
+            return self.no_action(n_zones, n_actions)
+        return np.where((array >= 0) & (array < n_actions), array, -1).astype(np.int64)
+
+    def agent_actions(self, agents: Sequence[str], actions: np.ndarray) -> dict[str, int]:
+        return {agent: int(a) for agent, a in zip(agents, actions, strict=True)}
+
+    def plan(self, sim, table, actions, mask, *, move_parked=False, flow=None) -> HourPlan:
+        destinations, illegal = to_destinations(table, actions, mask)
+        moves = sim.parked_moves(destinations) if move_parked else None
+        return HourPlan(destinations, moves, illegal)
+
+
+class _BoxDecision(Decision):
+    """A decision whose action is numbers in [0, 1]: a Box, with its mask as `choice_mask`."""
+
+    discrete = False
+    mask_key = "choice_mask"
+
+    @abstractmethod
+    def planner_shape(self, n_zones: int, n_actions: int) -> tuple[int, ...]:
+        """The shape of the planner's joint action."""
+
+    def zone_space(self, n_actions: int) -> spaces.Box:
+        return spaces.Box(0.0, 1.0, (self.zone_width(n_actions),), np.float32)
+
+    def planner_space(self, n_zones: int, n_actions: int) -> spaces.Box:
+        return spaces.Box(0.0, 1.0, self.planner_shape(n_zones, n_actions), np.float32)
+
+    def no_action(self, n_zones: int, n_actions: int) -> np.ndarray:
+        return np.full(self.planner_shape(n_zones, n_actions), np.nan)
+
+    def zone_action(self, value: Any, n_actions: int) -> Any:
+        width = self.zone_width(n_actions)
+        try:
+            array = np.asarray(value, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            array = np.empty(0)
+        if array.shape != (width,):
+            array = np.full(width, np.nan)
+        return array if width > 1 else array[0]
+
+    def planner_action(self, action: Any, n_zones: int, n_actions: int) -> np.ndarray:
+        array = _as_array(action)
+        shape = self.planner_shape(n_zones, n_actions)
+        number = array.shape == shape and np.issubdtype(array.dtype, np.number)
+        return array.astype(np.float64) if number else self.no_action(n_zones, n_actions)
+
+
+class Distribution(_BoxDecision):
+    """Each zone gives weights over its A choices; each freed vehicle draws its destination
+    from them (`to_routing`). Parked vehicles stay."""
+
+    name = "distribution"
+
+    def planner_shape(self, n_zones: int, n_actions: int) -> tuple[int, ...]:
+        return (n_zones, n_actions)
+
+    def stay_action(self, table: np.ndarray) -> np.ndarray:
+        n = table.shape[0]
+        weights = np.zeros(table.shape)
+        weights[np.arange(n), stay_actions(table)] = 1.0
+        return weights
+
+    def plan(self, sim, table, actions, mask, *, move_parked=False, flow=None) -> HourPlan:
+        route, illegal = to_routing(table, actions, mask)
+        return HourPlan(route, None, illegal)
+
+
+class Rebalance(_BoxDecision):
+    """The planner gives each zone's desired share of the idle fleet (`desired_counts`); the
+    min-cost flow (`RebalanceFlow`) moves parked vehicles towards it. Freed vehicles stay."""
+
+    name = "rebalance"
+    simplex_over_zones = True
+    has_stay = False
+
+    def zone_width(self, n_actions: int) -> int:
+        return 1
+
+    def planner_shape(self, n_zones: int, n_actions: int) -> tuple[int, ...]:
+        return (n_zones,)
+
+    def stay_action(self, table: np.ndarray) -> np.ndarray:
+        return np.zeros(table.shape[0])  # all shares 0: no change anywhere
+
+    def parked_move(self, move_parked: bool) -> bool:
+        return True  # the flow moves parked vehicles only
+
+    def flow(self, table: np.ndarray, distance_km: np.ndarray) -> RebalanceFlow:
+        return RebalanceFlow(table, distance_km)
+
+    def plan(self, sim, table, actions, mask, *, move_parked=False, flow=None) -> HourPlan:
+        if flow is None:
+            raise SavmarlError("the rebalance decision needs its flow (Decision.flow)")
+        idle = sim.parked_per_zone()
+        desired, illegal = desired_counts(actions, idle)
+        moves = flow.solve(idle, desired)
+        return HourPlan(np.arange(table.shape[0]), moves, illegal)
+
+
+DECISION_MODES: dict[str, Decision] = {
+    mode.name: mode for mode in (Destination(), Distribution(), Rebalance())
+}
+"""Every decision's object, by name, in the order of `savmarl.vocabulary.DECISIONS`."""
+assert tuple(DECISION_MODES) == DECISIONS, "a decision named in the vocabulary has no object"
+
+
+def decision_mode(name: str) -> Decision:
+    """The `Decision` object of a decision name; an unknown name is a `ConfigError`."""
+    try:
+        return DECISION_MODES[name]
+    except (KeyError, TypeError):
+        raise ConfigError("decision", name, f"one of {DECISIONS}") from None
+
+
+def decisions_where(test: str) -> tuple[str, ...]:
+    """The decision names whose object has the boolean property ``test`` true, e.g.
+    ``decisions_where("discrete")``: what an option valid under some decisions only names."""
+    return tuple(name for name, mode in DECISION_MODES.items() if getattr(mode, test))

@@ -185,7 +185,7 @@ class FleetParallelEnv(_FleetEnvBase):
             observation = spaces.Dict(
                 {
                     "observation": observation,
-                    self.core.mask_key: spaces.Box(0, 1, (width,), np.int8),
+                    self.core.mask_key: self.core.decision.zone_mask_space(width),
                 }
             )
         self._observation_spaces = dict.fromkeys(self.possible_agents, observation)
@@ -240,7 +240,7 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
         self.state_space = self.core.state_space()
         observation = self.core.state_space()
         if config.mask_mode == "dict":
-            masks = spaces.Tuple([spaces.Box(0, 1, (width,), np.int8)] * n)
+            masks = self.core.decision.planner_mask_space(n, width)
             observation = spaces.Dict({"observation": observation, self.core.mask_key: masks})
         self._observation_spaces = {"planner": observation}
         self._action_spaces = {"planner": self.core.planner_action_space()}

@@ -81,9 +81,10 @@ def policy_env_config(
     """The planner env a policy (or its class) runs on: ``config`` with ``options``, the
     policy's decision and observation (where it names them), the mask in the info and
     ``episode_hours`` steps."""
-    decision = getattr(policy, "decision", "destination")
+    default = EnvConfig().decision  # a config that names no decision takes the policy's
+    decision = getattr(policy, "decision", default)
     env_config = EnvConfig.build(config, **options)
-    if env_config.decision not in ("destination", decision):
+    if env_config.decision not in (default, decision):
         raise ConfigError("decision", env_config.decision, f"{decision!r}, the policy's own")
     observation = getattr(policy, "observation", env_config.observation)
     return env_config.replace(

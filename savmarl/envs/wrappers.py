@@ -18,6 +18,7 @@ from typing import Any
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from savmarl.envs.decisions import decision_mode, decisions_where
 from savmarl.errors import ConfigError
 
 RLLIB_OBSERVATION_KEY = "observations"
@@ -31,7 +32,7 @@ class RLlibMaskLayout(ParallelEnv):
     PettingZoo and TorchRL; RLlib's action-masking example module (``ActionMaskingTorchRLModule``)
     wants the observation under ``"observations"``. This wrapper renames that one key, in the
     spaces and in every observation; masks, rewards, infos and everything else pass through.
-    The wrapped env must have ``mask_mode="dict"`` and the discrete ``decision="destination"``.
+    The wrapped env must have ``mask_mode="dict"`` and a discrete decision (``"destination"``).
     """
 
     def __init__(self, env: ParallelEnv) -> None:
@@ -39,9 +40,10 @@ class RLlibMaskLayout(ParallelEnv):
         if config is None or config.mask_mode != "dict":
             mode = getattr(config, "mask_mode", None)
             raise ConfigError("mask_mode", mode, "'dict': RLlib reads masks from observations")
-        if config.decision != "destination":
+        if not decision_mode(config.decision).discrete:
+            discrete = " or ".join(repr(name) for name in decisions_where("discrete"))
             raise ConfigError(
-                "decision", config.decision, "'destination': RLlib masks discrete actions only"
+                "decision", config.decision, f"{discrete}: RLlib masks discrete actions only"
             )
         self.env = env
         self.possible_agents = list(env.possible_agents)
