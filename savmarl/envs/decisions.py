@@ -390,7 +390,16 @@ class Destination(Decision):
     def agent_actions(self, agents: Sequence[str], actions: np.ndarray) -> dict[str, int]:
         return {agent: int(a) for agent, a in zip(agents, actions, strict=True)}
 
-    def plan(self, sim, table, actions, mask, *, move_parked=False, flow=None) -> HourPlan:
+    def plan(
+        self,
+        sim: Simulator,
+        table: np.ndarray,
+        actions: np.ndarray,
+        mask: np.ndarray,
+        *,
+        move_parked: bool = False,
+        flow: RebalanceFlow | None = None,
+    ) -> HourPlan:
         destinations, illegal = to_destinations(table, actions, mask)
         moves = sim.parked_moves(destinations) if move_parked else None
         return HourPlan(destinations, moves, illegal)
@@ -447,7 +456,16 @@ class Distribution(_BoxDecision):
         weights[np.arange(n), stay_actions(table)] = 1.0
         return weights
 
-    def plan(self, sim, table, actions, mask, *, move_parked=False, flow=None) -> HourPlan:
+    def plan(
+        self,
+        sim: Simulator,
+        table: np.ndarray,
+        actions: np.ndarray,
+        mask: np.ndarray,
+        *,
+        move_parked: bool = False,
+        flow: RebalanceFlow | None = None,
+    ) -> HourPlan:
         route, illegal = to_routing(table, actions, mask)
         return HourPlan(route, None, illegal)
 
@@ -475,7 +493,16 @@ class Rebalance(_BoxDecision):
     def flow(self, table: np.ndarray, distance_km: np.ndarray) -> RebalanceFlow:
         return RebalanceFlow(table, distance_km)
 
-    def plan(self, sim, table, actions, mask, *, move_parked=False, flow=None) -> HourPlan:
+    def plan(
+        self,
+        sim: Simulator,
+        table: np.ndarray,
+        actions: np.ndarray,
+        mask: np.ndarray,
+        *,
+        move_parked: bool = False,
+        flow: RebalanceFlow | None = None,
+    ) -> HourPlan:
         if flow is None:
             raise SavmarlError("the rebalance decision needs its flow (Decision.flow)")
         idle = sim.parked_per_zone()
