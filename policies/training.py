@@ -53,7 +53,7 @@ class _PlannerView:
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, bool, dict]:
         if self.centralised:
             joint = {"planner": actions}
-        else:  # an index, weights over a zone's choices, or its desired share: the decision's
+        else:  # row i is zone i's action in the decision's form: an index, weights or a share
             joint = self.env.core.decision.agent_actions(self.agents, actions)
         _, rewards, _, truncations, infos = self.env.step(joint)
         agent = self.agents[0]
