@@ -4,7 +4,8 @@
 - `savmarl.scenario.folder`: scenario folders on disk (read, save);
 - `savmarl.scenario.tables` and `savmarl.scenario.geometry`: the readers both the folder format
   and the importer use;
-- `savmarl.scenario.importer`: scenarios from a city's trip records;
+- `savmarl.scenario.importer`: scenarios from a city's trip records, read by
+  `savmarl.scenario.trips`;
 - `savmarl.scenario.builtins`: ``atlanta21``, and every scenario folder shipped in its
   ``data/``;
 - `savmarl.scenario.catalog`: a scenario by built-in name or by path.

@@ -38,7 +38,7 @@ from savmarl.scenario.model import (
     proportional_placement,
 )
 from savmarl.scenario.tables import check_new_zone_id, csv_rows
-from savmarl.scenario.trip_records import (
+from savmarl.scenario.trips import (
     GENERIC_COLUMNS,
     KM_PER_MILE,
     REASONS,

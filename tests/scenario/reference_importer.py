@@ -32,7 +32,8 @@ from savmarl.scenario.importer import (
     read_zone_table,
 )
 from savmarl.scenario.model import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario
-from savmarl.scenario.trip_records import EPOCH_DATE, Tally
+from savmarl.scenario.trips import Tally
+from savmarl.scenario.trips.values import EPOCH_DATE
 
 BATCH = 65_536
 

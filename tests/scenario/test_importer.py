@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from savmarl.errors import ConfigError, ScenarioError
-from savmarl.scenario import load_scenario, save_scenario, trip_records
+from savmarl.scenario import load_scenario, save_scenario
 from savmarl.scenario.importer import (
     KM_PER_MILE,
     REASONS,
@@ -23,6 +23,14 @@ from savmarl.scenario.importer import (
     import_to_folder,
     import_trips,
     read_zone_table,
+)
+from savmarl.scenario.trips import (
+    csv_reader,
+    decoders,
+    parse_float,
+    parse_int,
+    parse_time,
+    present,
 )
 from tests.scenario.reference_importer import reference_import_trips
 
@@ -298,7 +306,7 @@ def _assert_same_as_reference(trips, zones, **kwargs) -> None:
 
 @pytest.mark.parametrize("block", [1 << 20, 300])  # one block, and many (lines cut across)
 def test_streaming_gives_what_the_row_by_row_reader_gave(tmp_path, files, monkeypatch, block):
-    monkeypatch.setattr(trip_records, "CSV_BLOCK", block)
+    monkeypatch.setattr(csv_reader, "CSV_BLOCK", block)
     rows = [*GOOD_TLC, *BAD_TLC.values(), *EDGE_TLC, *_random_tlc(1500)]
     text = "\n".join([TLC_HEADER, *rows]) + "\n"
     quoted = (
@@ -457,17 +465,17 @@ TIME_TEXTS = ["2018-01-01 08:10:00", "2018-01-01T08:10:00", "2018-12-31 23:59:59
 
 @pytest.mark.parametrize("values", [NUMBER_TEXTS, ["1.5", "7", "nan", "1e5", "-0", ".5"]])
 def test_vectorised_numbers_and_ids_read_as_float_and_int_do(values):
-    number, given, finite = trip_records._floats(pa.array(values))
+    number, given, finite = decoders.decode_floats(pa.array(values))
     for k, text in enumerate(values):
-        expected = trip_records.parse_float(text) if trip_records.present(text) else None
-        assert given[k] == trip_records.present(text), text
+        expected = parse_float(text) if present(text) else None
+        assert given[k] == present(text), text
         if expected is not None:
             assert (math.isnan(expected) and math.isnan(number[k])) or number[k] == expected
             assert math.copysign(1, number[k]) == math.copysign(1, expected), text
         assert finite[k] == (expected is not None and math.isfinite(expected)), text
-    ids, ok = trip_records._ints(pa.array(values + ["12", "007", "+3", "3.0"]))
+    ids, ok = decoders.decode_ints(pa.array(values + ["12", "007", "+3", "3.0"]))
     for k, text in enumerate(values + ["12", "007", "+3", "3.0"]):
-        expected = trip_records.parse_int(text)
+        expected = parse_int(text)
         if expected is not None and abs(expected) >= 2**63:
             expected = None  # no zone's id: unknown either way
         assert ok[k] == (expected is not None), text
@@ -476,9 +484,9 @@ def test_vectorised_numbers_and_ids_read_as_float_and_int_do(values):
 
 def test_vectorised_times_read_as_parse_time_does():
     for values in (TIME_TEXTS, TIME_TEXTS[:15], TIME_TEXTS[17:23]):  # mixed, and one form
-        times = trip_records._times(pa.array(values))
+        times = decoders.decode_times(pa.array(values))
         for k, text in enumerate(values):
-            expected = trip_records.parse_time(text)
+            expected = parse_time(text)
             assert times.ok[k] == (expected is not None), text
             if expected is not None:
                 micros = (expected - dt.datetime(1970, 1, 1)) // dt.timedelta(microseconds=1)
