@@ -5,6 +5,9 @@ a temporary file beside its target and `os.replace`, which is atomic on POSIX an
 temporary file is flushed to disk before the rename and the folder after it, so a power cut
 leaves the old file or the new one.
 
+A whole folder (a scenario folder) is replaced the same way by `atomic_folder`: built beside its
+target and swapped in by renames, so a failed write leaves the old folder as it was.
+
 Temporary files are named ``.<target>.savmarl-<pid>-<random>.tmp``: a name no other program
 makes, carrying the id of the process writing it, so that `remove_stale_temporaries` deletes
 only what a dead savmarl process left and never a file another run is still writing.
@@ -19,12 +22,14 @@ import io
 import json
 import os
 import re
+import shutil
 import tempfile
-from collections.abc import Iterable, Iterator, Sequence
+import uuid
+from collections.abc import Collection, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from savmarl.errors import SavmarlError
+from savmarl.errors import ConfigError, SavmarlError
 
 LOCK = ".lock"
 """The lock file of a folder savmarl works in (see `locked_folder`)."""
@@ -65,6 +70,99 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def atomic_folder(
+    path: str | os.PathLike,
+    *,
+    replaceable: Collection[str],
+    keep: Sequence[str | os.PathLike] = (),
+    what: str = "scenario",
+) -> Iterator[Path]:
+    """A new empty folder to fill; on success it replaces the folder ``path`` whole, on failure
+    it vanishes and ``path`` is as it was.
+
+    Before anything is written, `check_replaceable` refuses a ``path`` that is a symlink, a
+    file, or a folder holding anything but plain files named in ``replaceable`` (replacing it
+    would delete them), and `check_not_inside` refuses one that holds a file of ``keep`` (the
+    inputs the new content was built from, say). ``what`` names the content in those errors.
+    The new folder is built beside ``path`` (same file system, so the renames are atomic) with
+    the permissions the umask gives, not `tempfile.mkdtemp`'s private ones.
+    """
+    target = Path(path)
+    check_replaceable(target, replaceable, what)
+    check_not_inside(target, keep)
+    make_folder(target.parent)
+    temporary = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+    try:
+        os.chmod(temporary, 0o777 & ~current_umask())
+        yield temporary
+        swap_in(temporary, target)
+    except BaseException:
+        shutil.rmtree(temporary, ignore_errors=True)
+        raise
+
+
+def check_not_inside(target: str | os.PathLike, keep: Sequence[str | os.PathLike]) -> None:
+    """Refuse a ``target`` folder that holds (or is) one of the files in ``keep``.
+
+    Paths are compared resolved and by file identity, so a symlink or a hard link to an
+    input is caught as the input itself.
+    """
+    target = Path(target)
+    if target.is_symlink():
+        raise ConfigError("path", str(target), "a folder, not a symlink: saving replaces it")
+    if not target.is_dir():
+        return
+    inside = {(p.stat().st_dev, p.stat().st_ino) for p in target.iterdir() if p.exists()}
+    root = target.resolve()
+    for path in map(Path, keep):
+        if not path.exists():
+            continue
+        identity = (path.stat().st_dev, path.stat().st_ino)
+        resolved = path.resolve()
+        if identity in inside or resolved == root or root in resolved.parents:
+            raise ConfigError(
+                "path", str(target), f"a folder that does not hold the input {path}, which "
+                "saving would delete",
+            )  # fmt: skip
+
+
+def check_replaceable(target: Path, replaceable: Collection[str], what: str = "scenario") -> None:
+    """Refuse a ``target`` that replacing would lose something by: a symlink, a file, or a
+    folder holding anything but plain files named in ``replaceable``. An absent one is fine."""
+    if target.is_symlink():
+        raise ConfigError("path", str(target), "a folder, not a symlink: saving replaces it")
+    if not target.exists():
+        return
+    if not target.is_dir():
+        raise ConfigError(
+            "path", str(target), f"a folder to write the {what} into (a file is there)"
+        )
+    # a folder or a link under one of the names would be deleted with the old folder
+    foreign = sorted(
+        p.name for p in target.iterdir()
+        if p.name not in replaceable or p.is_symlink() or not p.is_file()
+    )  # fmt: skip
+    if foreign:
+        raise ConfigError(
+            "path",
+            str(target),
+            f"an empty or {what}-only folder; it holds {foreign[0]!r}, which saving would delete",
+        )
+
+
+def swap_in(folder: Path, target: Path) -> None:
+    """Put ``folder`` where ``target`` is: a rename, or two where a ``target`` is there (the old
+    one is moved aside first, then deleted)."""
+    if not target.exists():
+        os.replace(folder, target)
+        return
+    old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex[:8]}")
+    os.replace(target, old)
+    os.replace(folder, target)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def make_folder(folder: str | os.PathLike) -> Path:

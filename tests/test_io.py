@@ -92,3 +92,32 @@ def test_a_folder_lock_refuses_a_second_holder_at_once(tmp_path):
         holder.wait()
     with io.locked_folder(tmp_path, wait=False):  # released when its holder ends
         pass
+
+
+def test_atomic_folder_replaces_a_folder_whole_or_not_at_all(tmp_path):
+    target = tmp_path / "out"
+    target.mkdir()
+    (target / "a.txt").write_text("old")
+    with pytest.raises(RuntimeError):
+        with io.atomic_folder(target, replaceable={"a.txt"}) as folder:
+            (folder / "a.txt").write_text("new")
+            raise RuntimeError("the write failed")
+    assert (target / "a.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary left
+    with io.atomic_folder(target, replaceable={"a.txt"}) as folder:
+        (folder / "b.txt").write_text("new")
+    assert sorted(p.name for p in target.iterdir()) == ["b.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # the old folder is gone
+
+
+def test_atomic_folder_refuses_a_folder_it_would_lose_a_file_of(tmp_path):
+    target = tmp_path / "out"
+    target.mkdir()
+    (target / "notes.txt").write_text("mine")
+    with pytest.raises(SavmarlError, match="notes.txt"):
+        with io.atomic_folder(target, replaceable={"a.txt"}):
+            pass
+    with pytest.raises(SavmarlError, match="does not hold the input"):
+        with io.atomic_folder(target, replaceable={"notes.txt"}, keep=[target / "notes.txt"]):
+            pass
+    assert (target / "notes.txt").read_text() == "mine"

@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ScenarioError
-from savmarl.scenario.folder import check_not_inside, save_scenario
+from savmarl.io import check_not_inside
+from savmarl.scenario.folder import save_scenario
 from savmarl.scenario.model import (
     DAY_NAMES,
     HOURS_PER_DAY,

@@ -16,9 +16,7 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -320,16 +318,6 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed, validated again."""
         return dataclasses.replace(self, **changes)
-
-    def save(self, path: str | os.PathLike[str], *, arrays: str = "npz") -> Path:
-        """Write this scenario as a scenario folder (``docs/scenario-format.md``) at ``path``.
-
-        ``arrays="npz"`` stores the big arrays compactly, ``"csv"`` as editable CSV files;
-        `savmarl.load_scenario` reads either back to an equal scenario.
-        """
-        from savmarl.scenario.folder import save_scenario  # the file format builds on the model
-
-        return save_scenario(self, path, arrays=arrays)
 
     def with_fleet(self, fleet_size: int) -> Scenario:
         """A copy with another fleet, placed in proportion to parking spaces."""

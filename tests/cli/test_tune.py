@@ -23,6 +23,7 @@ from savmarl.policies.training import (
     training_seeds,
     validation_seeds,
 )
+from savmarl.scenario import save_scenario
 from tests.policies.test_learners import one_way_city
 
 pytest.importorskip("optuna")
@@ -30,7 +31,7 @@ pytest.importorskip("optuna")
 
 @pytest.fixture
 def city(tmp_path):
-    return str(one_way_city().save(tmp_path / "one_way"))
+    return str(save_scenario(one_way_city(), tmp_path / "one_way"))
 
 
 def test_tuning_weeks_are_neither_training_nor_evaluation_weeks():

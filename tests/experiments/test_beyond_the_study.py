@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 
 from savmarl.cli import main
+from savmarl.scenario import save_scenario
 from tests.policies.test_learners import one_way_city
 
 
 def test_exp2_and_decentral_take_ppo_and_vdn(tmp_path):
-    city = str(one_way_city().save(tmp_path / "one_way"))
+    city = str(save_scenario(one_way_city(), tmp_path / "one_way"))
     runs = str(tmp_path / "runs")  # the two experiments share the learners' runs
     common = ["--quick", "--weeks", "1", "--scenario", city, "--runs", runs, "--no-progress"]
     exp2 = tmp_path / "exp2"

@@ -95,17 +95,17 @@ def test_load_scenario_is_exported_and_takes_built_in_names():
 @pytest.mark.parametrize("name", ["atlanta21", "tiny3"])
 def test_round_trip_is_exact(tmp_path, name, arrays):
     original = get_builtin(name) if name != "tiny3" else read_scenario(TINY3)
-    path = original.save(tmp_path / name, arrays=arrays)
+    path = save_scenario(original, tmp_path / name, arrays=arrays)
     loaded = load_scenario(path)
     assert loaded == original
-    again = loaded.save(tmp_path / f"{name}-again", arrays=arrays)
+    again = save_scenario(loaded, tmp_path / f"{name}-again", arrays=arrays)
     for file in path.iterdir():  # the same scenario gives the same bytes
         assert file.read_bytes() == (again / file.name).read_bytes(), file.name
 
 
 def test_manhattan61_round_trip_npz(tmp_path):
     original = get_builtin("manhattan61")
-    loaded = load_scenario(original.save(tmp_path / "m"))
+    loaded = load_scenario(save_scenario(original, tmp_path / "m"))
     assert loaded == original
     with np.load(tmp_path / "m" / "arrays.npz") as archive:  # float32-exact arrays stay float32
         assert archive["demand_per_hour"].dtype == np.float32
@@ -114,7 +114,7 @@ def test_manhattan61_round_trip_npz(tmp_path):
 @pytest.mark.slow
 def test_manhattan61_round_trip_csv(tmp_path):
     original = get_builtin("manhattan61")
-    assert load_scenario(original.save(tmp_path / "m", arrays="csv")) == original
+    assert load_scenario(save_scenario(original, tmp_path / "m", arrays="csv")) == original
 
 
 def test_odd_names_and_descriptions_round_trip(tmp_path):
@@ -124,7 +124,7 @@ def test_odd_names_and_descriptions_round_trip(tmp_path):
         zone_names=(" leading space", "comma, inside", 'quote " inside\n# not a comment'),
     )
     for arrays in ("npz", "csv"):
-        assert load_scenario(scenario.save(tmp_path / arrays, arrays=arrays)) == scenario
+        assert load_scenario(save_scenario(scenario, tmp_path / arrays, arrays=arrays)) == scenario
 
 
 def test_hand_written_files_may_have_a_bom_crlf_and_comments(tiny):
@@ -144,13 +144,13 @@ def test_polygons_round_trip(tiny_npz):
 
 def test_save_replaces_a_scenario_folder_but_not_other_files(tmp_path):
     scenario = read_scenario(TINY3)
-    target = scenario.save(tmp_path / "out", arrays="csv")
-    scenario.save(target)  # now npz: the csv files are gone, the folder loads
+    target = save_scenario(scenario, tmp_path / "out", arrays="csv")
+    save_scenario(scenario, target)  # now npz: the csv files are gone, the folder loads
     assert not (target / "demand.csv").exists()
     assert load_scenario(target) == scenario
     (target / "notes.txt").write_text("mine")
     with pytest.raises(ConfigError, match="notes.txt"):
-        scenario.save(target)
+        save_scenario(scenario, target)
     assert (target / "notes.txt").read_text() == "mine"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary left behind
 
@@ -383,8 +383,8 @@ def _tokens(text: str) -> list[tuple[int, int]]:
 
 def test_npz_member_bytes_are_reproducible(tmp_path):
     scenario = read_scenario(TINY3)
-    first = scenario.save(tmp_path / "a") / "arrays.npz"
-    second = scenario.save(tmp_path / "b") / "arrays.npz"
+    first = save_scenario(scenario, tmp_path / "a") / "arrays.npz"
+    second = save_scenario(scenario, tmp_path / "b") / "arrays.npz"
     assert first.read_bytes() == second.read_bytes()
     with zipfile.ZipFile(io.BytesIO(first.read_bytes())) as archive:
         assert sorted(archive.namelist()) == [

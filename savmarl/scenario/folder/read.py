@@ -1,14 +1,4 @@
-"""Scenario folders: read, save and validate the on-disk scenario format.
-
-A scenario on disk is a folder (documented in ``docs/scenario-format.md``)::
-
-    scenario.toml      manifest: scalar fields, declared units, which array form is used
-    zones.csv          id, name, x_km, y_km, parking_spaces, parking_fee_per_hour, initial_vehicles
-    arrays.npz         travel_time_min, distance_km, demand_per_hour     (arrays = "npz")
-    demand.csv         hour_of_week, origin_id, destination_id, trips_per_hour   (arrays = "csv")
-    travel_time.csv    hour_of_day, origin_id, destination_id, minutes
-    distance.csv       origin_id, destination_id, km
-    zones.geojson      optional zone polygons, used only for plotting
+"""Reading a scenario folder: every file-level check, then `Scenario`'s own.
 
 `Scenario` stays the single source of the semantic checks (shapes, signs, the fleet fitting
 its spaces). This module adds the file-level ones: missing or unknown keys and columns,
@@ -19,27 +9,45 @@ number as its ``row`` where the problem sits on one line.
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 import math
 import os
-import shutil
-import tempfile
 import tomllib
-import uuid
 import warnings
 import zipfile
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from savmarl.errors import ConfigError, ScenarioError
-from savmarl.io import current_umask, make_folder
-from savmarl.scenario import tables
+import savmarl.scenario.tables as tables
+from savmarl.errors import ScenarioError
+from savmarl.scenario.folder.layout import (
+    ALL_HOURS,
+    ARRAY_FORMS,
+    CSV_ARRAY_FILES,
+    DEFAULT_MAX_PICKUP_MIN,
+    DEMAND_COLUMNS,
+    DEMAND_CSV,
+    DISTANCE_COLUMNS,
+    DISTANCE_CSV,
+    FORMAT,
+    FORMAT_FILES,
+    FORMAT_VERSION,
+    MANIFEST,
+    NPZ,
+    NPZ_ARRAYS,
+    OPTIONAL_KEYS,
+    POLYGONS,
+    REQUIRED_KEYS,
+    TRAVEL_TIME_COLUMNS,
+    TRAVEL_TIME_CSV,
+    UNITS,
+    VALUE_OF_TIME_KEYS,
+    ZONE_COLUMNS,
+    ZONES,
+)
 from savmarl.scenario.geometry import read_polygons
 from savmarl.scenario.model import (
     HOURS_PER_DAY,
@@ -50,66 +58,10 @@ from savmarl.scenario.model import (
     first_true,
 )
 
-FORMAT = "savmarl.scenario"
-FORMAT_VERSION = 1
-MANIFEST = "scenario.toml"
-ZONES = "zones.csv"
-POLYGONS = "zones.geojson"
-NPZ = "arrays.npz"
-DEMAND_CSV = "demand.csv"
-TRAVEL_TIME_CSV = "travel_time.csv"
-DISTANCE_CSV = "distance.csv"
-CSV_ARRAY_FILES = (DEMAND_CSV, TRAVEL_TIME_CSV, DISTANCE_CSV)
-FORMAT_FILES = frozenset({MANIFEST, ZONES, POLYGONS, NPZ, *CSV_ARRAY_FILES})
-
-UNITS = {"time": "min", "distance": "km", "money": "USD"}
-"""The only units a scenario file may declare: savmarl converts nothing silently."""
-ARRAY_FORMS = ("npz", "csv")
-REQUIRED_KEYS = (
-    "format",
-    "format_version",
-    "name",
-    "arrays",
-    "fleet_size",
-    "energy_cost_per_km",
-    "max_wait_min",
-    "units",
-    "value_of_time",
-)
-OPTIONAL_KEYS = ("description", "max_pickup_min", "version")
-DEFAULT_MAX_PICKUP_MIN = math.inf
-"""The pick-up radius of a scenario file that predates the field: any distance, as before."""
-VALUE_OF_TIME_KEYS = ("distribution", "median", "sigma")
-ZONE_COLUMNS = (
-    "id",
-    "name",
-    "x_km",
-    "y_km",
-    "parking_spaces",
-    "parking_fee_per_hour",
-    "initial_vehicles",
-)
-DEMAND_COLUMNS = ("hour_of_week", "origin_id", "destination_id", "trips_per_hour")
-TRAVEL_TIME_COLUMNS = ("hour_of_day", "origin_id", "destination_id", "minutes")
-DISTANCE_COLUMNS = ("origin_id", "destination_id", "km")
-NPZ_ARRAYS = ("travel_time_min", "distance_km", "demand_per_hour")
-ALL_HOURS = "*"
 _SAID_DEFAULT: set[str] = set()
-# A fixed timestamp for archive members, so that saving the same scenario gives the same bytes.
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-
-__all__ = [
-    "FORMAT",
-    "FORMAT_VERSION",
-    "MANIFEST",
-    "POLYGONS",
-    "UNITS",
-    "read_scenario",
-    "save_scenario",
-]
+"""Manifests already warned about for their missing max_pickup_min."""
 
 
-# ====================================================================================== loading
 def read_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Read and validate the scenario folder at ``path`` (or the folder of a ``scenario.toml``).
 
@@ -606,298 +558,3 @@ def _build(
                 error.field, error.value, error.expected, source=source, row=error.row
             ) from None
         raise origin.relocate(error) from None
-
-
-# ====================================================================================== saving
-def save_scenario(
-    scenario: Scenario,
-    path: str | os.PathLike[str],
-    *,
-    arrays: str = "npz",
-    polygons: Mapping[int, Sequence[np.ndarray]] | None = None,
-    extra_files: Mapping[str, str] | None = None,
-    keep: Sequence[str | os.PathLike[str]] = (),
-) -> Path:
-    """Write ``scenario`` as a scenario folder at ``path``; reading it back gives an equal one.
-
-    ``arrays`` is ``"npz"`` (compact; float arrays that are exactly float32 are stored so) or
-    ``"csv"`` (long CSV files a person can read and edit). ``polygons`` (zone id -> rings in
-    km) are written as ``zones.geojson``; ``extra_files`` (name -> text), such as a SOURCE.md,
-    are written alongside.
-
-    The folder is built beside ``path`` and moved into place, so a failed save leaves nothing
-    half-written. An existing folder is replaced only when it holds nothing but scenario files
-    (and the named extra files), each a plain file, and none of the files in ``keep`` (say,
-    the inputs the scenario was built from): replacing the folder would delete them. A
-    symlink is never replaced.
-    """
-    if arrays not in ARRAY_FORMS:
-        raise ConfigError("arrays", arrays, "'npz' or 'csv'")
-    if not isinstance(scenario, Scenario):
-        raise ConfigError("scenario", scenario, "a Scenario")
-    extra = dict(extra_files or {})
-    for name in extra:
-        if name in FORMAT_FILES or Path(name).name != name or name.startswith("."):
-            raise ConfigError("extra_files", name, "a plain file name that is not a scenario file")
-    target = Path(path)
-    _check_replaceable(target, set(extra))
-    check_not_inside(target, keep)
-    make_folder(target.parent)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
-    try:
-        os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes it private; the folder is not
-        _write_folder(scenario, tmp, arrays, polygons)
-        for name, text in extra.items():
-            (tmp / name).write_text(text, encoding="utf-8", newline="\n")
-        _swap_in(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return target
-
-
-def check_not_inside(
-    target: str | os.PathLike[str], keep: Sequence[str | os.PathLike[str]]
-) -> None:
-    """Refuse a ``target`` folder that holds (or is) one of the files in ``keep``.
-
-    Paths are compared resolved and by file identity, so a symlink or a hard link to an
-    input is caught as the input itself.
-    """
-    target = Path(target)
-    if target.is_symlink():
-        raise ConfigError("path", str(target), "a folder, not a symlink: saving replaces it")
-    if not target.is_dir():
-        return
-    inside = {(p.stat().st_dev, p.stat().st_ino) for p in target.iterdir() if p.exists()}
-    root = target.resolve()
-    for path in map(Path, keep):
-        if not path.exists():
-            continue
-        identity = (path.stat().st_dev, path.stat().st_ino)
-        resolved = path.resolve()
-        if identity in inside or resolved == root or root in resolved.parents:
-            raise ConfigError(
-                "path", str(target), f"a folder that does not hold the input {path}, which "
-                "saving would delete",
-            )  # fmt: skip
-
-
-def _check_replaceable(target: Path, extra: set[str]) -> None:
-    if target.is_symlink():
-        raise ConfigError("path", str(target), "a folder, not a symlink: saving replaces it")
-    if not target.exists():
-        return
-    if not target.is_dir():
-        raise ConfigError(
-            "path", str(target), "a folder to write the scenario into (a file is there)"
-        )
-    # a folder or a link under one of our names would be deleted with the old folder
-    foreign = sorted(
-        p.name for p in target.iterdir()
-        if p.name not in FORMAT_FILES | extra or p.is_symlink() or not p.is_file()
-    )  # fmt: skip
-    if foreign:
-        raise ConfigError(
-            "path",
-            str(target),
-            f"an empty or scenario-only folder; it holds {foreign[0]!r}, which saving would delete",
-        )
-
-
-def _swap_in(tmp: Path, target: Path) -> None:
-    if not target.exists():
-        os.replace(tmp, target)
-        return
-    old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex[:8]}")
-    os.replace(target, old)
-    os.replace(tmp, target)
-    shutil.rmtree(old, ignore_errors=True)
-
-
-def _write_folder(
-    scenario: Scenario,
-    folder: Path,
-    arrays: str,
-    polygons: Mapping[int, Sequence[np.ndarray]] | None,
-) -> None:
-    (folder / MANIFEST).write_text(_manifest_text(scenario, arrays), encoding="utf-8")
-    _write_csv(folder / ZONES, ZONE_COLUMNS, _zone_rows(scenario), quote=True)
-    if arrays == "npz":
-        _write_npz(
-            folder / NPZ,
-            {
-                "travel_time_min": scenario.travel_time_min,
-                "distance_km": scenario.distance_km,
-                "demand_per_hour": scenario.demand_per_hour,
-            },
-        )
-    else:
-        ids = scenario.zone_ids
-        _write_csv(folder / DEMAND_CSV, DEMAND_COLUMNS, _hourly_rows(scenario.demand_per_hour, ids))
-        _write_csv(
-            folder / TRAVEL_TIME_CSV,
-            TRAVEL_TIME_COLUMNS,
-            _hourly_rows(scenario.travel_time_min, ids, keep_zero=True),
-        )
-        _write_csv(
-            folder / DISTANCE_CSV,
-            DISTANCE_COLUMNS,
-            (
-                (ids[i], ids[j], float(scenario.distance_km[i, j]))
-                for i in range(len(ids))
-                for j in range(len(ids))
-            ),
-        )
-    if polygons:
-        (folder / POLYGONS).write_text(_geojson_text(polygons, scenario), encoding="utf-8")
-
-
-def _write_csv(path: Path, columns: tuple[str, ...], rows: Any, *, quote: bool = False) -> None:
-    # Floats are written with repr, which reads back to the identical float. ``quote`` quotes
-    # every string (zone names), so leading spaces and commas in a name survive.
-    quoting = csv.QUOTE_NONNUMERIC if quote else csv.QUOTE_MINIMAL
-    try:
-        with open(path, "w", encoding="utf-8", newline="") as f:
-            writer = csv.writer(f, quoting=quoting, lineterminator="\n")
-            f.write(",".join(columns) + "\n")
-            writer.writerows(rows)
-    except UnicodeEncodeError as error:
-        raise ScenarioError(
-            "zone_names", error.object[error.start : error.end], "text that UTF-8 can encode"
-        ) from None
-
-
-def _zone_rows(scenario: Scenario) -> Iterator[tuple[Any, ...]]:
-    for i, zone_id in enumerate(scenario.zone_ids):
-        yield (
-            zone_id,
-            scenario.zone_names[i],
-            float(scenario.centroids_km[i, 0]),
-            float(scenario.centroids_km[i, 1]),
-            int(scenario.parking_spaces[i]),
-            float(scenario.parking_fee_per_hour[i]),
-            int(scenario.initial_vehicles[i]),
-        )
-
-
-def _hourly_rows(
-    values: np.ndarray, ids: tuple[int, ...], *, keep_zero: bool = False
-) -> Iterator[tuple[Any, ...]]:
-    """``*`` rows for pairs that are the same every hour, then hour rows for the others.
-
-    Demand rows that are 0 are left out (an omitted demand row means 0).
-    """
-    n = len(ids)
-    constant = (values == values[:1]).all(axis=0)
-    for i in range(n):
-        for j in range(n):
-            if constant[i, j] and (keep_zero or values[0, i, j] != 0):
-                yield ALL_HOURS, ids[i], ids[j], float(values[0, i, j])
-    for h in range(values.shape[0]):
-        for i, j in np.argwhere(~constant & ((values[h] != 0) | keep_zero)):
-            yield h, ids[i], ids[j], float(values[h, i, j])
-
-
-def _write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
-    """An npz archive numpy's ``np.load`` reads, with the same bytes for the same arrays."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for name in sorted(arrays):
-            array = _compact(np.asarray(arrays[name]))
-            buffer = io.BytesIO()
-            np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.external_attr = 0o644 << 16
-            archive.writestr(  # the buffer itself, not a copy: a city's demand is large
-                info, buffer.getbuffer(), compress_type=zipfile.ZIP_DEFLATED, compresslevel=9
-            )
-
-
-def _compact(array: np.ndarray) -> np.ndarray:
-    """The array as float32 where that loses nothing, so a float32-rounded scenario (such as
-    manhattan61) is stored at half the size and still reads back exactly."""
-    if array.dtype == np.float64:
-        narrow = array.astype(np.float32)
-        if np.array_equal(narrow.astype(np.float64), array):
-            return narrow
-    return array
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value))  # repr reads back exactly; inf and nan are TOML too
-    if isinstance(value, str):
-        out = []
-        for char in value:
-            if char in '"\\':
-                out.append("\\" + char)
-            elif char == "\n":
-                out.append("\\n")
-            elif char == "\t":
-                out.append("\\t")
-            elif ord(char) < 0x20 or ord(char) == 0x7F:
-                out.append(f"\\u{ord(char):04x}")
-            else:
-                out.append(char)
-        return '"' + "".join(out) + '"'
-    raise TypeError(f"no TOML form for {value!r}")  # unreachable for a validated Scenario
-
-
-def _manifest_text(scenario: Scenario, arrays: str) -> str:
-    top = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "name": scenario.name,
-        "description": scenario.description,
-        **({"version": scenario.version} if scenario.version else {}),  # unversioned: as before
-        "arrays": arrays,
-        "fleet_size": scenario.fleet_size,
-        "energy_cost_per_km": scenario.energy_cost_per_km,
-        "max_wait_min": scenario.max_wait_min,
-        "max_pickup_min": scenario.max_pickup_min,
-    }
-    vot = scenario.value_of_time
-    tables = {
-        "units": UNITS,
-        "value_of_time": {
-            "distribution": vot.distribution,
-            "median": vot.median,
-            "sigma": vot.sigma,
-        },
-    }
-    lines = [f"{key} = {_toml_value(value)}" for key, value in top.items()]
-    for name, table in tables.items():
-        lines += ["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
-    try:
-        text = "\n".join(lines) + "\n"
-        text.encode("utf-8")
-    except UnicodeEncodeError as error:
-        raise ScenarioError(
-            "name or description", error.object[error.start : error.end],
-            "text that UTF-8 can encode",
-        ) from None  # fmt: skip
-    return text
-
-
-def _geojson_text(polygons: Mapping[int, Sequence[np.ndarray]], scenario: Scenario) -> str:
-    names = dict(zip(scenario.zone_ids, scenario.zone_names, strict=True))
-    features = []
-    for zone_id in scenario.zone_ids:
-        if zone_id not in polygons:
-            continue
-        rings = [[[float(x), float(y)] for x, y in np.asarray(ring)] for ring in polygons[zone_id]]
-        features.append(
-            {
-                "type": "Feature",
-                "properties": {"zone_id": zone_id, "zone_name": names[zone_id]},
-                "geometry": {"type": "MultiPolygon", "coordinates": [[ring] for ring in rings]},
-            }
-        )
-    unknown = sorted(set(polygons) - set(scenario.zone_ids))
-    if unknown:
-        raise ScenarioError("polygons", unknown[0], "zone ids of the scenario")
-    return json.dumps({"type": "FeatureCollection", "features": features}, separators=(",", ":"))
