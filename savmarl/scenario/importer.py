@@ -55,6 +55,10 @@ from savmarl.scenario.trips import (
 )
 
 EARTH_RADIUS_KM = 6371.0088
+NPZ_COMPRESSLEVEL = 1
+"""zlib level of an imported scenario's ``arrays.npz``: level 9 took 12-40 s on a big city's
+demand (the import's largest cost), level 1 about 1 s, for a file about 1.5 times the size.
+The arrays, and so the scenario's content digest, are the same at any level."""
 __all__ = [
     "GENERIC_COLUMNS",
     "KM_PER_MILE",
@@ -541,5 +545,5 @@ def import_to_folder(
         items, zones, schema=schema, strict=strict, options=options,
         options_source=options_source, progress=progress,
     )  # fmt: skip
-    save_scenario(scenario, out, arrays=arrays, keep=inputs)
+    save_scenario(scenario, out, arrays=arrays, keep=inputs, compresslevel=NPZ_COMPRESSLEVEL)
     return scenario, report
