@@ -15,7 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from savmarl.errors import ScenarioError
-from savmarl.scenario.model import HOURS_PER_DAY
+from savmarl.scenario.model import HOURS_PER_DAY, HOURS_PER_WEEK
 from savmarl.scenario.trips.batch import Batch
 from savmarl.scenario.trips.csv_reader import csv_batches
 from savmarl.scenario.trips.decoders import decode_floats, decode_ints, decode_times, durations
@@ -23,7 +23,7 @@ from savmarl.scenario.trips.files import TripFile
 from savmarl.scenario.trips.parquet_reader import parquet_batches
 from savmarl.scenario.trips.schema import KM_PER_MILE, REASONS
 from savmarl.scenario.trips.tally import Tally
-from savmarl.scenario.trips.values import US_PER_DAY, US_PER_HOUR
+from savmarl.scenario.trips.values import US_PER_HOUR
 
 
 class TripReader:
@@ -121,7 +121,9 @@ class TripReader:
         # the first check a record fails is its reason
         first = np.full(m, len(checks), dtype=np.int64)
         for k in range(len(checks) - 1, -1, -1):
-            first[checks[k][2]] = k
+            fails = checks[k][2]
+            if fails.any():  # most checks fail no record
+                first[fails] = k
         used = first == len(checks)
         n_records = len(batch.lines)
         if batch.malformed is not None:
@@ -137,8 +139,10 @@ class TripReader:
             self._set_aside(batch, trip_file, check_of, bad, checks, valid_position, data)
         if not used.any():
             return
-        self._sum(departure.wall[used], zones[0][used], zones[1][used], duration[used],
-                  distance[used])  # fmt: skip
+        records = (departure.wall, zones[0], zones[1], duration, distance)
+        if not used.all():
+            records = tuple(column[used] for column in records)
+        self._sum(*records)
 
     def _set_aside(
         self,
@@ -228,20 +232,31 @@ class TripReader:
         those of the row-by-row reader.
         """
         tally, n = self.tally, self.tally.n
-        day = np.floor_divide(wall, US_PER_DAY)
-        hour = (wall - day * US_PER_DAY) // US_PER_HOUR
-        hour_of_week = ((day + 3) % 7) * HOURS_PER_DAY + hour
+        cells = n * n
+        # one division of the times, then whole hours: integer division by a constant is fast,
+        # a remainder is not
+        hours = np.floor_divide(wall, US_PER_HOUR)
+        day = np.floor_divide(hours, HOURS_PER_DAY)
+        hour = hours - day * HOURS_PER_DAY
+        # 1970-01-01 00:00, a Thursday, is hour 72 of its week (weeks start on Monday)
+        shifted = hours + 3 * HOURS_PER_DAY
+        hour_of_week = shifted - np.floor_divide(shifted, HOURS_PER_WEEK) * HOURS_PER_WEEK
         pair = origin * n + destination
-        np.add.at(tally.counts.reshape(-1), hour_of_week * (n * n) + pair, 1.0)
+        np.add.at(tally.counts.reshape(-1), hour_of_week * cells + pair, 1.0)
         timed = ~np.isnan(duration)
-        cell = (hour * (n * n) + pair)[timed]
-        np.add.at(tally.duration_sum.reshape(-1), cell, duration[timed])
+        cell = hour * cells + pair
+        if not timed.all():
+            cell, duration = cell[timed], duration[timed]
+        np.add.at(tally.duration_sum.reshape(-1), cell, duration)
         np.add.at(tally.duration_n.reshape(-1), cell, 1.0)
         zero = distance == 0
-        tally.zero_distance += int(zero.sum())
+        tally.zero_distance += int(np.count_nonzero(zero))
         known = ~np.isnan(distance) & ~zero
-        np.add.at(tally.distance_sum.reshape(-1), pair[known], distance[known])
-        np.add.at(tally.distance_n.reshape(-1), pair[known], 1.0)
+        if not known.all():
+            pair, distance = pair[known], distance[known]
+        np.add.at(tally.distance_sum.reshape(-1), pair, distance)
+        # counts are whole numbers, exact in any order: one bincount of the pairs
+        tally.distance_n += np.bincount(pair, minlength=cells).reshape(n, n)
         tally.used += len(wall)
         low, high = int(day.min()), int(day.max())
         if high - low < 1 << 20:
