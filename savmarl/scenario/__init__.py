@@ -1,7 +1,8 @@
 """Scenarios: the validated model, the folder format, the importer and the built-ins.
 
 - `savmarl.scenario.model`: `Scenario` and `ValueOfTime`, frozen and validated;
-- `savmarl.scenario.folder`: scenario folders on disk (read, save);
+- `savmarl.scenario.folder`: scenario folders on disk, read (`folder.read`) and written
+  (`folder.write`);
 - `savmarl.scenario.tables` and `savmarl.scenario.geometry`: the readers both the folder format
   and the importer use;
 - `savmarl.scenario.importer`: scenarios from a city's trip records, read by
@@ -13,7 +14,7 @@
 
 from savmarl.scenario.builtins import BUILTIN_SCENARIOS, builtin_folder, get_builtin, list_scenarios
 from savmarl.scenario.catalog import find_polygons, load_scenario
-from savmarl.scenario.folder import read_scenario, save_scenario  # noqa: I001 - after the model
+from savmarl.scenario.folder import read_scenario, save_scenario
 from savmarl.scenario.geometry import ZonePolygons, read_polygons
 from savmarl.scenario.model import (
     DAY_NAMES,

@@ -186,7 +186,7 @@ def read_csv_header(path: Path, kind: str) -> list[str]:
     return [h.strip() for h in header]
 
 
-class open_csv:  # noqa: N801 - used as a function, in a with statement
+class open_csv:  # lower case: it reads as a function in a with statement
     """A CSV file's raw file (for its position) and the stream of its bytes (decompressed):
     ``with open_csv(path, kind) as (raw, stream)``; a file that cannot be opened fails naming it."""
 
