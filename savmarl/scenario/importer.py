@@ -379,7 +379,8 @@ def build_scenario(
     distance, from_trips = _distance(tally, table, options.detour_factor)
     timed = tally.duration_n > 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean_duration = tally.duration_sum / tally.duration_n
+        # in place, as the counts: the sums are not needed again
+        mean_duration = np.divide(tally.duration_sum, tally.duration_n, out=tally.duration_sum)
     fallback = np.broadcast_to(distance / options.fallback_speed_kmh * 60.0, timed.shape)
     travel_time = np.where(timed, mean_duration, fallback)
 

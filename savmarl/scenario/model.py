@@ -112,10 +112,11 @@ def _check_array(
         raise ScenarioError(name, value, f"a numeric array of shape {shape}") from None
     if array.shape != shape:
         raise ScenarioError(name, f"array of shape {array.shape}", f"shape {shape}")
-    bad = ~np.isfinite(array)
-    if bad.any():
-        index = first_true(bad)
+    finite = np.isfinite(array)
+    if not finite.all():  # one mask the size of the array, not two: a city's demand is large
+        index = first_true(~finite)
         raise ScenarioError(name, float(array[index]), "finite numbers", row=_row(index))
+    del finite
     bad = array <= 0 if positive else array < 0
     if not any_sign and bad.any():
         index = first_true(bad)
