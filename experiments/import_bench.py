@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -35,6 +36,8 @@ FORMATS = ("csv", "parquet")
 ZONES = 263
 """Zones of the generated zone table: TLC's 1-263 (264 and 265 are TLC's "unknown")."""
 CHUNK = 1_000_000
+REPEATS = 2
+"""Runs of the command and of the bare baseline, alternately; the fastest of each is reported."""
 TLC_HEADER = (
     "VendorID,tpep_pickup_datetime,tpep_dropoff_datetime,passenger_count,trip_distance,"
     "PULocationID,DOLocationID"
@@ -73,12 +76,16 @@ class CommandTiming:
     rows: int
     file_mb: float
     seconds: float
-    """Wall time of the whole command, start-up and writing the scenario folder included."""
+    """Wall time of the whole command, start-up and writing the scenario folder included: the
+    fastest of its `REPEATS` runs (the least disturbed by the machine's other work)."""
     peak_mb: float
-    """The command's peak resident memory."""
+    """The command's peak resident memory, the largest of its runs."""
     baseline_seconds: float
-    """Wall time of the bare baseline (pyarrow read + np.bincount) on the same file."""
+    """Wall time of the bare baseline (pyarrow read + np.bincount) on the same file, the
+    fastest of its runs."""
     baseline_peak_mb: float
+    runs: tuple[tuple[float, float], ...] = ()
+    """(the command's, the baseline's) wall seconds of each run, in order."""
 
     @property
     def ratio(self) -> float:
@@ -308,16 +315,22 @@ def time_command(trips: Path, zones: Path, out: Path, rows: int) -> CommandTimin
     command = [sys.executable, "-m", "savmarl.cli", "scenario", "import", "--trips", str(trips),
                "--zones", str(zones), "--schema", "generic", "--out", str(out),
                "--quiet"]  # fmt: skip
-    seconds, peak = _run_timed(command, cpu, "savmarl scenario import")
     bare = [sys.executable, "-c", _BARE, str(trips), ",".join(GENERIC_COLUMNS)]
-    baseline, baseline_peak = _run_timed(bare, cpu, "the bare baseline")
+    runs, peaks = [], []
+    for _ in range(REPEATS):  # interleaved, so that both see the same spells of other work
+        shutil.rmtree(out, ignore_errors=True)  # each run writes a new folder
+        seconds, peak = _run_timed(command, cpu, "savmarl scenario import")
+        baseline, baseline_peak = _run_timed(bare, cpu, "the bare baseline")
+        runs.append((seconds, baseline))
+        peaks.append((peak, baseline_peak))
     return CommandTiming(
         rows=rows,
         file_mb=trips.stat().st_size / 2**20,
-        seconds=seconds,
-        peak_mb=peak,
-        baseline_seconds=baseline,
-        baseline_peak_mb=baseline_peak,
+        seconds=min(run[0] for run in runs),
+        peak_mb=max(peak[0] for peak in peaks),
+        baseline_seconds=min(run[1] for run in runs),
+        baseline_peak_mb=max(peak[1] for peak in peaks),
+        runs=tuple(runs),
     )
 
 
@@ -369,6 +382,9 @@ def format_import_bench(bench: ImportBench) -> str:
             f"  bare baseline   {c.baseline_seconds:>7.2f} s  {c.baseline_peak_mb:>6,.0f} MB peak "
             "(pyarrow read of the same columns + np.bincount of the cells)",
             f"  ratio           {c.ratio:>7.2f} x",
+            f"  (the fastest of {len(c.runs)} runs of each, alternately: "
+            + ", ".join(f"{a:.2f} s / {b:.2f} s" for a, b in c.runs)
+            + ")",
         ]
     return "\n".join(lines)
 
