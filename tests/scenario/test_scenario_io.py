@@ -407,3 +407,18 @@ def test_a_version_round_trips_through_a_folder(tmp_path):
     lines = (tmp_path / "plain" / "scenario.toml").read_text().splitlines()
     assert not [line for line in lines if line.startswith("version")]
     assert load_scenario(tmp_path / "plain").version == ""
+
+
+def test_any_npz_level_reads_back_the_same_scenario(tmp_path):
+    scenario = get_builtin("atlanta21")
+    fast = save_scenario(scenario, tmp_path / "fast", compresslevel=1)
+    small = save_scenario(scenario, tmp_path / "small")  # level 9, the default
+    assert (fast / "arrays.npz").read_bytes() != (small / "arrays.npz").read_bytes()
+    for folder in (fast, small):
+        loaded = load_scenario(folder)
+        assert loaded == scenario
+        assert loaded.content_digest() == scenario.content_digest()
+    for level in (-1, 10, True, 1.5):
+        with pytest.raises(ConfigError, match="compresslevel"):
+            save_scenario(scenario, tmp_path / "bad", compresslevel=level)
+    assert not (tmp_path / "bad").exists()
