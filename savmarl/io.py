@@ -78,7 +78,7 @@ def atomic_folder(
     *,
     replaceable: Collection[str],
     keep: Sequence[str | os.PathLike] = (),
-    what: str = "scenario",
+    what: str,
 ) -> Iterator[Path]:
     """A new empty folder to fill; on success it replaces the folder ``path`` whole, on failure
     it vanishes and ``path`` is as it was.
@@ -86,7 +86,8 @@ def atomic_folder(
     Before anything is written, `check_replaceable` refuses a ``path`` that is a symlink, a
     file, or a folder holding anything but plain files named in ``replaceable`` (replacing it
     would delete them), and `check_not_inside` refuses one that holds a file of ``keep`` (the
-    inputs the new content was built from, say). ``what`` names the content in those errors.
+    inputs the new content was built from, say). ``what`` names the content in those errors
+    (``"scenario"``: "a folder to write the scenario into", "an empty or scenario-only folder").
     The new folder is built beside ``path`` (same file system, so the renames are atomic) with
     the permissions the umask gives, not `tempfile.mkdtemp`'s private ones.
     """
@@ -129,7 +130,7 @@ def check_not_inside(target: str | os.PathLike, keep: Sequence[str | os.PathLike
             )  # fmt: skip
 
 
-def check_replaceable(target: Path, replaceable: Collection[str], what: str = "scenario") -> None:
+def check_replaceable(target: Path, replaceable: Collection[str], what: str) -> None:
     """Refuse a ``target`` that replacing would lose something by: a symlink, a file, or a
     folder holding anything but plain files named in ``replaceable``. An absent one is fine."""
     if target.is_symlink():

@@ -99,12 +99,12 @@ def test_atomic_folder_replaces_a_folder_whole_or_not_at_all(tmp_path):
     target.mkdir()
     (target / "a.txt").write_text("old")
     with pytest.raises(RuntimeError):
-        with io.atomic_folder(target, replaceable={"a.txt"}) as folder:
+        with io.atomic_folder(target, replaceable={"a.txt"}, what="scenario") as folder:
             (folder / "a.txt").write_text("new")
             raise RuntimeError("the write failed")
     assert (target / "a.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary left
-    with io.atomic_folder(target, replaceable={"a.txt"}) as folder:
+    with io.atomic_folder(target, replaceable={"a.txt"}, what="scenario") as folder:
         (folder / "b.txt").write_text("new")
     assert sorted(p.name for p in target.iterdir()) == ["b.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # the old folder is gone
@@ -115,9 +115,10 @@ def test_atomic_folder_refuses_a_folder_it_would_lose_a_file_of(tmp_path):
     target.mkdir()
     (target / "notes.txt").write_text("mine")
     with pytest.raises(SavmarlError, match="notes.txt"):
-        with io.atomic_folder(target, replaceable={"a.txt"}):
+        with io.atomic_folder(target, replaceable={"a.txt"}, what="scenario"):
             pass
     with pytest.raises(SavmarlError, match="does not hold the input"):
-        with io.atomic_folder(target, replaceable={"notes.txt"}, keep=[target / "notes.txt"]):
+        inputs = [target / "notes.txt"]
+        with io.atomic_folder(target, replaceable={"notes.txt"}, keep=inputs, what="notes"):
             pass
     assert (target / "notes.txt").read_text() == "mine"

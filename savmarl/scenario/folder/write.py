@@ -79,7 +79,8 @@ def save_scenario(
         if name in FORMAT_FILES or Path(name).name != name or name.startswith("."):
             raise ConfigError("extra_files", name, "a plain file name that is not a scenario file")
     target = Path(path)
-    with atomic_folder(target, replaceable=FORMAT_FILES | set(extra), keep=keep) as folder:
+    replaceable = FORMAT_FILES | set(extra)
+    with atomic_folder(target, replaceable=replaceable, keep=keep, what="scenario") as folder:
         _write_folder(scenario, folder, arrays, polygons, compresslevel)
         for name, text in extra.items():
             (folder / name).write_text(text, encoding="utf-8", newline="\n")
