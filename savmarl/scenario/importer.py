@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ScenarioError
-from savmarl.scenario.folder import check_not_inside, save_scenario
+from savmarl.io import check_not_inside
+from savmarl.scenario.folder import save_scenario
 from savmarl.scenario.model import (
     DAY_NAMES,
     HOURS_PER_DAY,
@@ -38,7 +39,7 @@ from savmarl.scenario.model import (
     proportional_placement,
 )
 from savmarl.scenario.tables import check_new_zone_id, csv_rows
-from savmarl.scenario.trip_records import (
+from savmarl.scenario.trips import (
     GENERIC_COLUMNS,
     KM_PER_MILE,
     REASONS,
@@ -54,6 +55,10 @@ from savmarl.scenario.trip_records import (
 )
 
 EARTH_RADIUS_KM = 6371.0088
+NPZ_COMPRESSLEVEL = 1
+"""zlib level of an imported scenario's ``arrays.npz``: level 9 took 12-40 s on a big city's
+demand (the import's largest cost), level 1 about 1 s, for a file about 1.5 times the size.
+The arrays, and so the scenario's content digest, are the same at any level."""
 __all__ = [
     "GENERIC_COLUMNS",
     "KM_PER_MILE",
@@ -374,7 +379,8 @@ def build_scenario(
     distance, from_trips = _distance(tally, table, options.detour_factor)
     timed = tally.duration_n > 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean_duration = tally.duration_sum / tally.duration_n
+        # in place, as the counts: the sums are not needed again
+        mean_duration = np.divide(tally.duration_sum, tally.duration_n, out=tally.duration_sum)
     fallback = np.broadcast_to(distance / options.fallback_speed_kmh * 60.0, timed.shape)
     travel_time = np.where(timed, mean_duration, fallback)
 
@@ -540,5 +546,5 @@ def import_to_folder(
         items, zones, schema=schema, strict=strict, options=options,
         options_source=options_source, progress=progress,
     )  # fmt: skip
-    save_scenario(scenario, out, arrays=arrays, keep=inputs)
+    save_scenario(scenario, out, arrays=arrays, keep=inputs, compresslevel=NPZ_COMPRESSLEVEL)
     return scenario, report

@@ -16,9 +16,7 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -114,10 +112,11 @@ def _check_array(
         raise ScenarioError(name, value, f"a numeric array of shape {shape}") from None
     if array.shape != shape:
         raise ScenarioError(name, f"array of shape {array.shape}", f"shape {shape}")
-    bad = ~np.isfinite(array)
-    if bad.any():
-        index = first_true(bad)
+    finite = np.isfinite(array)
+    if not finite.all():  # one mask the size of the array, not two: a city's demand is large
+        index = first_true(~finite)
         raise ScenarioError(name, float(array[index]), "finite numbers", row=_row(index))
+    del finite
     bad = array <= 0 if positive else array < 0
     if not any_sign and bad.any():
         index = first_true(bad)
@@ -320,16 +319,6 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed, validated again."""
         return dataclasses.replace(self, **changes)
-
-    def save(self, path: str | os.PathLike[str], *, arrays: str = "npz") -> Path:
-        """Write this scenario as a scenario folder (``docs/scenario-format.md``) at ``path``.
-
-        ``arrays="npz"`` stores the big arrays compactly, ``"csv"`` as editable CSV files;
-        `savmarl.load_scenario` reads either back to an equal scenario.
-        """
-        from savmarl.scenario.folder import save_scenario  # the file format builds on the model
-
-        return save_scenario(self, path, arrays=arrays)
 
     def with_fleet(self, fleet_size: int) -> Scenario:
         """A copy with another fleet, placed in proportion to parking spaces."""
