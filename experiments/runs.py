@@ -25,7 +25,6 @@ the same unseen weeks.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import functools
 import hashlib
@@ -43,6 +42,7 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
+from savmarl.experiments.csv_records import read_records
 from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
 from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.scenario import HOURS_PER_WEEK, get_builtin, list_scenarios, load_scenario
@@ -408,18 +408,11 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
 
 
 def read_weeks_csv(path: str | os.PathLike) -> list:
-    """The `WeekRecord`s of a ``weeks.csv``, with the exact values written (floats round-trip)."""
+    """The `WeekRecord`s of a ``weeks.csv``, with the exact values written (floats round-trip);
+    `read_records` checks its columns and values."""
     from savmarl.policies.training import WeekRecord
 
-    fields = dataclasses.fields(WeekRecord)
-    # WeekRecord's annotations are strings under postponed evaluation
-    parse = {f.name: int if f.type in ("int", int) else float for f in fields}
-    with open(path, newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
-    try:
-        return [WeekRecord(**{name: parse[name](row[name]) for name in parse}) for row in rows]
-    except (KeyError, ValueError, TypeError) as error:
-        raise SavmarlError(f"{path}: not a weeks.csv written by savmarl ({error})") from None
+    return read_records(path, WeekRecord)
 
 
 def read_done(spec: RunSpec, run_dir: str | os.PathLike) -> dict[str, Any]:
