@@ -1,7 +1,7 @@
 """The one typed CSV reader: records that grow, and one clear error for a file that is wrong.
 
-The fixture was written by savmarl before any record grew: ``weeks.csv`` of a run of
-``exp2 --quick`` (DQN, seed 0).
+The fixtures were written by savmarl before any record grew: ``weeks.csv`` of a run of
+``exp2 --quick`` (DQN, seed 0) and the first rows of that experiment's ``results.csv``.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import pytest
 
 from savmarl.errors import SavmarlError
 from savmarl.experiments.csv_records import CsvRecordError, read_records
+from savmarl.experiments.results import COLUMNS, ResultRow, Results
 from savmarl.experiments.runs import read_weeks_csv
 from savmarl.policies.training import WeekRecord
 
@@ -28,6 +29,11 @@ class GrownWeek(WeekRecord):
     co2_kg: float = math.nan
 
 
+@dataclasses.dataclass(frozen=True)
+class GrownResult(ResultRow):
+    co2_kg: float = -1.0
+
+
 def test_a_weeks_csv_of_today_reads_into_a_grown_record():
     today = read_weeks_csv(FIXTURES / "weeks.csv")
     grown = read_records(FIXTURES / "weeks.csv", GrownWeek)
@@ -39,6 +45,18 @@ def test_a_weeks_csv_of_today_reads_into_a_grown_record():
     # the exact values written: floats read back bit for bit
     first = (FIXTURES / "weeks.csv").read_text().splitlines()[1].split(",")
     assert repr(today[0].reward) == first[1] and isinstance(today[0].requests, int)
+
+
+def test_a_results_csv_of_today_reads_into_a_grown_record():
+    rows = read_records(FIXTURES / "results.csv", GrownResult)
+    assert len(rows) == 4 and {row.co2_kg for row in rows} == {-1.0}
+    results = Results.read(FIXTURES / "results.csv")
+    assert results.arms == ["imbalance"] and results.seeds("imbalance") == [0, 1]
+    for old, new in zip(results.rows, rows, strict=True):
+        shared = dataclasses.asdict(old)
+        assert list(shared) == COLUMNS
+        assert {name: getattr(new, name) for name in shared} == pytest.approx(shared, nan_ok=True)
+    assert rows[0].requests == results.rows[0].requests == 195384
 
 
 def _rewrite(tmp_path: Path, edit) -> Path:

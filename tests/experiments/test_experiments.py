@@ -19,12 +19,8 @@ from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
-from savmarl.experiments.report import (
-    COLUMNS,
-    Evaluations,
-    collect_evaluations,
-    evaluation_table,
-)
+from savmarl.experiments.headline import evaluation_table
+from savmarl.experiments.results import COLUMNS, EvaluationRow, Evaluations, collect_evaluations
 from savmarl.experiments.runs import Arm, RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
@@ -181,12 +177,17 @@ def test_bad_run_specs_are_refused(fields):
         RunSpec(**fields)
 
 
-def evaluation_rows(arm: str, kind: str, method: str, costs: list[float]) -> list[dict]:
-    """One final evaluation week per seed, of the given costs."""
+def evaluation_rows(arm: str, kind: str, method: str, costs: list[float]) -> list[EvaluationRow]:
+    """One final evaluation week per seed, of the given costs (the columns the headline does
+    not read are 0)."""
     return [
-        {"arm": arm, "kind": kind, "method": method, "seed": seed, "after_week": 3,
-         "eval_week": 0, "total_cost": cost, "paper_reward": -cost, "mean_wait_min": 1.0,
-         "empty_km": 2.0, "relocations": 3}
+        EvaluationRow(
+            experiment="exp2", scenario="atlanta21", arm=arm, run_id=f"{arm}-{seed}", kind=kind,
+            method=method, seed=seed, after_week=3, eval_week=0, total_cost=cost,
+            paper_reward=-cost, reward=0.0, wait_cost=0.0, empty_cost=0.0, parking_cost=0.0,
+            requests=0, served=0, abandoned=0, mean_wait_min=1.0, empty_km=2.0,
+            empty_km_share=0.0, utilisation=0.0, relocations=3,
+        )
         for seed, cost in enumerate(costs)
     ]  # fmt: skip
 
@@ -204,14 +205,17 @@ def test_the_headline_reports_the_evaluation_a_runs_validation_weeks_chose(tmp_p
     path = tmp_path / "evaluation.csv"
     collect_evaluations([Arm("DQN", spec)], tmp_path / "runs", path, "exp2")
     evaluations = Evaluations.read(path)
-    reported = [row for row in evaluations.rows if row["reported"] == 1]
-    assert [row["after_week"] for row in reported] == [done["reported_after_week"]]
-    assert evaluations.reported("DQN").tolist() == [reported[0]["total_cost"]]
+    reported = [row for row in evaluations.rows if row.reported == 1]
+    assert [row.after_week for row in reported] == [done["reported_after_week"]]
+    assert evaluations.reported("DQN").tolist() == [reported[0].total_cost]
     # an evaluation.csv from before the column: the final evaluation
-    for row in evaluations.rows:
-        del row["reported"]
-    last = max(evaluations.rows, key=lambda row: row["after_week"])
-    assert evaluations.reported("DQN").tolist() == [last["total_cost"]]
+    lines = path.read_text().splitlines(keepends=True)
+    older = tmp_path / "older.csv"
+    older.write_text("".join(line.rsplit(",", 1)[0] + "\n" for line in lines))
+    evaluations = Evaluations.read(older)
+    assert {row.reported for row in evaluations.rows} == {None}
+    last = max(evaluations.rows, key=lambda row: row.after_week)
+    assert evaluations.reported("DQN").tolist() == [last.total_cost]
 
 
 def test_the_headline_judges_against_the_best_baseline_and_the_oracle():

@@ -1,0 +1,121 @@
+"""The headline of a report: every arm's reported evaluation, judged against its reference,
+the best baseline and the oracle, in dollars."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from savmarl.experiments.results import Evaluations
+from savmarl.experiments.stats import Estimate, estimate, improvement
+from savmarl.experiments.tables import interval, markdown_table
+
+PERFECT_INFORMATION = ("oracle",)
+"""Policies that see the coming clients: references, never the best baseline."""
+
+
+def evaluation_table(
+    evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
+) -> tuple[str, list[dict[str, Any]]]:
+    """The headline table: each arm's final greedy evaluation, mean ± 95% interval over
+    seeds of its mean over the evaluation weeks; dollars first.
+
+    Every change is a saving in cost, positive where the arm is cheaper, paired by seed:
+    (other - arm) / other x 100 against ``reference`` and against the best baseline (the
+    cheapest fixed policy without perfect information, ``stay`` included). Where both ``stay``
+    and ``oracle`` were evaluated, "gap closed" is the share of the stay-to-oracle saving the
+    arm reaches, (stay - arm) / (stay - oracle) x 100. Arms evaluated but not in ``arms`` (the
+    planners of evaluation-only runs) follow them.
+    """
+    arms = [arm for arm in arms if arm in evaluations.arms]
+    arms += [arm for arm in evaluations.arms if arm not in arms]
+    kind = {row.arm: (row.kind, row.method) for row in evaluations.rows}
+    cost = {arm: evaluations.reported(arm) for arm in arms}
+    baselines = [
+        arm for arm in arms
+        if kind[arm][0] == "baseline" and kind[arm][1] not in PERFECT_INFORMATION
+    ]  # fmt: skip
+    best = min(baselines, key=lambda arm: cost[arm].mean()) if baselines else None
+    by_method = {kind[arm][1]: arm for arm in arms if kind[arm][0] == "baseline"}
+    stay, oracle = by_method.get("stay"), by_method.get("oracle")
+    gap = cost[stay].mean() - cost[oracle].mean() if stay and oracle else 0.0
+    comparisons = [(f"vs {reference} (%)", reference)] if reference in cost else []
+    if best is not None and best == reference:
+        comparisons = [(f"vs {reference}, the best baseline (%)", reference)]
+    elif best is not None:
+        comparisons.append((f"vs best baseline, {best} (%)", best))
+
+    def saving(arm: str, other: str) -> Estimate | None:
+        if arm == other:
+            return None
+        theirs = cost[other]
+        if len(theirs) == 1:  # a policy played once (it draws nothing): the same every seed
+            theirs = np.repeat(theirs, len(cost[arm]))
+        # a baseline's seeds may be fewer: pair what both have
+        return estimate([improvement(-a, -b) for a, b in zip(cost[arm], theirs, strict=False)])
+
+    header = ["method", "cost ($/week)", *[title for title, _ in comparisons]]
+    if gap > 0:
+        header.append("gap closed, stay to oracle (%)")
+    header += ["study reward", "mean wait (min)", "empty km/week", "relocations/week"]
+    rows, data = [], []
+    for arm in arms:
+        savings = {other: saving(arm, other) for _, other in comparisons}
+        stats = {
+            name: estimate(evaluations.reported(arm, name))
+            for name in ("paper_reward", "mean_wait_min", "empty_km", "relocations")
+        }
+        row = [arm, interval(estimate(cost[arm]), 0)]
+        row += [
+            "" if value is None else interval(value, 2, sign=True) for value in savings.values()
+        ]
+        closed = None
+        if gap > 0:
+            closed = estimate((cost[stay].mean() - cost[arm]) / gap * 100.0)
+            row.append(interval(closed, 0))
+        row += [
+            interval(stats["paper_reward"]),
+            interval(stats["mean_wait_min"], 2),
+            interval(stats["empty_km"], 0),
+            interval(stats["relocations"], 0),
+        ]
+        rows.append(row)
+        data.append(
+            {
+                "method": arm,
+                "kind": kind[arm][0],
+                "cost": estimate(cost[arm]).as_dict(),
+                **{
+                    f"cost_saving_vs_{other}_pct": None if value is None else value.as_dict()
+                    for other, value in savings.items()
+                },
+                "best_baseline": best,
+                "stay_to_oracle_gap_closed_pct": None if closed is None else closed.as_dict(),
+                **{name: value.as_dict() for name, value in stats.items()},
+            }
+        )
+    return markdown_table(header, rows), data
+
+
+def evaluation_section(
+    evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
+) -> tuple[str, list[dict[str, Any]]]:
+    """The report's headline section (Markdown) and its JSON, from the evaluation each run
+    reports."""
+    if not evaluations.rows:
+        return "No evaluation was recorded for these runs.\n", []
+    table, data = evaluation_table(evaluations, arms, reference)
+    text = f"""Every run's final policy, or the one its validation weeks chose where it had some
+(greedy for the DQNs, the most probable action or the mean for REINFORCE and PPO, the
+baselines as they are), on the same {evaluations.weeks()} evaluation weeks, whose clients no
+training or validation week ever sees. Mean ± 95% interval over seeds of each
+run's mean over those weeks. Cost is the week's dollars (waiting, empty driving, parking;
+lower is better). Savings are paired by seed and positive where the method is cheaper; the
+best baseline is the cheapest fixed policy without perfect information, `stay` included.
+The study's reward is shown beside the dollars (higher is better) but does not track them.
+
+{table}
+"""
+    return text, data

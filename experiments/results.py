@@ -1,0 +1,252 @@
+"""An experiment's tidy files: ``results.csv`` and ``evaluation.csv``, written and read back.
+
+`collect` gathers the runs' ``weeks.csv`` files into one ``results.csv`` (one row per run and
+week, every KPI), `collect_evaluations` their ``evaluation.csv`` files into the experiment's
+``evaluation.csv``. `Results` and `Evaluations` read them back as typed records, with the
+selections the reports need: a report is computed from these files alone, so it can be redrawn
+at any time without rerunning anything.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from savmarl.experiments.csv_records import read_records
+from savmarl.experiments.runs import EVALUATION, WEEKS, Arm, read_done, read_weeks_csv
+from savmarl.io import write_csv_atomic
+from savmarl.scenario import HOURS_PER_WEEK
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One row of ``results.csv``: one week of one run. ``week`` counts from 1, as the study
+    does (``weeks.csv`` counts from 0)."""
+
+    experiment: str
+    scenario: str
+    arm: str
+    run_id: str
+    kind: str
+    method: str
+    sharing: str
+    actions: str
+    k: int
+    fleet_size: int
+    seed: int
+    week: int
+    reward: float
+    """The week's sum of the env's hourly rewards: the reward the learner learns from
+    (``paper_reward`` is the study's)."""
+    paper_reward: float
+    """The week's sum of the study's hourly rewards."""
+    total_cost: float
+    wait_cost: float
+    empty_cost: float
+    parking_cost: float
+    requests: int
+    served: int
+    abandoned: int
+    served_share: float
+    mean_wait_min: float
+    empty_km_share: float
+    utilisation: float
+    trips_per_sav_per_day: float
+    epsilon: float
+    loss: float
+
+
+COLUMNS = [field.name for field in dataclasses.fields(ResultRow)]
+"""The columns of ``results.csv``, those of `ResultRow`. ``week`` counts from 1, as the study
+does (``weeks.csv`` counts from 0); ``reward`` is the week's sum of the env's hourly rewards,
+the reward the learner learns from, and ``paper_reward`` the study's."""
+IDENTITY = COLUMNS[: COLUMNS.index("reward")]
+"""The columns that say which run and week a row is."""
+KPIS = COLUMNS[len(IDENTITY) :]
+"""The columns of the week's figures."""
+
+
+def collect(
+    arms: Sequence[Arm], run_dir: str | os.PathLike, path: str | os.PathLike, experiment: str
+) -> Path:
+    """Write ``results.csv`` at ``path`` from the complete runs of ``arms``, in their order."""
+    rows = []
+    days = HOURS_PER_WEEK / 24
+    for arm in arms:
+        spec = arm.spec
+        done = read_done(spec, run_dir)
+        fleet = int(done["fleet_size"])
+        for record in read_weeks_csv(Path(run_dir) / spec.run_id / WEEKS):
+            values = {
+                "experiment": experiment,
+                "scenario": done["scenario_name"],
+                "arm": arm.label,
+                "run_id": spec.run_id,
+                "kind": spec.kind,
+                "method": spec.method,
+                "sharing": spec.sharing,
+                "actions": spec.actions,
+                "k": spec.k,
+                "fleet_size": fleet,
+                "seed": spec.seed,
+                "week": record.week + 1,
+                **{name: getattr(record, name) for name in KPIS if hasattr(record, name)},
+                "served_share": record.served / record.requests if record.requests else 0.0,
+                "trips_per_sav_per_day": record.served / fleet / days,
+            }
+            rows.append([values[name] for name in COLUMNS])
+    return write_csv_atomic(path, COLUMNS, rows)
+
+
+@dataclass(frozen=True)
+class EvaluationRow:
+    """One row of an experiment's ``evaluation.csv``: one evaluation week of one run."""
+
+    experiment: str
+    scenario: str
+    arm: str
+    run_id: str
+    kind: str
+    method: str
+    seed: int
+    after_week: int
+    eval_week: int
+    total_cost: float
+    paper_reward: float
+    reward: float
+    wait_cost: float
+    empty_cost: float
+    parking_cost: float
+    requests: int
+    served: int
+    abandoned: int
+    mean_wait_min: float
+    empty_km: float
+    empty_km_share: float
+    utilisation: float
+    relocations: int
+    reported: int | None = None
+    """1 in the rows of the evaluation its run reports, 0 elsewhere; None in a file written
+    before the column, whose runs report their final evaluation."""
+
+
+EVAL_COLUMNS = [field.name for field in dataclasses.fields(EvaluationRow)]
+"""The columns of an experiment's ``evaluation.csv``, those of `EvaluationRow`."""
+EVAL_IDENTITY = EVAL_COLUMNS[: EVAL_COLUMNS.index("after_week")]
+EVAL_KPIS = EVAL_COLUMNS[len(EVAL_IDENTITY) : EVAL_COLUMNS.index("reported")]
+"""The columns copied from the runs' own ``evaluation.csv`` files."""
+
+
+def collect_evaluations(
+    arms: Sequence[Arm], run_dir: str | os.PathLike, path: str | os.PathLike, experiment: str
+) -> Path:
+    """Write an experiment's ``evaluation.csv`` at ``path`` from its runs' evaluations."""
+    # imported here: the records' module loads the learners (torch), which a listing avoids
+    from savmarl.policies.training import EvalRecord
+
+    rows = []
+    for arm in arms:
+        spec = arm.spec
+        done = read_done(spec, run_dir)
+        source = Path(run_dir) / spec.run_id / EVALUATION
+        if not source.exists():  # a run completed before evaluations were recorded
+            continue
+        mine = read_records(source, EvalRecord)
+        # a run completed before runs named their reported evaluation reports its last
+        last = max((record.after_week for record in mine), default=0)
+        reported = int(done.get("reported_after_week", last))
+        for record in mine:
+            values = {
+                "experiment": experiment, "scenario": done["scenario_name"],
+                "arm": arm.label, "run_id": spec.run_id, "kind": spec.kind,
+                "method": spec.method, "seed": spec.seed,
+                **{name: getattr(record, name) for name in EVAL_KPIS},
+                "reported": int(record.after_week == reported),
+            }  # fmt: skip
+            rows.append([values[name] for name in EVAL_COLUMNS])
+    return write_csv_atomic(path, EVAL_COLUMNS, rows)
+
+
+class Evaluations:
+    """The rows of an experiment's ``evaluation.csv``: the headline numbers."""
+
+    def __init__(self, rows: list[EvaluationRow]) -> None:
+        self.rows = rows
+        self.arms = list(dict.fromkeys(row.arm for row in rows))
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> Evaluations:
+        """Read an ``evaluation.csv`` written by `collect_evaluations` (none: no rows)."""
+        if not Path(path).exists():
+            return cls([])
+        return cls(read_records(path, EvaluationRow))
+
+    def reported(self, arm: str, column: str = "total_cost") -> np.ndarray:
+        """Per seed (ascending), the column's mean over the weeks of the evaluation each run
+        reports: its final one, or the one its validation weeks chose."""
+        rows = [row for row in self.rows if row.arm == arm]
+        values = []
+        for seed in sorted({row.seed for row in rows}):
+            mine = [row for row in rows if row.seed == seed]
+            if mine[0].reported is not None:
+                chosen = [row for row in mine if row.reported == 1]
+            else:  # written before the column: the final evaluation
+                last = max(row.after_week for row in mine)
+                chosen = [row for row in mine if row.after_week == last]
+            values.append(np.mean([getattr(row, column) for row in chosen]))
+        return np.array(values)
+
+    def weeks(self) -> int:
+        """Evaluation weeks per evaluation."""
+        return len({row.eval_week for row in self.rows})
+
+
+class Results:
+    """The rows of a ``results.csv``, with the selections the reports need."""
+
+    def __init__(self, rows: list[ResultRow]) -> None:
+        self.rows = rows
+        self.arms = list(dict.fromkeys(row.arm for row in rows))
+        """Arm labels in the order the experiment listed them."""
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> Results:
+        """Read a ``results.csv`` written by `collect`."""
+        return cls(read_records(path, ResultRow))
+
+    def of(self, arm: str) -> list[ResultRow]:
+        """The rows of one arm."""
+        return [row for row in self.rows if row.arm == arm]
+
+    def seeds(self, arm: str) -> list[int]:
+        """The arm's seeds, ascending."""
+        return sorted({row.seed for row in self.of(arm)})
+
+    def first(self, arm: str, column: str) -> Any:
+        """A column's value in the arm's first row (for the columns that do not vary)."""
+        return getattr(self.of(arm)[0], column)
+
+    def curves(self, arm: str, column: str = "reward") -> np.ndarray:
+        """(seeds, weeks): the column week by week, one row per seed in ascending order."""
+        rows = self.of(arm)
+        weeks = max(row.week for row in rows)
+        seeds = self.seeds(arm)
+        array = np.full((len(seeds), weeks), np.nan)
+        index = {seed: i for i, seed in enumerate(seeds)}
+        for row in rows:
+            array[index[row.seed], row.week - 1] = getattr(row, column)
+        return array
+
+    def final(self, arm: str, column: str = "reward") -> np.ndarray:
+        """The last week's value of each seed."""
+        return self.curves(arm, column)[:, -1]
+
+    def tail(self, arm: str, column: str = "reward", weeks: int = 10) -> np.ndarray:
+        """Each seed's mean over its last ``weeks`` weeks (all of them if fewer)."""
+        return self.curves(arm, column)[:, -weeks:].mean(axis=1)
