@@ -29,22 +29,17 @@ from savmarl.experiments.common import (
     run_arms,
 )
 from savmarl.experiments.report import (
-    KPI_HEADER,
-    Evaluations,
-    Results,
-    arm_summary,
-    best_of_first,
-    evaluation_section,
-    interval,
-    kpi_rows,
-    markdown_table,
-    number,
-    plot_component_costs,
-    plot_learning_curves,
+    MEAN_OVER_SEEDS,
+    Comparison,
+    ReportSpec,
+    Table,
+    best,
+    gain,
+    mean,
+    write_report,
 )
+from savmarl.experiments.results import Results
 from savmarl.experiments.runs import Arm, RunSpec
-from savmarl.experiments.stats import estimate, improvement
-from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, SHARING
@@ -131,113 +126,54 @@ def main(args: Args) -> Path:
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "decentral"))
-    return write_report(results, args, out)
+    return write_report(report_spec(args), results, out)
 
 
-def write_report(results: Results, args: Args, out: Path) -> Path:
-    """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
-    and ``evaluation.csv`` (the headline: the greedy evaluation each run reports) alone."""
-    evaluations = Evaluations.read(out / "evaluation.csv")
-    centralised = label(args.algorithms[0], "centralised")
-    headline, headline_json = evaluation_section(evaluations, results.arms, centralised)
-    tail = min(TAIL_WEEKS, args.weeks)
-    week = args.weeks
-    rows, table_json = [], []
-    for algorithm in args.algorithms:
-        reference = results.final(label(algorithm, "centralised"))
-        reference_tail = results.tail(label(algorithm, "centralised"), "reward", tail)
-        for sharing in args.sharing:
-            arm = label(algorithm, sharing)
-            final, last = results.final(arm), results.tail(arm, "reward", tail)
-            paired = estimate([improvement(a, b) for a, b in zip(final, reference, strict=True)])
-            paired_tail = estimate(
-                [improvement(a, b) for a, b in zip(last, reference_tail, strict=True)]
+def report_spec(args: Args) -> ReportSpec:
+    """Every variant of each learner against its centralised planner, on the training weeks."""
+    versus = "improvement_over_centralised_pct"
+    return ReportSpec(
+        experiment="decentral",
+        title="decentral: centralised planner against zone agents on "
+        f'"{action_name(args.actions, args.k)}", {{scenario}}',
+        comparisons=[
+            Comparison(
+                label(a, s),
+                label(a, "centralised"),
+                (NAMES[a], SHARING_NAMES[s]),
+                {"algorithm": a, "sharing": s},
             )
-            is_reference = sharing == "centralised"
-            rows.append(
-                [
-                    NAMES[algorithm],
-                    SHARING_NAMES[sharing],
-                    interval(estimate(final)),
-                    "" if is_reference else interval(paired, 2, sign=True),
-                    interval(estimate(last)),
-                    "" if is_reference else interval(paired_tail, 2, sign=True),
-                    number(best_of_first(final, BEST_SEEDS)),
-                ]
-            )
-            table_json.append(
-                {
-                    "algorithm": algorithm,
-                    "sharing": sharing,
-                    "reward": estimate(final).as_dict(),
-                    "improvement_over_centralised_pct": paired.as_dict(),
-                    f"reward_last_{tail}": estimate(last).as_dict(),
-                    f"improvement_over_centralised_pct_last_{tail}": paired_tail.as_dict(),
-                    f"reward_best_of_{BEST_SEEDS}": best_of_first(final, BEST_SEEDS),
-                }
-            )
-
-    scenario = results.first(results.arms[0], "scenario")
-    panels = {NAMES[a]: [label(a, s) for s in args.sharing] for a in args.algorithms}
-    plot_learning_curves(
-        results,
-        panels,
-        out / "learning_curves.png",
-        title=f"decentral on {scenario}: training weeks",
-    )
-    plot_component_costs(results, results.arms, out / "component_costs.png", tail=tail)
-    space = action_name(args.actions, args.k)
-    summary = {
-        "experiment": "decentral",
-        "evaluation": headline_json,
-        "scenario": scenario,
-        "budget": {
-            "weeks": args.weeks,
-            "seeds": args.seeds,
-            "actions": args.actions,
-            "k": args.k,
-            "tail_weeks": tail,
-        },
-        "improvement": "(a - b) / |b| * 100 of the weekly reward, b = the centralised "
-        "planner; positive: a is better",
-        "table": table_json,
-        "arms": {arm: arm_summary(results, arm, tail) for arm in results.arms},
-    }
-    write_json_atomic(out / "summary.json", summary)
-    header = [
-        "algorithm",
-        "sharing",
-        f"week {week}",
-        "improvement (%)",
-        f"last {tail} weeks",
-        f"improvement, last {tail} (%)",
-        f"week {week}, best of {BEST_SEEDS}",
-    ]
-    report = f"""# decentral: centralised planner against zone agents on "{space}", {scenario}
-
-{args.seeds} seeds x {args.weeks} training weeks per run: every variant gets the same budget of
-hourly steps and sees the same clients.
-
-## Evaluation (the headline)
-
-{headline}
-## Training weeks
-
+            for a in args.algorithms
+            for s in args.sharing
+        ],
+        tables=[
+            Table(
+                "table",
+                MEAN_OVER_SEEDS,
+                ("algorithm", "sharing"),
+                (
+                    mean("week {week}", "reward"),
+                    gain("improvement (%)", versus),
+                    mean("last {tail} weeks", "reward_last_{tail}", tail=True),
+                    gain("improvement, last {tail} (%)", versus + "_last_{tail}", tail=True),
+                    best("week {week}, best of {best}", "reward_best_of_{best}"),
+                ),
+            ),
+        ],
+        panels={NAMES[a]: [label(a, s) for s in args.sharing] for a in args.algorithms},
+        # the headline's reference: the first learner's centralised planner
+        reference=label(args.algorithms[0], "centralised"),
+        intro="""\
 The sections below are the training weeks, under exploration (DQN) or sampled actions
 (REINFORCE). The weekly reward is the sum of the env's hourly rewards over a week (higher is
 better). Improvement over the centralised planner is (variant - centralised) / |centralised| x
-100, computed per seed and then averaged.
-
-### Training week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
-
-{markdown_table(header, rows, left=2)}
-
-### Every KPI, mean of the last {tail} training weeks and the seeds
-
-{markdown_table(KPI_HEADER, kpi_rows(results, results.arms, tail))}
-
-![training curves](learning_curves.png)
-
-![component costs](component_costs.png)
-"""
-    return write_text_atomic(out / "report.md", report)
+100, computed per seed and then averaged.""",
+        against="the centralised planner",
+        seeds=args.seeds,
+        weeks=args.weeks,
+        tail=min(TAIL_WEEKS, args.weeks),
+        best_seeds=BEST_SEEDS,
+        budget={"actions": args.actions, "k": args.k},
+        budget_note=": every variant gets the same budget of\n"
+        "hourly steps and sees the same clients",
+    )

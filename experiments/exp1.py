@@ -27,22 +27,19 @@ from savmarl.experiments.common import (
     run_arms,
 )
 from savmarl.experiments.report import (
-    KPI_HEADER,
-    Evaluations,
-    Results,
-    arm_summary,
-    best_of_first,
-    evaluation_section,
-    interval,
-    kpi_rows,
-    markdown_table,
-    number,
-    plot_component_costs,
-    plot_learning_curves,
+    MEAN_OVER_SEEDS,
+    STUDY_PROTOCOL,
+    Comparison,
+    ReportSpec,
+    Table,
+    best,
+    best_gain,
+    gain,
+    mean,
+    write_report,
 )
+from savmarl.experiments.results import Results
 from savmarl.experiments.runs import Arm, RunSpec
-from savmarl.experiments.stats import estimate, improvement
-from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import STUDY_ALGORITHMS as ALGORITHMS
@@ -115,116 +112,60 @@ def main(args: Args) -> Path:
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "exp1"))
-    return write_report(results, args, out)
+    return write_report(report_spec(args), results, out)
 
 
-def write_report(results: Results, args: Args, out: Path) -> Path:
-    """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
-    and ``evaluation.csv`` (the headline: the greedy evaluation each run reports) alone."""
-    evaluations = Evaluations.read(out / "evaluation.csv")
-    headline, headline_json = evaluation_section(evaluations, results.arms, None)
-    tail = min(TAIL_WEEKS, args.weeks)
-    near = lambda a: label(a, "nearest", args.k)  # noqa: E731
-    every = lambda a: label(a, "all", args.k)  # noqa: E731
-
-    study, honest, study_json, honest_json = [], [], [], []
-    for algorithm in args.algorithms:
-        a, b = results.final(near(algorithm)), results.final(every(algorithm))
-        best_near, best_all = best_of_first(a, BEST_SEEDS), best_of_first(b, BEST_SEEDS)
-        gain = improvement(best_near, best_all)
-        study.append([NAMES[algorithm], number(best_all), number(best_near), number(gain, 2)])
-        study_json.append(
-            {
-                "algorithm": algorithm,
-                "all_zones": best_all,
-                "nearest": best_near,
-                "improvement_pct": gain,
-            }
-        )
-        tail_a = results.tail(near(algorithm), "reward", tail)
-        tail_b = results.tail(every(algorithm), "reward", tail)
-        paired = estimate([improvement(x, y) for x, y in zip(a, b, strict=True)])
-        paired_tail = estimate([improvement(x, y) for x, y in zip(tail_a, tail_b, strict=True)])
-        honest.append(
-            [
-                NAMES[algorithm],
-                interval(estimate(b)),
-                interval(estimate(a)),
-                interval(paired, 2, sign=True),
-                interval(estimate(tail_b)),
-                interval(estimate(tail_a)),
-                interval(paired_tail, 2, sign=True),
-            ]
-        )
-        honest_json.append(
-            {
-                "algorithm": algorithm,
-                "all_zones": estimate(b).as_dict(),
-                "nearest": estimate(a).as_dict(),
-                "improvement_pct": paired.as_dict(),
-                f"all_zones_last_{tail}": estimate(tail_b).as_dict(),
-                f"nearest_last_{tail}": estimate(tail_a).as_dict(),
-                f"improvement_pct_last_{tail}": paired_tail.as_dict(),
-            }
-        )
-
-    panels = {NAMES[a]: [every(a), near(a)] for a in args.algorithms}
-    plot_learning_curves(
-        results,
-        panels,
-        out / "learning_curves.png",
-        title=f"exp1 on {results.first(results.arms[0], 'scenario')}: training weeks",
-    )
-    plot_component_costs(results, results.arms, out / "component_costs.png", tail=tail)
-
-    week = args.weeks
+def report_spec(args: Args) -> ReportSpec:
+    """Each learner's "4 nearest" against its "all zones", on the training weeks."""
     space = action_name("nearest", args.k)
-    scenario = results.first(results.arms[0], "scenario")
-    summary = {
-        "experiment": "exp1",
-        "evaluation": headline_json,
-        "scenario": scenario,
-        "budget": {"weeks": args.weeks, "seeds": args.seeds, "k": args.k, "tail_weeks": tail},
-        "improvement": "(a - b) / |b| * 100 of the weekly reward; positive: a is better",
-        "study_table": study_json,
-        "honest_table": honest_json,
-        "arms": {arm: arm_summary(results, arm, tail) for arm in results.arms},
-    }
-    write_json_atomic(out / "summary.json", summary)
-    honest_header = [
-        "algorithm", f"all zones, week {week}", f"{space}, week {week}", "improvement (%)",
-        f"all zones, last {tail}", f"{space}, last {tail}", f"improvement, last {tail} (%)",
+    comparisons = [
+        Comparison(label(a, "nearest", args.k), label(a, "all", args.k), (NAMES[a],),
+                   {"algorithm": a})
+        for a in args.algorithms
     ]  # fmt: skip
-    report = f"""# exp1: "all zones" against "{space}" on {scenario}
-
-{args.seeds} seeds x {args.weeks} training weeks per run.
-
-## Evaluation (the headline)
-
-{headline}
-## Training weeks
-
+    return ReportSpec(
+        experiment="exp1",
+        title=f'exp1: "all zones" against "{space}" on {{scenario}}',
+        comparisons=comparisons,
+        tables=[
+            Table(
+                "study_table",
+                STUDY_PROTOCOL,
+                ("algorithm",),
+                (
+                    best("all zones", "all_zones", side="against"),
+                    best(space, "nearest"),
+                    best_gain("improvement (%)", "improvement_pct", sign=False),
+                ),
+            ),
+            Table(
+                "honest_table",
+                MEAN_OVER_SEEDS,
+                ("algorithm",),
+                (
+                    mean("all zones, week {week}", "all_zones", side="against"),
+                    mean(f"{space}, week {{week}}", "nearest"),
+                    gain("improvement (%)", "improvement_pct"),
+                    mean(
+                        "all zones, last {tail}", "all_zones_last_{tail}", side="against", tail=True
+                    ),
+                    mean(f"{space}, last {{tail}}", "nearest_last_{tail}", tail=True),
+                    gain("improvement, last {tail} (%)", "improvement_pct_last_{tail}", tail=True),
+                ),
+                note="The improvement is computed per seed (both action spaces see the same "
+                "clients) and then\naveraged.",
+            ),
+        ],
+        panels={NAMES[c.keys["algorithm"]]: [c.against, c.arm] for c in comparisons},
+        reference=None,
+        intro="""\
 The sections below are the training weeks, under exploration (DQN) or sampled actions
 (REINFORCE), as the study reported them. The weekly reward is the sum of the env's hourly
-rewards over a week (higher is better). Improvement is (nearest - all) / |all| x 100.
-
-### Training week {week}, the study's protocol (best of seeds 0 and 1)
-
-{markdown_table(["algorithm", "all zones", space, "improvement (%)"], study)}
-
-### Training week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
-
-The improvement is computed per seed (both action spaces see the same clients) and then
-averaged.
-
-{markdown_table(honest_header, honest)}
-
-### Every KPI, mean of the last {tail} training weeks and the seeds
-
-{markdown_table(KPI_HEADER, kpi_rows(results, results.arms, tail))}
-
-![training curves](learning_curves.png)
-
-![component costs](component_costs.png)
-"""
-    return write_text_atomic(out / "report.md", report)
+rewards over a week (higher is better). Improvement is (nearest - all) / |all| x 100.""",
+        against=None,
+        seeds=args.seeds,
+        weeks=args.weeks,
+        tail=min(TAIL_WEEKS, args.weeks),
+        best_seeds=BEST_SEEDS,
+        budget={"k": args.k},
+    )

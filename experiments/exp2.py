@@ -27,22 +27,19 @@ from savmarl.experiments.common import (
     run_arms,
 )
 from savmarl.experiments.report import (
-    KPI_HEADER,
-    Evaluations,
-    Results,
-    arm_summary,
-    best_of_first,
-    evaluation_section,
-    interval,
-    kpi_rows,
-    markdown_table,
-    number,
-    plot_component_costs,
-    plot_learning_curves,
+    MEAN_OVER_SEEDS,
+    STUDY_PROTOCOL,
+    Comparison,
+    ReportSpec,
+    Table,
+    best,
+    best_gain,
+    gain,
+    mean,
+    write_report,
 )
+from savmarl.experiments.results import Results
 from savmarl.experiments.runs import Arm, RunSpec
-from savmarl.experiments.stats import estimate, improvement
-from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import POLICIES, fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ALGORITHMS, STUDY_ALGORITHMS
@@ -121,110 +118,57 @@ def main(args: Args) -> Path:
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "exp2"))
-    return write_report(results, args, out)
+    return write_report(report_spec(args, arms), results, out)
 
 
-def write_report(results: Results, args: Args, out: Path) -> Path:
-    """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
-    and ``evaluation.csv`` (the headline: the greedy evaluation each run reports) alone."""
-    evaluations = Evaluations.read(out / "evaluation.csv")
-    headline, headline_json = evaluation_section(evaluations, results.arms, REFERENCE)
-    tail = min(TAIL_WEEKS, args.weeks)
-    week = args.weeks
-    reference = results.final(REFERENCE)
-    reference_tail = results.tail(REFERENCE, "reward", tail)
-    best_reference = best_of_first(reference, BEST_SEEDS)
-
-    study, honest, study_json, honest_json = [], [], [], []
-    for arm in results.arms:
-        final, last = results.final(arm), results.tail(arm, "reward", tail)
-        best = best_of_first(final, BEST_SEEDS)
-        gain = improvement(best, best_reference)
-        study.append([arm, number(best), "" if arm == REFERENCE else number(gain, 2, sign=True)])
-        study_json.append({"method": arm, "reward": best, "improvement_over_imbalance_pct": gain})
-        paired = estimate([improvement(a, b) for a, b in zip(final, reference, strict=True)])
-        paired_tail = estimate(
-            [improvement(a, b) for a, b in zip(last, reference_tail, strict=True)]
-        )
-        is_reference = arm == REFERENCE
-        honest.append(
-            [
-                arm,
-                interval(estimate(final)),
-                "" if is_reference else interval(paired, 2, sign=True),
-                interval(estimate(last)),
-                "" if is_reference else interval(paired_tail, 2, sign=True),
-            ]
-        )
-        honest_json.append(
-            {
-                "method": arm,
-                "reward": estimate(final).as_dict(),
-                "improvement_over_imbalance_pct": paired.as_dict(),
-                f"reward_last_{tail}": estimate(last).as_dict(),
-                f"improvement_over_imbalance_pct_last_{tail}": paired_tail.as_dict(),
-            }
-        )
-
-    scenario = results.first(results.arms[0], "scenario")
-    space = action_name("nearest", args.k)
-    learners = [arm for arm in results.arms if results.first(arm, "kind") == "train"]
-    others = [arm for arm in results.arms if arm not in learners]
-    panels = {"the learners against imbalance": [REFERENCE, *learners], "the baselines": others}
-    plot_learning_curves(
-        results,
-        panels,
-        out / "learning_curves.png",
-        title=f"exp2 on {scenario}: training weeks",
-    )
-    plot_component_costs(results, results.arms, out / "component_costs.png", tail=tail)
-    summary = {
-        "experiment": "exp2",
-        "evaluation": headline_json,
-        "scenario": scenario,
-        "budget": {"weeks": args.weeks, "seeds": args.seeds, "k": args.k, "tail_weeks": tail},
-        "improvement": "(a - b) / |b| * 100 of the weekly reward, b = imbalance; positive: "
-        "a is better",
-        "study_table": study_json,
-        "honest_table": honest_json,
-        "arms": {arm: arm_summary(results, arm, tail) for arm in results.arms},
-    }
-    write_json_atomic(out / "summary.json", summary)
-    honest_header = [
-        "method", f"week {week}", "improvement (%)", f"last {tail} weeks",
-        f"improvement, last {tail} (%)",
-    ]  # fmt: skip
-    report = f"""# exp2: imbalance against the learners on "{space}", {scenario}
-
-{args.seeds} seeds x {args.weeks} training weeks per run.
-
-## Evaluation (the headline)
-
-{headline}
-## Training weeks
-
+def report_spec(args: Args, arms: list[Arm]) -> ReportSpec:
+    """Every method against imbalance, on the training weeks; the planners of evaluation-only
+    runs have no training weeks and are in the headline alone."""
+    labels = list(dict.fromkeys(arm.label for arm in arms if arm.spec.weeks > 0))
+    learners = list(dict.fromkeys(arm.label for arm in arms if arm.spec.kind == "train"))
+    others = [label for label in labels if label not in learners]
+    versus = "improvement_over_imbalance_pct"
+    return ReportSpec(
+        experiment="exp2",
+        title=f'exp2: imbalance against the learners on "{action_name("nearest", args.k)}", '
+        "{scenario}",
+        comparisons=[Comparison(arm, REFERENCE, (arm,), {"method": arm}) for arm in labels],
+        tables=[
+            Table(
+                "study_table",
+                STUDY_PROTOCOL,
+                ("method",),
+                (
+                    best("week {week} reward", "reward"),
+                    best_gain("improvement over imbalance (%)", versus),
+                ),
+            ),
+            Table(
+                "honest_table",
+                MEAN_OVER_SEEDS,
+                ("method",),
+                (
+                    mean("week {week}", "reward"),
+                    gain("improvement (%)", versus),
+                    mean("last {tail} weeks", "reward_last_{tail}", tail=True),
+                    gain("improvement, last {tail} (%)", versus + "_last_{tail}", tail=True),
+                ),
+                note="Improvements are computed per seed (every method sees the same clients) "
+                "and then averaged.",
+            ),
+        ],
+        panels={"the learners against imbalance": [REFERENCE, *learners], "the baselines": others},
+        reference=REFERENCE,
+        intro="""\
 The sections below are the training weeks, under exploration (DQN) or sampled actions
 (REINFORCE), as the study reported them. The baselines are simulated on exactly the weeks
 (the same clients) that the learners train on. The weekly reward is the sum of the env's
 hourly rewards over a week (higher is better). Improvement over imbalance is
-(method - imbalance) / |imbalance| x 100.
-
-### Training week {week}, the study's protocol (best of seeds 0 and 1)
-
-{markdown_table(["method", f"week {week} reward", "improvement over imbalance (%)"], study)}
-
-### Training week {week} and the last {tail} weeks, mean ± 95% interval over {args.seeds} seeds
-
-Improvements are computed per seed (every method sees the same clients) and then averaged.
-
-{markdown_table(honest_header, honest)}
-
-### Every KPI, mean of the last {tail} training weeks and the seeds
-
-{markdown_table(KPI_HEADER, kpi_rows(results, results.arms, tail))}
-
-![training curves](learning_curves.png)
-
-![component costs](component_costs.png)
-"""
-    return write_text_atomic(out / "report.md", report)
+(method - imbalance) / |imbalance| x 100.""",
+        against="imbalance",
+        seeds=args.seeds,
+        weeks=args.weeks,
+        tail=min(TAIL_WEEKS, args.weeks),
+        best_seeds=BEST_SEEDS,
+        budget={"k": args.k},
+    )

@@ -18,16 +18,11 @@ from pathlib import Path
 
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import NAMES, ExperimentArgs, action_name, prepare, run_arms
-from savmarl.experiments.report import (
-    Results,
-    interval,
-    markdown_table,
-    number,
-    plot_component_costs,
-    plot_fleet_kpis,
-)
+from savmarl.experiments.figures import plot_component_costs, plot_fleet_kpis
+from savmarl.experiments.results import Results
 from savmarl.experiments.runs import Arm, RunSpec, file_sha256
 from savmarl.experiments.stats import estimate
+from savmarl.experiments.tables import interval, markdown_table, number
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import POLICIES, list_policies, trained_policies
 from savmarl.scenario import Scenario, load_scenario
