@@ -29,6 +29,7 @@ from savmarl.experiments.common import (
     run_arms,
 )
 from savmarl.experiments.report import (
+    BEST_BASELINE,
     MEAN_OVER_SEEDS,
     Comparison,
     ReportSpec,
@@ -162,7 +163,7 @@ def report_spec(args: Args) -> ReportSpec:
         ],
         panels={NAMES[a]: [label(a, s) for s in args.sharing] for a in args.algorithms},
         # the headline's reference: the first learner's centralised planner
-        reference=label(args.algorithms[0], "centralised"),
+        headline=(label(args.algorithms[0], "centralised"), BEST_BASELINE),
         intro="""\
 The sections below are the training weeks, under exploration (DQN) or sampled actions
 (REINFORCE). The weekly reward is the sum of the env's hourly rewards over a week (higher is

@@ -27,6 +27,7 @@ from savmarl.experiments.common import (
     run_arms,
 )
 from savmarl.experiments.report import (
+    BEST_BASELINE,
     MEAN_OVER_SEEDS,
     STUDY_PROTOCOL,
     Comparison,
@@ -157,7 +158,7 @@ def report_spec(args: Args) -> ReportSpec:
             ),
         ],
         panels={NAMES[c.keys["algorithm"]]: [c.against, c.arm] for c in comparisons},
-        reference=None,
+        headline=(BEST_BASELINE,),
         intro="""\
 The sections below are the training weeks, under exploration (DQN) or sampled actions
 (REINFORCE), as the study reported them. The weekly reward is the sum of the env's hourly

@@ -27,6 +27,7 @@ from savmarl.experiments.common import (
     run_arms,
 )
 from savmarl.experiments.report import (
+    BEST_BASELINE,
     MEAN_OVER_SEEDS,
     STUDY_PROTOCOL,
     Comparison,
@@ -158,7 +159,7 @@ def report_spec(args: Args, arms: list[Arm]) -> ReportSpec:
             ),
         ],
         panels={"the learners against imbalance": [REFERENCE, *learners], "the baselines": others},
-        reference=REFERENCE,
+        headline=(REFERENCE, BEST_BASELINE),
         intro="""\
 The sections below are the training weeks, under exploration (DQN) or sampled actions
 (REINFORCE), as the study reported them. The baselines are simulated on exactly the weeks

@@ -1,5 +1,5 @@
-"""The headline of a report: every arm's reported evaluation, judged against its reference,
-the best baseline and the oracle, in dollars."""
+"""The headline of a report: every arm's reported evaluation in dollars, judged against the
+arms its experiment names (`BEST_BASELINE` among them) and the stay-to-oracle gap."""
 
 from __future__ import annotations
 
@@ -16,18 +16,43 @@ PERFECT_INFORMATION = ("oracle",)
 """Policies that see the coming clients: references, never the best baseline."""
 
 
+BEST_BASELINE = "best baseline"
+"""In a headline's ``against``: the cheapest fixed policy without perfect information
+(``stay`` included), whichever it is on these weeks."""
+
+
+def against_columns(
+    against: Sequence[str], cost: dict[str, np.ndarray], best: str | None
+) -> dict[str, str]:
+    """The arms the headline's savings are against, each with its column's title, in the
+    order of ``against``; an arm not evaluated is left out, and the best baseline named
+    twice gets one column."""
+    columns: dict[str, str] = {}
+    for other in against:
+        if other == BEST_BASELINE:
+            if best is None:
+                continue
+            if best in columns:  # also named as a reference: one column says both
+                columns[best] = f"vs {best}, the best baseline (%)"
+            else:
+                columns[best] = f"vs best baseline, {best} (%)"
+        elif other in cost and other not in columns:
+            columns[other] = f"vs {other} (%)"
+    return columns
+
+
 def evaluation_table(
-    evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
+    evaluations: Evaluations, arms: Sequence[str], against: Sequence[str] = (BEST_BASELINE,)
 ) -> tuple[str, list[dict[str, Any]]]:
     """The headline table: each arm's final greedy evaluation, mean ± 95% interval over
     seeds of its mean over the evaluation weeks; dollars first.
 
     Every change is a saving in cost, positive where the arm is cheaper, paired by seed:
-    (other - arm) / other x 100 against ``reference`` and against the best baseline (the
-    cheapest fixed policy without perfect information, ``stay`` included). Where both ``stay``
-    and ``oracle`` were evaluated, "gap closed" is the share of the stay-to-oracle saving the
-    arm reaches, (stay - arm) / (stay - oracle) x 100. Arms evaluated but not in ``arms`` (the
-    planners of evaluation-only runs) follow them.
+    (other - arm) / other x 100 against each arm of ``against``, where `BEST_BASELINE` stands
+    for the best baseline (the cheapest fixed policy without perfect information, ``stay``
+    included). Where both ``stay`` and ``oracle`` were evaluated, "gap closed" is the share of
+    the stay-to-oracle saving the arm reaches, (stay - arm) / (stay - oracle) x 100. Arms
+    evaluated but not in ``arms`` (the planners of evaluation-only runs) follow them.
     """
     arms = [arm for arm in arms if arm in evaluations.arms]
     arms += [arm for arm in evaluations.arms if arm not in arms]
@@ -41,11 +66,7 @@ def evaluation_table(
     by_method = {kind[arm][1]: arm for arm in arms if kind[arm][0] == "baseline"}
     stay, oracle = by_method.get("stay"), by_method.get("oracle")
     gap = cost[stay].mean() - cost[oracle].mean() if stay and oracle else 0.0
-    comparisons = [(f"vs {reference} (%)", reference)] if reference in cost else []
-    if best is not None and best == reference:
-        comparisons = [(f"vs {reference}, the best baseline (%)", reference)]
-    elif best is not None:
-        comparisons.append((f"vs best baseline, {best} (%)", best))
+    comparisons = [(title, other) for other, title in against_columns(against, cost, best).items()]
 
     def saving(arm: str, other: str) -> Estimate | None:
         if arm == other:
@@ -100,13 +121,13 @@ def evaluation_table(
 
 
 def evaluation_section(
-    evaluations: Evaluations, arms: Sequence[str], reference: str | None = None
+    evaluations: Evaluations, arms: Sequence[str], against: Sequence[str] = (BEST_BASELINE,)
 ) -> tuple[str, list[dict[str, Any]]]:
     """The report's headline section (Markdown) and its JSON, from the evaluation each run
     reports."""
     if not evaluations.rows:
         return "No evaluation was recorded for these runs.\n", []
-    table, data = evaluation_table(evaluations, arms, reference)
+    table, data = evaluation_table(evaluations, arms, against)
     text = f"""Every run's final policy, or the one its validation weeks chose where it had some
 (greedy for the DQNs, the most probable action or the mean for REINFORCE and PPO, the
 baselines as they are), on the same {evaluations.weeks()} evaluation weeks, whose clients no

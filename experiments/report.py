@@ -8,16 +8,17 @@ An experiment declares, in a `ReportSpec`:
 - its tables: each `Table` is a list of `Column`s made by `best`, `best_gain`, `mean` and
   `gain` (the best of seeds, its improvement, the mean with its 95% interval over seeds, the
   paired improvement with its interval), on the final training week or the last weeks;
-- the panels of its learning curves, its headline's reference and its prose.
+- whom its headline's savings are against (arms, and `BEST_BASELINE` for the best fixed
+  policy, whichever it is), the panels of its learning curves and its prose.
 
 From ``results.csv`` and ``evaluation.csv`` alone, `write_report` then writes one layout for
-every experiment: the headline (each run's reported evaluation in dollars, against the
-reference, the best baseline and the oracle), the declared tables, the KPI table, the
-learning curves, the component costs, ``summary.json`` and ``report.md``. For example, exp2's
-"every method against imbalance" is::
+every experiment: the headline (each run's reported evaluation in dollars, its savings against
+the declared arms and the share of the stay-to-oracle gap it closes), the declared tables, the
+KPI table, the learning curves, the component costs, ``summary.json`` and ``report.md``. For
+example, exp2's "every method against imbalance" is::
 
     ReportSpec(
-        experiment="exp2", reference="imbalance",
+        experiment="exp2", headline=("imbalance", BEST_BASELINE),
         comparisons=[Comparison(arm, "imbalance", (arm,), {"method": arm}) for arm in labels],
         tables=[Table("honest_table", MEAN_OVER_SEEDS, ("method",), (
             mean("week {week}", "reward"),
@@ -41,7 +42,7 @@ from typing import Any, Literal
 import numpy as np
 
 from savmarl.experiments.figures import plot_component_costs, plot_learning_curves
-from savmarl.experiments.headline import evaluation_section
+from savmarl.experiments.headline import BEST_BASELINE, evaluation_section
 from savmarl.experiments.results import (  # collect and collect_evaluations: for common.py
     Evaluations,
     Results,
@@ -149,8 +150,9 @@ class ReportSpec:
     tables: Sequence[Table]
     panels: Mapping[str, Sequence[str]]
     """The learning curves: a panel per title, of the arms listed."""
-    reference: str | None
-    """The headline's reference arm (besides the best baseline, always there), or None."""
+    headline: Sequence[str]
+    """Whom the headline's savings are against, in order: arm labels, and `BEST_BASELINE` for
+    the cheapest fixed policy without perfect information, whichever it is."""
     intro: str
     """The paragraph that opens the training weeks' section."""
     against: str | None
@@ -223,7 +225,7 @@ def write_report(spec: ReportSpec, results: Results, out: Path) -> Path:
     """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
     and ``evaluation.csv`` (the headline: the greedy evaluation each run reports) alone."""
     evaluations = Evaluations.read(out / "evaluation.csv")
-    headline, headline_json = evaluation_section(evaluations, results.arms, spec.reference)
+    headline, headline_json = evaluation_section(evaluations, results.arms, spec.headline)
     scenario = results.first(results.arms[0], "scenario")
     sections, tables_json = [], {}
     for table in spec.tables:
@@ -277,6 +279,7 @@ def write_report(spec: ReportSpec, results: Results, out: Path) -> Path:
 
 
 __all__ = [
+    "BEST_BASELINE",
     "MEAN_OVER_SEEDS",
     "STUDY_PROTOCOL",
     "Column",

@@ -19,7 +19,7 @@ from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
-from savmarl.experiments.headline import evaluation_table
+from savmarl.experiments.headline import BEST_BASELINE, evaluation_table
 from savmarl.experiments.results import COLUMNS, EvaluationRow, Evaluations, collect_evaluations
 from savmarl.experiments.runs import Arm, RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
@@ -225,7 +225,9 @@ def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
         + evaluation_rows("stay", "baseline", "stay", [100.0, 100.0])
         + evaluation_rows("oracle", "baseline", "oracle", [80.0])  # evaluated once
     )
-    table, data = evaluation_table(evaluations, ["imbalance", "DQN", "stay"], "imbalance")
+    table, data = evaluation_table(
+        evaluations, ["imbalance", "DQN", "stay"], ("imbalance", BEST_BASELINE)
+    )
     by_method = {row["method"]: row for row in data}
     assert list(by_method) == ["imbalance", "DQN", "stay", "oracle"]  # the planner follows
     assert {row["best_baseline"] for row in data} == {"stay"}  # cheaper than imbalance; the
@@ -237,13 +239,31 @@ def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
     assert by_method["oracle"]["stay_to_oracle_gap_closed_pct"]["mean"] == pytest.approx(100.0)
     assert by_method["stay"]["cost_saving_vs_stay_pct"] is None
     # against a policy played once, every seed is paired with its one value
-    _, data = evaluation_table(evaluations, ["DQN"], "oracle")
+    _, data = evaluation_table(evaluations, ["DQN"], ("oracle", BEST_BASELINE))
     assert data[0]["cost_saving_vs_oracle_pct"]["n"] == 2
     assert "vs best baseline, stay (%)" in table and "gap closed, stay to oracle (%)" in table
     # the reference the best baseline: one column, and every row as wide as the header
-    table, _ = evaluation_table(evaluations, ["stay", "DQN"], "stay")
+    table, _ = evaluation_table(evaluations, ["stay", "DQN"], ("stay", BEST_BASELINE))
     widths = {line.count("|") for line in table.splitlines()}
     assert len(widths) == 1 and "vs stay, the best baseline (%)" in table
+
+
+def test_the_headline_compares_against_the_arms_an_experiment_declares():
+    evaluations = Evaluations(
+        evaluation_rows("DQN", "train", "dqn", [95.0, 97.0])
+        + evaluation_rows("stay", "baseline", "stay", [100.0, 100.0])
+        + evaluation_rows("oracle", "baseline", "oracle", [80.0])
+    )
+    against = ("oracle", "stay", "mpc", BEST_BASELINE)  # mpc was not evaluated: no column
+    table, data = evaluation_table(evaluations, ["DQN", "stay"], against)
+    header = table.splitlines()[0]
+    assert header.index("vs oracle (%)") < header.index("vs stay, the best baseline (%)")
+    assert "mpc" not in header and "vs best baseline" not in header
+    dqn = data[0]
+    assert dqn["cost_saving_vs_oracle_pct"]["mean"] == pytest.approx(-20.0)  # -15/80, -17/80
+    assert "cost_saving_vs_mpc_pct" not in dqn
+    _, data = evaluation_table(evaluations, ["DQN", "stay"], ())  # nothing to be against
+    assert [key for key in data[0] if key.startswith("cost_saving")] == []
 
 
 def test_a_baseline_of_no_weeks_plays_only_the_evaluation_weeks(tmp_path):
