@@ -11,7 +11,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats as scipy_stats
 
 
 @dataclass(frozen=True)
@@ -51,6 +50,9 @@ def t_quantile(df: int, level: float = 0.95) -> float:
     """The two-sided Student-t critical value: t(1 - (1 - level) / 2, df)."""
     if df < 1:
         raise ValueError(f"df: got {df}, expected an integer >= 1")
+    # imported here: the command line's parser imports the experiments, and scipy.stats is slow
+    from scipy import stats as scipy_stats
+
     return float(scipy_stats.t.ppf(1 - (1 - level) / 2, df))
 
 
