@@ -331,10 +331,11 @@ def test_ray_local_mode_gives_the_local_backends_files(tmp_path):
 
 # ---------------------------------------------------------------------------------- commands
 @pytest.fixture(scope="module")
-def exp2_quick(tmp_path_factory) -> Path:
-    """An uninterrupted ``exp2 --quick`` run, the reference of the resume and worker tests."""
+def exp2_quick(tmp_path_factory, run_store) -> Path:
+    """An uninterrupted ``exp2 --quick`` run, the reference of the resume and worker tests
+    (which run theirs in their own run folders: they test the computing)."""
     out = tmp_path_factory.mktemp("exp2") / "out"
-    result = savmarl("experiment", "exp2", "--quick", "--out", str(out))
+    result = savmarl("experiment", "exp2", "--quick", "--out", str(out), "--runs", str(run_store))
     assert result.returncode == 0, result.stderr
     assert "report:" in result.stdout
     assert "runs" in result.stderr and "100%" in result.stderr  # the progress bars
@@ -377,7 +378,7 @@ def test_exp2_quick_writes_the_study_tables(exp2_quick):
         assert requests.setdefault((row["seed"], row["week"]), row["requests"]) == row["requests"]
 
 
-def test_exp1_quick(tmp_path):
+def test_exp1_quick(tmp_path, run_store):
     out = tmp_path / "exp1"
     result = savmarl(
         "experiment",
@@ -389,6 +390,8 @@ def test_exp1_quick(tmp_path):
         "dqn,reinforce",
         "--out",
         str(out),
+        "--runs",
+        str(run_store),
         "--no-progress",
     )
     assert result.returncode == 0, result.stderr
@@ -402,11 +405,12 @@ def test_exp1_quick(tmp_path):
     assert "improvement (%)" in (out / "report.md").read_text()
 
 
-def test_decentral_quick(tmp_path):
+def test_decentral_quick(tmp_path, run_store):
     out = tmp_path / "decentral"
     result = savmarl(
-        "experiment", "decentral", "--quick", "--weeks", "1", "--out", str(out), "--no-progress"
-    )
+        "experiment", "decentral", "--quick", "--weeks", "1", "--out", str(out),
+        "--runs", str(run_store), "--no-progress",
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     summary = check_outputs(out, 8, 1, ("learning_curves.png", "component_costs.png"))
     assert [row["sharing"] for row in summary["table"]] == ["centralised", "shared", "independent"]
@@ -414,7 +418,7 @@ def test_decentral_quick(tmp_path):
     assert "cost_saving_vs_DQN, centralised planner_pct" in headline["stay"]
 
 
-def test_fleet_size_quick(tmp_path):
+def test_fleet_size_quick(tmp_path, run_store):
     out = tmp_path / "fleet"
     result = savmarl(
         "experiment",
@@ -424,6 +428,8 @@ def test_fleet_size_quick(tmp_path):
         "stay",
         "--out",
         str(out),
+        "--runs",
+        str(run_store),
         "--no-progress",
     )
     assert result.returncode == 0, result.stderr
@@ -435,8 +441,10 @@ def test_fleet_size_quick(tmp_path):
     assert "trips/SAV/day" in (out / "report.md").read_text()
 
 
-def test_fleet_size_runs_a_trained_policy(exp2_quick, tmp_path):
-    checkpoint = next((exp2_quick / "runs").glob("dqn-*seed0-*/checkpoint.pt"))
+def test_fleet_size_runs_a_trained_policy(exp2_quick, run_store, tmp_path):
+    rows = read_csv(exp2_quick / "results.csv")
+    dqn = next(r for r in rows if r["arm"] == "DQN" and r["seed"] == "0")
+    checkpoint = run_store / dqn["run_id"] / "checkpoint.pt"
     out = tmp_path / "fleet"
     result = savmarl(
         "experiment",
