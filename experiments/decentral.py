@@ -169,7 +169,7 @@ The sections below are the training weeks, under exploration (DQN) or sampled ac
 (REINFORCE). The weekly reward is the sum of the env's hourly rewards over a week (higher is
 better). Improvement over the centralised planner is (variant - centralised) / |centralised| x
 100, computed per seed and then averaged.""",
-        against="the centralised planner",
+        improvement_over="the centralised planner",
         seeds=args.seeds,
         weeks=args.weeks,
         tail=min(TAIL_WEEKS, args.weeks),

@@ -163,7 +163,7 @@ def report_spec(args: Args) -> ReportSpec:
 The sections below are the training weeks, under exploration (DQN) or sampled actions
 (REINFORCE), as the study reported them. The weekly reward is the sum of the env's hourly
 rewards over a week (higher is better). Improvement is (nearest - all) / |all| x 100.""",
-        against=None,
+        improvement_over=None,
         seeds=args.seeds,
         weeks=args.weeks,
         tail=min(TAIL_WEEKS, args.weeks),

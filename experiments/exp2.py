@@ -166,7 +166,7 @@ The sections below are the training weeks, under exploration (DQN) or sampled ac
 (the same clients) that the learners train on. The weekly reward is the sum of the env's
 hourly rewards over a week (higher is better). Improvement over imbalance is
 (method - imbalance) / |imbalance| x 100.""",
-        against="imbalance",
+        improvement_over="imbalance",
         seeds=args.seeds,
         weeks=args.weeks,
         tail=min(TAIL_WEEKS, args.weeks),

@@ -155,8 +155,9 @@ class ReportSpec:
     the cheapest fixed policy without perfect information, whichever it is."""
     intro: str
     """The paragraph that opens the training weeks' section."""
-    against: str | None
-    """Who ``b`` is in the summary's definition of improvement (None: said by the tables)."""
+    improvement_over: str | None
+    """Who ``b`` is in the summary's definition of improvement, (a - b) / |b| x 100 (None:
+    each table's row says it)."""
     seeds: int
     weeks: int
     tail: int
@@ -240,7 +241,7 @@ def write_report(spec: ReportSpec, results: Results, out: Path) -> Path:
         title=f"{spec.experiment} on {scenario}: training weeks",
     )
     plot_component_costs(results, results.arms, out / "component_costs.png", tail=spec.tail)
-    against = f", b = {spec.against}" if spec.against else ""
+    base = f", b = {spec.improvement_over}" if spec.improvement_over else ""
     summary = {
         "experiment": spec.experiment,
         "evaluation": headline_json,
@@ -251,7 +252,7 @@ def write_report(spec: ReportSpec, results: Results, out: Path) -> Path:
             **spec.budget,
             "tail_weeks": spec.tail,
         },
-        "improvement": f"(a - b) / |b| * 100 of the weekly reward{against}; positive: a is better",
+        "improvement": f"(a - b) / |b| * 100 of the weekly reward{base}; positive: a is better",
         **tables_json,
         "arms": {arm: arm_summary(results, arm, spec.tail) for arm in results.arms},
     }
