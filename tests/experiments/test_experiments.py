@@ -19,12 +19,8 @@ from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
-from savmarl.experiments.report import (
-    COLUMNS,
-    Evaluations,
-    collect_evaluations,
-    evaluation_table,
-)
+from savmarl.experiments.headline import BEST_BASELINE, evaluation_table
+from savmarl.experiments.results import COLUMNS, EvaluationRow, Evaluations, collect_evaluations
 from savmarl.experiments.runs import Arm, RunSpec, execute, read_weeks_csv
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
@@ -181,12 +177,17 @@ def test_bad_run_specs_are_refused(fields):
         RunSpec(**fields)
 
 
-def evaluation_rows(arm: str, kind: str, method: str, costs: list[float]) -> list[dict]:
-    """One final evaluation week per seed, of the given costs."""
+def evaluation_rows(arm: str, kind: str, method: str, costs: list[float]) -> list[EvaluationRow]:
+    """One final evaluation week per seed, of the given costs (the columns the headline does
+    not read are 0)."""
     return [
-        {"arm": arm, "kind": kind, "method": method, "seed": seed, "after_week": 3,
-         "eval_week": 0, "total_cost": cost, "paper_reward": -cost, "mean_wait_min": 1.0,
-         "empty_km": 2.0, "relocations": 3}
+        EvaluationRow(
+            experiment="exp2", scenario="atlanta21", arm=arm, run_id=f"{arm}-{seed}", kind=kind,
+            method=method, seed=seed, after_week=3, eval_week=0, total_cost=cost,
+            paper_reward=-cost, reward=0.0, wait_cost=0.0, empty_cost=0.0, parking_cost=0.0,
+            requests=0, served=0, abandoned=0, mean_wait_min=1.0, empty_km=2.0,
+            empty_km_share=0.0, utilisation=0.0, relocations=3,
+        )
         for seed, cost in enumerate(costs)
     ]  # fmt: skip
 
@@ -204,14 +205,17 @@ def test_the_headline_reports_the_evaluation_a_runs_validation_weeks_chose(tmp_p
     path = tmp_path / "evaluation.csv"
     collect_evaluations([Arm("DQN", spec)], tmp_path / "runs", path, "exp2")
     evaluations = Evaluations.read(path)
-    reported = [row for row in evaluations.rows if row["reported"] == 1]
-    assert [row["after_week"] for row in reported] == [done["reported_after_week"]]
-    assert evaluations.reported("DQN").tolist() == [reported[0]["total_cost"]]
+    reported = [row for row in evaluations.rows if row.reported == 1]
+    assert [row.after_week for row in reported] == [done["reported_after_week"]]
+    assert evaluations.reported("DQN").tolist() == [reported[0].total_cost]
     # an evaluation.csv from before the column: the final evaluation
-    for row in evaluations.rows:
-        del row["reported"]
-    last = max(evaluations.rows, key=lambda row: row["after_week"])
-    assert evaluations.reported("DQN").tolist() == [last["total_cost"]]
+    lines = path.read_text().splitlines(keepends=True)
+    older = tmp_path / "older.csv"
+    older.write_text("".join(line.rsplit(",", 1)[0] + "\n" for line in lines))
+    evaluations = Evaluations.read(older)
+    assert {row.reported for row in evaluations.rows} == {None}
+    last = max(evaluations.rows, key=lambda row: row.after_week)
+    assert evaluations.reported("DQN").tolist() == [last.total_cost]
 
 
 def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
@@ -221,7 +225,9 @@ def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
         + evaluation_rows("stay", "baseline", "stay", [100.0, 100.0])
         + evaluation_rows("oracle", "baseline", "oracle", [80.0])  # evaluated once
     )
-    table, data = evaluation_table(evaluations, ["imbalance", "DQN", "stay"], "imbalance")
+    table, data = evaluation_table(
+        evaluations, ["imbalance", "DQN", "stay"], ("imbalance", BEST_BASELINE)
+    )
     by_method = {row["method"]: row for row in data}
     assert list(by_method) == ["imbalance", "DQN", "stay", "oracle"]  # the planner follows
     assert {row["best_baseline"] for row in data} == {"stay"}  # cheaper than imbalance; the
@@ -233,13 +239,31 @@ def test_the_headline_judges_against_the_best_baseline_and_the_oracle():
     assert by_method["oracle"]["stay_to_oracle_gap_closed_pct"]["mean"] == pytest.approx(100.0)
     assert by_method["stay"]["cost_saving_vs_stay_pct"] is None
     # against a policy played once, every seed is paired with its one value
-    _, data = evaluation_table(evaluations, ["DQN"], "oracle")
+    _, data = evaluation_table(evaluations, ["DQN"], ("oracle", BEST_BASELINE))
     assert data[0]["cost_saving_vs_oracle_pct"]["n"] == 2
     assert "vs best baseline, stay (%)" in table and "gap closed, stay to oracle (%)" in table
     # the reference the best baseline: one column, and every row as wide as the header
-    table, _ = evaluation_table(evaluations, ["stay", "DQN"], "stay")
+    table, _ = evaluation_table(evaluations, ["stay", "DQN"], ("stay", BEST_BASELINE))
     widths = {line.count("|") for line in table.splitlines()}
     assert len(widths) == 1 and "vs stay, the best baseline (%)" in table
+
+
+def test_the_headline_compares_against_the_arms_an_experiment_declares():
+    evaluations = Evaluations(
+        evaluation_rows("DQN", "train", "dqn", [95.0, 97.0])
+        + evaluation_rows("stay", "baseline", "stay", [100.0, 100.0])
+        + evaluation_rows("oracle", "baseline", "oracle", [80.0])
+    )
+    against = ("oracle", "stay", "mpc", BEST_BASELINE)  # mpc was not evaluated: no column
+    table, data = evaluation_table(evaluations, ["DQN", "stay"], against)
+    header = table.splitlines()[0]
+    assert header.index("vs oracle (%)") < header.index("vs stay, the best baseline (%)")
+    assert "mpc" not in header and "vs best baseline" not in header
+    dqn = data[0]
+    assert dqn["cost_saving_vs_oracle_pct"]["mean"] == pytest.approx(-20.0)  # -15/80, -17/80
+    assert "cost_saving_vs_mpc_pct" not in dqn
+    _, data = evaluation_table(evaluations, ["DQN", "stay"], ())  # nothing to be against
+    assert [key for key in data[0] if key.startswith("cost_saving")] == []
 
 
 def test_a_baseline_of_no_weeks_plays_only_the_evaluation_weeks(tmp_path):
@@ -307,10 +331,11 @@ def test_ray_local_mode_gives_the_local_backends_files(tmp_path):
 
 # ---------------------------------------------------------------------------------- commands
 @pytest.fixture(scope="module")
-def exp2_quick(tmp_path_factory) -> Path:
-    """An uninterrupted ``exp2 --quick`` run, the reference of the resume and worker tests."""
+def exp2_quick(tmp_path_factory, run_store) -> Path:
+    """An uninterrupted ``exp2 --quick`` run, the reference of the resume and worker tests
+    (which run theirs in their own run folders: they test the computing)."""
     out = tmp_path_factory.mktemp("exp2") / "out"
-    result = savmarl("experiment", "exp2", "--quick", "--out", str(out))
+    result = savmarl("experiment", "exp2", "--quick", "--out", str(out), "--runs", str(run_store))
     assert result.returncode == 0, result.stderr
     assert "report:" in result.stdout
     assert "runs" in result.stderr and "100%" in result.stderr  # the progress bars
@@ -353,7 +378,7 @@ def test_exp2_quick_writes_the_study_tables(exp2_quick):
         assert requests.setdefault((row["seed"], row["week"]), row["requests"]) == row["requests"]
 
 
-def test_exp1_quick(tmp_path):
+def test_exp1_quick(tmp_path, run_store):
     out = tmp_path / "exp1"
     result = savmarl(
         "experiment",
@@ -365,6 +390,8 @@ def test_exp1_quick(tmp_path):
         "dqn,reinforce",
         "--out",
         str(out),
+        "--runs",
+        str(run_store),
         "--no-progress",
     )
     assert result.returncode == 0, result.stderr
@@ -378,11 +405,12 @@ def test_exp1_quick(tmp_path):
     assert "improvement (%)" in (out / "report.md").read_text()
 
 
-def test_decentral_quick(tmp_path):
+def test_decentral_quick(tmp_path, run_store):
     out = tmp_path / "decentral"
     result = savmarl(
-        "experiment", "decentral", "--quick", "--weeks", "1", "--out", str(out), "--no-progress"
-    )
+        "experiment", "decentral", "--quick", "--weeks", "1", "--out", str(out),
+        "--runs", str(run_store), "--no-progress",
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     summary = check_outputs(out, 8, 1, ("learning_curves.png", "component_costs.png"))
     assert [row["sharing"] for row in summary["table"]] == ["centralised", "shared", "independent"]
@@ -390,7 +418,7 @@ def test_decentral_quick(tmp_path):
     assert "cost_saving_vs_DQN, centralised planner_pct" in headline["stay"]
 
 
-def test_fleet_size_quick(tmp_path):
+def test_fleet_size_quick(tmp_path, run_store):
     out = tmp_path / "fleet"
     result = savmarl(
         "experiment",
@@ -400,6 +428,8 @@ def test_fleet_size_quick(tmp_path):
         "stay",
         "--out",
         str(out),
+        "--runs",
+        str(run_store),
         "--no-progress",
     )
     assert result.returncode == 0, result.stderr
@@ -411,8 +441,10 @@ def test_fleet_size_quick(tmp_path):
     assert "trips/SAV/day" in (out / "report.md").read_text()
 
 
-def test_fleet_size_runs_a_trained_policy(exp2_quick, tmp_path):
-    checkpoint = next((exp2_quick / "runs").glob("dqn-*seed0-*/checkpoint.pt"))
+def test_fleet_size_runs_a_trained_policy(exp2_quick, run_store, tmp_path):
+    rows = read_csv(exp2_quick / "results.csv")
+    dqn = next(r for r in rows if r["arm"] == "DQN" and r["seed"] == "0")
+    checkpoint = run_store / dqn["run_id"] / "checkpoint.pt"
     out = tmp_path / "fleet"
     result = savmarl(
         "experiment",
