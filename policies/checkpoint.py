@@ -64,7 +64,10 @@ def save_checkpoint(
         payload["selected"] = selected
     with atomic_output(path) as temporary:
         try:
-            torch.save(payload, temporary)
+            # through a file object: torch names the archive's folder after a path it is given,
+            # and the temporary file's name is random, so the same state would differ in bytes
+            with open(temporary, "wb") as handle:
+                torch.save(payload, handle)
         except RuntimeError as error:  # torch reports a full disk as a RuntimeError
             raise SavmarlError(
                 f"checkpoint {path}: could not be written ({error_cause(error, 'write failed')}); "

@@ -218,3 +218,11 @@ def test_resuming_with_any_changed_env_option_is_refused(checkpoint, option):
     with pytest.raises(SavmarlError, match=rf"^(env\.)?{option}\b"):
         train(one_way_city(), CONFIG, env=changed, checkpoint=checkpoint)
     assert len(check_resumable(checkpoint, one_way_city(), CONFIG, ALL_ZONES)) == 1
+
+
+def test_the_same_run_writes_the_same_checkpoint_bytes(checkpoint, tmp_path):
+    """The atomic write's temporary file has a random name; the checkpoint's bytes must not
+    depend on it, so that a run repeated, or resumed, writes the file it wrote before."""
+    again = tmp_path / "again.pt"
+    train(one_way_city(), CONFIG, env=ALL_ZONES, checkpoint=again)
+    assert again.read_bytes() == checkpoint.read_bytes()
