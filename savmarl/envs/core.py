@@ -286,10 +286,9 @@ class FleetCore:
         return spaces.Box(low, high, dtype=np.float32)
 
     def hour_reward(self, metrics: HourMetrics) -> float:
-        """The reward of ``config.reward`` for an hour's metrics."""
-        if self.config.reward == "cost_per_vehicle":
-            return -metrics.total_cost / self.scenario.fleet_size
-        return metrics.reward(self.config.reward)
+        """The reward of ``config.reward`` for an hour's metrics (all three are defined in
+        `savmarl.sim.metrics.hour_reward`)."""
+        return metrics.reward(self.config.reward, self.scenario.fleet_size)
 
     def mask(self) -> np.ndarray:
         """(n, A) int8 action mask of the coming hour."""
