@@ -145,18 +145,20 @@ def _check_structure(path: Path, saved: dict[str, Any]) -> None:
     for name, tensor in learner["network"].items():
         if not isinstance(tensor, torch.Tensor):
             raise SavmarlError(f"checkpoint {path}: weight {name} is not a tensor")
-    names = {f.name for f in dataclasses.fields(WeekRecord)}
-    for week, record in enumerate(saved["weeks"]):
-        if not isinstance(record, dict) or set(record) != names:
-            raise SavmarlError(f"checkpoint {path}: week {week} is not a week record")
-    names = {f.name for f in dataclasses.fields(EvalRecord)}
-    for key in ("evaluations", "validations"):
+    # a record stored before a KPI was added lacks it and reads with its default; an unknown
+    # field, or a missing one without a default, is refused here, naming the field
+    for key, record_class in (("weeks", WeekRecord), ("evaluations", EvalRecord),
+                              ("validations", EvalRecord)):  # fmt: skip
         rows = saved.get(key, [])
         if not isinstance(rows, list):
             raise SavmarlError(f"checkpoint {path}: key {key!r} is a {type(rows).__name__}")
         for row, record in enumerate(rows):
-            if not isinstance(record, dict) or set(record) != names:
-                raise SavmarlError(f"checkpoint {path}: {key} row {row} is not a record")
+            where = f"checkpoint {path}: {_record_label(key, row)}"
+            if not isinstance(record, dict):
+                raise SavmarlError(f"{where} is a {type(record).__name__}, not a record")
+            problem = record_class.stored_problem(list(record))
+            if problem is not None:
+                raise SavmarlError(f"{where} {problem}")
     if "selected" in saved:
         selected = need(saved, "selected", dict, "key 'selected'")
         need(selected, "after_week", int, "key 'selected.after_week'")
@@ -193,23 +195,27 @@ def check_finite_weights(path: str | os.PathLike, group: str, weights: dict[str,
                 )
 
 
+def _record_label(key: str, row: int) -> str:
+    return f"week {row}" if key == "weeks" else f"{key} row {row}"
+
+
 def saved_weeks(path: str | os.PathLike, saved: dict[str, Any]) -> list[WeekRecord]:
-    """The week records of a checkpoint."""
-    try:
-        return [WeekRecord(**r) for r in saved["weeks"]]
-    except TypeError as error:
-        raise SavmarlError(f"checkpoint {path}: a week record is damaged ({error})") from None
+    """The week records of a checkpoint; a KPI added since it was written takes its default."""
+    return [
+        WeekRecord.from_stored(r, f"checkpoint {path}: {_record_label('weeks', i)}")
+        for i, r in enumerate(saved["weeks"])
+    ]
 
 
 def saved_evaluations(
     path: str | os.PathLike, saved: dict[str, Any], key: str = "evaluations"
 ) -> list[EvalRecord]:
     """The evaluation records of a checkpoint, or with ``key="validations"`` its validation
-    records (none in one written before either)."""
-    try:
-        return [EvalRecord(**r) for r in saved.get(key, [])]
-    except TypeError as error:
-        raise SavmarlError(f"checkpoint {path}: an evaluation is damaged ({error})") from None
+    records (none in one written before either); a KPI added since takes its default."""
+    return [
+        EvalRecord.from_stored(r, f"checkpoint {path}: {_record_label(key, i)}")
+        for i, r in enumerate(saved.get(key, []))
+    ]
 
 
 def use_selected_network(path: str | os.PathLike, saved: dict[str, Any], learner) -> None:

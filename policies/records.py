@@ -1,99 +1,186 @@
-"""The records of a training run: its weeks, its evaluations, and the CSVs they are written to."""
+"""The records of a training run: its weeks, its evaluations, and the CSVs they are written to.
+
+A record's KPI fields come from the KPI declarations (`savmarl.sim.metrics.KPIS`, each KPI
+naming the records that carry it); its own fields (the week, the reward, DQN's epsilon...) are
+declared here. Records grow: the columns savmarl 0.1.0 wrote keep their order (`WEEK_COLUMNS`,
+`EVAL_COLUMNS`) and a KPI added since is appended with a default, so that the checkpoints and
+CSVs written before it still read (`from_stored`, `read_weeks_csv`).
+"""
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from savmarl.errors import SavmarlError
 from savmarl.io import write_csv_atomic
 from savmarl.policies.config import LearnerConfig
 from savmarl.sim import EpisodeSummary
+from savmarl.sim.metrics import KPIS, Kpi, kpis_of, made_in, stored_order
+
+WEEK_COLUMNS = (
+    "week", "reward", "paper_reward", "total_cost", "wait_cost", "empty_cost", "parking_cost",
+    "requests", "served", "abandoned", "mean_wait_min", "empty_km_share", "utilisation",
+    "epsilon", "loss",
+)  # fmt: skip
+"""The week record's fields as savmarl 0.1.0 wrote them (``weeks.csv``'s columns), in order.
+Never reorder them: KPIs added to the week record since come after them."""
+EVAL_COLUMNS = (
+    "after_week", "eval_week", "total_cost", "paper_reward", "reward", "wait_cost",
+    "empty_cost", "parking_cost", "requests", "served", "abandoned", "mean_wait_min",
+    "empty_km", "empty_km_share", "utilisation", "relocations",
+)  # fmt: skip
+"""The evaluation record's fields as savmarl 0.1.0 wrote them (``evaluation.csv``'s columns),
+in order; KPIs added to the evaluation record since come after them."""
+
+_WEEK_OWN = {
+    "week": (int, "Index of the training week (episode), from 0."),
+    "reward": (float, "Sum of the env's hourly rewards over the week."),
+    "epsilon": (float, "DQN's exploration rate at the week's end (nan for REINFORCE)."),
+    "loss": (float, "The last update's loss (nan before the first update)."),
+}
+_EVAL_OWN = {
+    "after_week": (int, "Training weeks done when it was evaluated (a baseline's: its run's "
+                        "weeks)."),
+    "eval_week": (int, "Index of the evaluation week, 0..eval_weeks-1; its env seed is "
+                       "`evaluation_seed`."),
+    "reward": (float, "The week's sum of the env's hourly rewards (what the learner learns "
+                      "from)."),
+}  # fmt: skip
 
 
-@dataclass(frozen=True)
-class WeekRecord:
-    """One training week (episode): its reward and KPIs."""
-
-    week: int
-    reward: float
-    """Sum of the env's hourly rewards over the week."""
-    paper_reward: float
-    total_cost: float
-    wait_cost: float
-    empty_cost: float
-    parking_cost: float
-    requests: int
-    served: int
-    abandoned: int
-    mean_wait_min: float
-    empty_km_share: float
-    utilisation: float
-    epsilon: float
-    """DQN's exploration rate at the week's end (nan for REINFORCE)."""
-    loss: float
-    """The last update's loss (nan before the first update)."""
-
-    @classmethod
-    def from_summary(
-        cls,
-        week: int,
-        reward: float,
-        summary: EpisodeSummary,
-        epsilon: float = float("nan"),
-        loss: float = float("nan"),
-    ) -> WeekRecord:
-        """The record of a week from its summed reward and its KPIs."""
-        return cls(
-            week=week, reward=reward, paper_reward=summary.paper_reward,
-            total_cost=summary.total_cost, wait_cost=summary.wait_cost,
-            empty_cost=summary.empty_cost, parking_cost=summary.parking_cost,
-            requests=summary.requests, served=summary.served, abandoned=summary.abandoned,
-            mean_wait_min=summary.mean_wait_min, empty_km_share=summary.empty_km_share,
-            utilisation=summary.utilisation, epsilon=epsilon, loss=loss,
-        )  # fmt: skip
+def _kind(annotation: Any) -> type:
+    # the fields' annotations are the strings "int" and "float"
+    return int if annotation in (int, "int") else float
 
 
-@dataclass(frozen=True)
-class EvalRecord:
-    """One evaluation week of a policy acting greedily (DQN) or by its mode (REINFORCE)."""
+class _Record:
+    """What both records add to their fields: their KPI names and the reading of stored ones."""
 
-    after_week: int
-    """Training weeks done when it was evaluated (a baseline's: its run's weeks)."""
-    eval_week: int
-    """Index of the evaluation week, 0..eval_weeks-1; its env seed is `evaluation_seed`."""
-    total_cost: float
-    """The week's dollars: waiting, empty driving and parking."""
-    paper_reward: float
-    """The week's sum of the study's hourly rewards."""
-    reward: float
-    """The week's sum of the env's hourly rewards (what the learner learns from)."""
-    wait_cost: float
-    empty_cost: float
-    parking_cost: float
-    requests: int
-    served: int
-    abandoned: int
-    mean_wait_min: float
-    empty_km: float
-    empty_km_share: float
-    utilisation: float
-    relocations: int
+    __slots__ = ()
+    RECORD = ""
+    """The record's name among `savmarl.sim.metrics.RECORDS`."""
+    KPI_FIELDS: tuple[str, ...] = ()
+    """Its fields that are KPIs (a summary's values), in order."""
 
     @classmethod
-    def from_summary(
-        cls, after_week: int, eval_week: int, reward: float, summary: EpisodeSummary
-    ) -> EvalRecord:
-        """The record of an evaluation week from its summed reward and its KPIs."""
-        own = ("after_week", "eval_week", "reward")
-        names = [f.name for f in dataclasses.fields(cls) if f.name not in own]
-        return cls(
-            after_week=after_week, eval_week=eval_week, reward=reward,
-            **{name: getattr(summary, name) for name in names},
-        )  # fmt: skip
+    def stored_problem(cls, names: Sequence[str]) -> str | None:
+        """What keeps a stored record with the fields ``names`` from being read: a field this
+        record does not have, or one it needs (no default) that is absent; None if it reads."""
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        for name in names:
+            if name not in known:
+                return f"has the unknown field {name!r}"
+        for name, f in known.items():
+            if name not in names and f.default is dataclasses.MISSING:
+                return f"lacks the field {name!r}"
+        return None
+
+    @classmethod
+    def from_stored(cls, values: Mapping[str, Any], where: str) -> Any:
+        """The record a checkpoint or CSV stored; a field it lacks takes its default (a KPI
+        added since), an unknown or a needed missing field is a `SavmarlError` starting with
+        ``where``."""
+        problem = cls.stored_problem(list(values))
+        if problem is not None:
+            raise SavmarlError(f"{where} {problem}")
+        return cls(**values)
+
+
+def _record_class(
+    name: str,
+    doc: str,
+    record: str,
+    own: Mapping[str, tuple[type, str]],
+    stored: Sequence[str],
+    kpis: Sequence[Kpi],
+    methods: Mapping[str, Any],
+) -> type:
+    carried = {k.summary_name: k for k in kpis_of(record, kpis)}
+    for column in stored:  # the stored layout is the declarations', checked at import
+        if column not in own and column not in carried:
+            raise ValueError(f"{name}: stored field {column!r} is neither its own nor a KPI "
+                             f"declared for the {record!r} record")  # fmt: skip
+    fields = []
+    for column in stored_order([*own, *carried], stored):
+        if column in own:
+            kind, text = own[column]
+            fields.append((column, kind.__name__, dataclasses.field(metadata={"doc": text})))
+            continue
+        declared = carried[column]
+        metadata = {"doc": declared.doc, "unit": declared.unit}
+        if column in stored:
+            fields.append((column, declared.type.__name__, dataclasses.field(metadata=metadata)))
+            continue
+        default = declared.record_default()
+        if default is None:
+            raise ValueError(f"KPI {column}: the {record!r} record carries it since after "
+                             "savmarl 0.1.0, so it needs a default (Kpi.default)")  # fmt: skip
+        fields.append(
+            (column, declared.type.__name__, dataclasses.field(default=default, metadata=metadata))
+        )
+    lines = [doc, "", "Fields:", ""]
+    lines += [f"* ``{f[0]}``: {f[2].metadata['doc']}" for f in fields]
+    cls = dataclasses.make_dataclass(
+        name, fields, bases=(_Record,), namespace={**methods, "__doc__": "\n".join(lines)},
+        frozen=True,
+    )  # fmt: skip
+    cls.RECORD = record
+    cls.KPI_FIELDS = tuple(f[0] for f in fields if f[0] not in own)
+    return made_in(cls, __name__)
+
+
+def _week_from_summary(
+    cls,
+    week: int,
+    reward: float,
+    summary: EpisodeSummary,
+    epsilon: float = float("nan"),
+    loss: float = float("nan"),
+) -> WeekRecord:
+    """The record of a week from its summed reward and its KPIs."""
+    kpis = {name: getattr(summary, name) for name in cls.KPI_FIELDS}
+    return cls(week=week, reward=reward, epsilon=epsilon, loss=loss, **kpis)
+
+
+def _eval_from_summary(
+    cls, after_week: int, eval_week: int, reward: float, summary: EpisodeSummary
+) -> EvalRecord:
+    """The record of an evaluation week from its summed reward and its KPIs."""
+    kpis = {name: getattr(summary, name) for name in cls.KPI_FIELDS}
+    return cls(after_week=after_week, eval_week=eval_week, reward=reward, **kpis)
+
+
+def week_record_class(kpis: Sequence[Kpi] = KPIS) -> type:
+    """The week record made from the KPI declarations ``kpis`` (`WeekRecord` is made from
+    `KPIS`; tests pass others to see records grow)."""
+    return _record_class(
+        "WeekRecord", "One training week (episode): its reward and KPIs.", "week", _WEEK_OWN,
+        WEEK_COLUMNS, kpis, {"from_summary": classmethod(_week_from_summary)},
+    )  # fmt: skip
+
+
+def eval_record_class(kpis: Sequence[Kpi] = KPIS) -> type:
+    """The evaluation record made from the KPI declarations ``kpis``."""
+    return _record_class(
+        "EvalRecord",
+        "One evaluation week of a policy acting greedily (DQN) or by its mode (REINFORCE).",
+        "eval", _EVAL_OWN, EVAL_COLUMNS, kpis,
+        {"from_summary": classmethod(_eval_from_summary)},
+    )  # fmt: skip
+
+
+WeekRecord = week_record_class()
+"""One training week (episode): its reward and KPIs (fields: see its doc)."""
+EvalRecord = eval_record_class()
+"""One evaluation week of a policy acting greedily (DQN) or by its mode (REINFORCE)."""
 
 
 @dataclass(frozen=True)
@@ -145,3 +232,51 @@ def write_weeks_csv(path: str | os.PathLike, records: list[WeekRecord]) -> Path:
     fields = [f.name for f in dataclasses.fields(WeekRecord)]
     rows = ([getattr(r, name) for name in fields] for r in records)
     return write_csv_atomic(path, fields, rows)
+
+
+def read_records_csv(path: str | os.PathLike, record: type) -> list:
+    """The records of class ``record`` (`WeekRecord` or `EvalRecord`) a CSV written by
+    `write_weeks_csv` or `write_evaluations_csv` holds, with the exact values written; a column
+    a KPI added since lacks takes its default. Anything else is one `SavmarlError` naming the
+    file and the field."""
+    path = Path(path)
+    kinds = {f.name: _kind(f.type) for f in dataclasses.fields(record)}
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            header = reader.fieldnames
+            rows = list(reader)
+    except FileNotFoundError:
+        raise SavmarlError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        raise SavmarlError(f"{path}: unreadable ({error})") from None
+    where = f"{path}: not a {record.__name__} CSV written by savmarl: it"
+    if not header:
+        raise SavmarlError(f"{where} is empty")
+    problem = record.stored_problem(header)
+    if problem is not None:
+        raise SavmarlError(f"{where} {problem}")
+    records = []
+    for line, row in enumerate(rows, start=2):
+        values = {}
+        for name in header:
+            text = row[name]
+            try:
+                values[name] = kinds[name](text)
+            except (TypeError, ValueError):
+                raise SavmarlError(
+                    f"{path}: line {line}: field {name!r} is {text!r}, not a(n) "
+                    f"{kinds[name].__name__}"
+                ) from None
+        records.append(record(**values))
+    return records
+
+
+def read_weeks_csv(path: str | os.PathLike) -> list[WeekRecord]:
+    """The `WeekRecord`s of a ``weeks.csv`` (`read_records_csv`)."""
+    return read_records_csv(path, WeekRecord)
+
+
+def read_evaluations_csv(path: str | os.PathLike) -> list[EvalRecord]:
+    """The `EvalRecord`s of an ``evaluation.csv`` or ``validation.csv`` (`read_records_csv`)."""
+    return read_records_csv(path, EvalRecord)
