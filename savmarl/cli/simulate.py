@@ -73,23 +73,11 @@ def run(args: argparse.Namespace) -> int:
         f"savmarl simulate: {scenario.name}, policy {args.policy}, {args.weeks} week(s), "
         f"seed {args.seed}"
     )
+    from savmarl.sim.metrics import shown_rows
+
+    # every KPI declared with a row (savmarl.sim.metrics.Kpi.shown), then the weekly rewards
     rows = [
-        ("requests generated", f"{report['generated']:,}"),
-        ("served", f"{report['served']:,} ({report['served_share']:.2%})"),
-        ("abandoned", f"{report['abandoned']:,}"),
-        ("still waiting", f"{report['still_waiting']:,}"),
-        ("mean wait", f"{report['mean_wait_min']:.1f} min"),
-        ("95th-percentile wait", f"{report['p95_wait_min']:.1f} min (hourly, served-weighted)"),
-        ("empty km", f"{report['empty_km']:,.0f} ({report['empty_km_share']:.1%} of km)"),
-        ("occupied km", f"{report['occupied_km']:,.0f}"),
-        ("parked vehicle-hours", f"{report['parked_vehicle_hours']:,.0f}"),
-        ("utilisation", f"{report['utilisation']:.1%}"),
-        ("trips per SAV per day", f"{report['trips_per_vehicle_per_day']:.1f}"),
-        ("relocations", f"{report['relocations']:,}"),
-        ("wait cost", f"${report['wait_cost']:,.0f}"),
-        ("empty-driving cost", f"${report['empty_cost']:,.0f}"),
-        ("parking cost", f"${report['parking_cost']:,.0f}"),
-        ("total cost", f"${report['total_cost']:,.0f}"),
+        *shown_rows(result.summary),
         ("weekly reward", ", ".join(f"{r:.1f}" for r in report["weekly_reward"])),
     ]
     width = max(len(label) for label, _ in rows)
