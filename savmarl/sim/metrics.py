@@ -75,7 +75,8 @@ LAST = "last"
 """The last hour's value."""
 AGGREGATES = (SUM, SERVED_MEAN, MEAN, LAST)
 
-RECORDS = ("week", "eval", "report")
+WEEK, EVAL, REPORT = "week", "eval", "report"
+RECORDS = (WEEK, EVAL, REPORT)
 """What may carry a KPI (`Kpi.records`): ``"week"`` the training week record (``weeks.csv``),
 ``"eval"`` the evaluation record (``evaluation.csv``), ``"report"`` the experiment report's KPI
 tables."""
@@ -106,8 +107,11 @@ class Kpi:
     doc: str
     """One line: what the KPI measures."""
     slot: int | None = None
+    """The slot of the kernel's output vector that holds the hour's value."""
     derive: HourFormula | None = None
+    """The hour's value as a formula on the output vector (`per_served`, `per_vehicle`...)."""
     of_hour: Callable[[Any], float] | None = None
+    """The hour's value as a formula on its `HourMetrics` (a property, not a field)."""
     run: str | RunFormula | None = SUM
     """How a run aggregates it: one of `AGGREGATES`, a `RunFormula`, or None (hourly only)."""
     run_name: str | None = None
@@ -201,7 +205,6 @@ def _trips_per_vehicle_per_day(hours: Sequence[Any], run: Mapping[str, Any], fle
     return run["served"] / fleet / (len(hours) / 24)
 
 
-WEEK, EVAL, REPORT = "week", "eval", "report"
 _ALL = frozenset({WEEK, EVAL, REPORT})
 _WEEK_EVAL = frozenset({WEEK, EVAL})
 
@@ -360,7 +363,10 @@ def _describe(title: str, rows: Sequence[tuple[str, str, str]]) -> str:
     return "\n".join(lines)
 
 
-def _hour_class(kpis: Sequence[Kpi]) -> type:
+def hour_metrics_class(kpis: Sequence[Kpi]) -> type:
+    """The frozen dataclass of an hour's metrics that the declarations ``kpis`` make: the hour,
+    its hour of the week, a field per hourly KPI and a property per derived one (`HourMetrics`
+    is made from `KPIS`; tests pass others to see it grow)."""
     fields = [(name, "int", dataclasses.field(metadata={"unit": "", "doc": doc}))
               for name, doc in _HOUR_OWN]  # fmt: skip
     fields += [_field(k) for k in kpis if k.hourly == "field"]
@@ -379,7 +385,7 @@ def _hour_class(kpis: Sequence[Kpi]) -> type:
     ))  # fmt: skip
 
 
-HourMetrics = _hour_class(KPIS)
+HourMetrics = hour_metrics_class(KPIS)
 """What happened in one simulated hour: a frozen dataclass made from `KPIS` (see its doc)."""
 HOUR_ENTRIES: tuple[str, ...] = (
     *(f.name for f in dataclasses.fields(HourMetrics)),
@@ -419,7 +425,9 @@ def hour_reward(metrics: HourMetrics, kind: str, fleet_size: int | None = None) 
 
 
 # ------------------------------------------------------------------------------- the run
-def _summary_class(kpis: Sequence[Kpi]) -> type:
+def episode_summary_class(kpis: Sequence[Kpi]) -> type:
+    """The frozen dataclass of a run's KPIs that the declarations ``kpis`` make: the hours and
+    a field per KPI with a run value (`EpisodeSummary` is made from `KPIS`)."""
     declared = [k for k in kpis if k.run is not None]
     fields = [("hours", "int", dataclasses.field(metadata={"unit": "hours", "doc": "Hours."}))]
     fields += [
@@ -437,7 +445,7 @@ def _summary_class(kpis: Sequence[Kpi]) -> type:
     )
 
 
-EpisodeSummary = _summary_class(KPIS)
+EpisodeSummary = episode_summary_class(KPIS)
 """KPIs of a whole run: a frozen dataclass made from `KPIS` (see its doc)."""
 _RUN_KPIS = tuple(k for k in KPIS if k.run is not None)
 
