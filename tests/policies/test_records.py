@@ -10,6 +10,8 @@ import dataclasses
 import json
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -226,3 +228,59 @@ def test_an_int_kpi_added_to_a_record_later_must_declare_its_default():
     with pytest.raises(ValueError, match="late_count.*needs a default"):
         week_record_class((*KPIS, late))
     eval_record_class((*KPIS, late))  # the evaluation record does not carry it: no default needed
+
+
+LATER_SAVMARL = '''
+import importlib.util
+import sys
+from pathlib import Path
+
+import savmarl.vocabulary  # the package, not yet its simulator
+
+path = Path(savmarl.__file__).parent / "sim" / "metrics.py"
+source = path.read_text(encoding="utf-8")
+end = ')  # fmt: skip\\n"""Every KPI, in the order'
+assert source.count(end) == 1, "the end of KPIS moved: update this test"
+declaration = """
+    Kpi("occupied_cost", float, "$", "Occupied km times the energy cost.",
+        derive=energy_cost(OCCUPIED_KM), records=frozenset({"week", "eval"}),
+        shown=("occupied-driving cost", "${occupied_cost:,.0f}")),
+"""
+module = importlib.util.module_from_spec(
+    importlib.util.spec_from_loader("savmarl.sim.metrics", loader=None, origin=str(path))
+)
+sys.modules["savmarl.sim.metrics"] = module
+exec(compile(source.replace(end, declaration + end), str(path), "exec"), module.__dict__)
+
+from savmarl.cli import main
+
+sys.exit(main(sys.argv[1:]))
+'''
+"""``savmarl`` as it is once a KPI is declared: the one declaration, inserted at the end of
+`KPIS` (a KPI derived from existing slots needs no kernel edit)."""
+
+
+def _later_savmarl(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", LATER_SAVMARL, *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_one_declaration_adds_a_kpi_and_the_stored_runs_resume_and_play(tmp_path):
+    out = _copy(INTERRUPTED, tmp_path)
+    result = _later_savmarl(*RUN, "--weeks", "3", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    weeks = (out / "weeks.csv").read_text(encoding="utf-8").splitlines()
+    assert weeks[0] == ",".join([*WEEK_COLUMNS, "occupied_cost"])
+    stored = (INTERRUPTED / "weeks.csv").read_text(encoding="utf-8").splitlines()
+    assert weeks[1:3] == [f"{line},nan" for line in stored[1:]]  # the stored weeks, kept
+    assert float(weeks[3].rsplit(",", 1)[1]) > 0  # the new week has it
+    evaluations = (out / "evaluation.csv").read_text(encoding="utf-8").splitlines()
+    assert evaluations[0] == ",".join([*EVAL_COLUMNS, "occupied_cost"])
+    assert [line.endswith(",nan") for line in evaluations[1:]] == [True, True, False]
+
+    checkpoint = str(COMPLETE / "checkpoint.pt")
+    result = _later_savmarl("simulate", "--policy", "dqn", "--checkpoint", checkpoint, "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert list(report)[-1] == "occupied_cost" and report["occupied_cost"] > 0
