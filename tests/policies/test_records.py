@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import pickle
 import shutil
 import subprocess
 import sys
@@ -284,3 +285,10 @@ def test_one_declaration_adds_a_kpi_and_the_stored_runs_resume_and_play(tmp_path
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert list(report)[-1] == "occupied_cost" and report["occupied_cost"] > 0
+
+
+def test_the_records_pickle_as_the_module_defines_them():
+    saved = load_checkpoint(COMPLETE / "checkpoint.pt")
+    for record in (*saved_weeks("c.pt", saved), *saved_evaluations("c.pt", saved)):
+        assert type(record).__module__ == "savmarl.policies.records"
+        assert pickle.loads(pickle.dumps(record)) == record  # runs cross process boundaries

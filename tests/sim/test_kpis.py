@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -183,3 +184,10 @@ def test_the_rows_simulate_prints(hours):
     rows = dict(m.shown_rows(summarize(hours, 1000)))
     assert list(rows)[-4:] == ["parking cost", "empty-driving cost", "wait cost", "total cost"]
     assert rows["served"].endswith("%)") and rows["total cost"].startswith("$")
+
+
+def test_the_made_classes_pickle_as_the_module_defines_them(hours):
+    summary = summarize(hours, 1000)
+    for value in (hours[2], summary):
+        assert type(value).__module__ == "savmarl.sim.metrics"
+        assert pickle.loads(pickle.dumps(value)) == value  # runs cross process boundaries
