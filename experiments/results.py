@@ -18,16 +18,33 @@ from typing import Any
 
 import numpy as np
 
-from savmarl.experiments.csv_records import read_records
-from savmarl.experiments.runs import EVALUATION, WEEKS, Arm, read_done, read_weeks_csv
+from savmarl.csv_records import read_records
+from savmarl.experiments.runs import EVALUATION, WEEKS, Arm, read_done
 from savmarl.io import write_csv_atomic
+from savmarl.policies.records import EVAL_COLUMNS as RECORD_EVAL_COLUMNS
+from savmarl.policies.records import WEEK_COLUMNS, EvalRecord, WeekRecord, read_weeks_csv
 from savmarl.scenario import HOURS_PER_WEEK
+
+
+def grown(record: type, records: type, stored: Sequence[str]) -> type:
+    """``record`` with the KPI fields ``records`` (`WeekRecord` or `EvalRecord`) gained after
+    its ``stored`` columns were fixed, appended with their defaults: a KPI declared since
+    (`savmarl.sim.metrics.KPIS`) reaches the experiments' files and reports, and the files
+    written before it still read."""
+    later = [
+        (f.name, f.type, dataclasses.field(default=f.default, metadata=f.metadata))
+        for f in dataclasses.fields(records)
+        if f.name not in stored
+    ]
+    made = dataclasses.make_dataclass(record.__name__, later, bases=(record,), frozen=True)
+    made.__module__ = record.__module__  # it replaces ``record`` under the same name
+    return made
 
 
 @dataclass(frozen=True)
 class ResultRow:
     """One row of ``results.csv``: one week of one run. ``week`` counts from 1, as the study
-    does (``weeks.csv`` counts from 0)."""
+    does (``weeks.csv`` counts from 0). The KPIs a week record gained since come last."""
 
     experiment: str
     scenario: str
@@ -62,6 +79,7 @@ class ResultRow:
     loss: float
 
 
+ResultRow = grown(ResultRow, WeekRecord, WEEK_COLUMNS)
 COLUMNS = [field.name for field in dataclasses.fields(ResultRow)]
 """The columns of ``results.csv``, those of `ResultRow`. ``week`` counts from 1, as the study
 does (``weeks.csv`` counts from 0); ``reward`` is the week's sum of the env's hourly rewards,
@@ -133,13 +151,17 @@ class EvaluationRow:
     relocations: int
     reported: int | None = None
     """1 in the rows of the evaluation its run reports, 0 elsewhere; None in a file written
-    before the column, whose runs report their final evaluation."""
+    before the column, whose runs report their final evaluation. The KPIs an evaluation record
+    gained since come after it."""
 
 
+EvaluationRow = grown(EvaluationRow, EvalRecord, RECORD_EVAL_COLUMNS)
 EVAL_COLUMNS = [field.name for field in dataclasses.fields(EvaluationRow)]
 """The columns of an experiment's ``evaluation.csv``, those of `EvaluationRow`."""
 EVAL_IDENTITY = EVAL_COLUMNS[: EVAL_COLUMNS.index("after_week")]
-EVAL_KPIS = EVAL_COLUMNS[len(EVAL_IDENTITY) : EVAL_COLUMNS.index("reported")]
+EVAL_KPIS = [
+    name for name in EVAL_COLUMNS if name in {f.name for f in dataclasses.fields(EvalRecord)}
+]
 """The columns copied from the runs' own ``evaluation.csv`` files."""
 
 
@@ -147,9 +169,6 @@ def collect_evaluations(
     arms: Sequence[Arm], run_dir: str | os.PathLike, path: str | os.PathLike, experiment: str
 ) -> Path:
     """Write an experiment's ``evaluation.csv`` at ``path`` from its runs' evaluations."""
-    # imported here: the records' module loads the learners (torch), which a listing avoids
-    from savmarl.policies.records import EvalRecord
-
     rows = []
     for arm in arms:
         spec = arm.spec

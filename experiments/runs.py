@@ -42,7 +42,6 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
-from savmarl.experiments.csv_records import read_records
 from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
 from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.policies.algorithms import ALGORITHM_NAMES
@@ -372,7 +371,7 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> Any:  # a TrainRes
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:
     """Simulate the policy for each week on the training weeks' env seeds, then on the
     evaluation weeks every learner is evaluated on."""
-    from savmarl.policies.records import EvalRecord, WeekRecord, write_weeks_csv
+    from savmarl.policies.records import EvalRecord, WeekRecord, read_weeks_csv, write_weeks_csv
     from savmarl.policies.seeds import evaluation_seed, week_seed
 
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
@@ -403,14 +402,6 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
         summary = summarize(episode.hours, scenario.fleet_size)
         evaluations.append(EvalRecord.from_summary(spec.weeks, index, episode.reward, summary))
     return records, evaluations
-
-
-def read_weeks_csv(path: str | os.PathLike) -> list:
-    """The `WeekRecord`s of a ``weeks.csv``, with the exact values written (floats round-trip);
-    `read_records` checks its columns and values."""
-    from savmarl.policies.records import WeekRecord
-
-    return read_records(path, WeekRecord)
 
 
 def read_done(spec: RunSpec, run_dir: str | os.PathLike) -> dict[str, Any]:

@@ -10,6 +10,7 @@ import numpy as np
 
 from savmarl.experiments.results import KPIS, Results
 from savmarl.experiments.stats import Estimate, best_of, estimate
+from savmarl.sim.metrics import REPORT, kpis_of
 
 
 def best_of_first(values: np.ndarray, seeds: int = 2) -> np.ndarray | float:
@@ -62,6 +63,7 @@ def kpi_rows(results: Results, arms: Sequence[str], tail: int) -> list[list[str]
                 number(mean["empty_cost"], 0),
                 number(mean["parking_cost"], 0),
                 number(mean["total_cost"], 0),
+                *(number(mean[kpi.name]) for kpi in LATER_KPIS),
             ]
         )
     return rows
@@ -80,6 +82,15 @@ KPI_HEADER = [
     "parking cost ($)",
     "total cost ($)",
 ]
+TABLED = (
+    *("reward", "served_share", "mean_wait_min", "empty_km_share", "utilisation"),
+    *("trips_per_sav_per_day", "wait_cost", "empty_cost", "parking_cost", "total_cost"),
+)
+"""The KPI table's columns above, in ``results.csv``'s names."""
+LATER_KPIS = tuple(kpi for kpi in kpis_of(REPORT) if kpi.name in KPIS and kpi.name not in TABLED)
+"""The KPIs declared for reports (`savmarl.sim.metrics.KPIS`) after the table's columns were
+fixed, which ``results.csv`` carries: each is one more column, after them."""
+KPI_HEADER += [kpi.shown[0] if kpi.shown else kpi.name for kpi in LATER_KPIS]
 
 
 def arm_summary(results: Results, arm: str, tail: int, best_seeds: int = 2) -> dict[str, Any]:

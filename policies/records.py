@@ -9,7 +9,6 @@ CSVs written before it still read (`from_stored`, `read_weeks_csv`).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import os
 from collections.abc import Mapping, Sequence
@@ -19,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from savmarl.csv_records import read_records
 from savmarl.errors import SavmarlError
 from savmarl.io import write_csv_atomic
 from savmarl.policies.config import LearnerConfig
@@ -234,49 +234,12 @@ def write_weeks_csv(path: str | os.PathLike, records: list[WeekRecord]) -> Path:
     return write_csv_atomic(path, fields, rows)
 
 
-def read_records_csv(path: str | os.PathLike, record: type) -> list:
-    """The records of class ``record`` (`WeekRecord` or `EvalRecord`) a CSV written by
-    `write_weeks_csv` or `write_evaluations_csv` holds, with the exact values written; a column
-    a KPI added since lacks takes its default. Anything else is one `SavmarlError` naming the
-    file and the field."""
-    path = Path(path)
-    kinds = {f.name: _kind(f.type) for f in dataclasses.fields(record)}
-    try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle)
-            header = reader.fieldnames
-            rows = list(reader)
-    except FileNotFoundError:
-        raise SavmarlError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as error:
-        raise SavmarlError(f"{path}: unreadable ({error})") from None
-    where = f"{path}: not a {record.__name__} CSV written by savmarl: it"
-    if not header:
-        raise SavmarlError(f"{where} is empty")
-    problem = record.stored_problem(header)
-    if problem is not None:
-        raise SavmarlError(f"{where} {problem}")
-    records = []
-    for line, row in enumerate(rows, start=2):
-        values = {}
-        for name in header:
-            text = row[name]
-            try:
-                values[name] = kinds[name](text)
-            except (TypeError, ValueError):
-                raise SavmarlError(
-                    f"{path}: line {line}: field {name!r} is {text!r}, not a(n) "
-                    f"{kinds[name].__name__}"
-                ) from None
-        records.append(record(**values))
-    return records
-
-
 def read_weeks_csv(path: str | os.PathLike) -> list[WeekRecord]:
-    """The `WeekRecord`s of a ``weeks.csv`` (`read_records_csv`)."""
-    return read_records_csv(path, WeekRecord)
+    """The `WeekRecord`s of a ``weeks.csv``, with the exact values written; a column a KPI
+    added since lacks takes its default (`savmarl.csv_records.read_records`)."""
+    return read_records(path, WeekRecord)
 
 
 def read_evaluations_csv(path: str | os.PathLike) -> list[EvalRecord]:
-    """The `EvalRecord`s of an ``evaluation.csv`` or ``validation.csv`` (`read_records_csv`)."""
-    return read_records_csv(path, EvalRecord)
+    """The `EvalRecord`s of an ``evaluation.csv`` or ``validation.csv``, as `read_weeks_csv`."""
+    return read_records(path, EvalRecord)

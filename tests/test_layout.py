@@ -2,7 +2,7 @@
 
 The layers, from the bottom up (README, "Layout"):
 
-0. foundation: ``savmarl.errors``, ``io``, ``validation``, ``vocabulary``;
+0. foundation: ``savmarl.errors``, ``io``, ``validation``, ``vocabulary``, ``csv_records``;
 1. core: ``savmarl.sim`` and ``savmarl.scenario`` (numpy, numba, scipy; no RL library);
 2. envs: ``savmarl.envs`` and ``savmarl.fleet_v0`` (gymnasium, pettingzoo; no torch);
 3. ``savmarl.policies`` (torch only here and above);
@@ -28,7 +28,16 @@ ROOT = Path(__file__).resolve().parents[1]
 SOURCES = {"savmarl": ROOT / "savmarl", "savmarl.policies": ROOT / "policies",
            "savmarl.experiments": ROOT / "experiments"}  # fmt: skip
 LAYERS = (
-    ("foundation", ("savmarl.errors", "savmarl.io", "savmarl.validation", "savmarl.vocabulary")),
+    (
+        "foundation",
+        (
+            "savmarl.errors",
+            "savmarl.io",
+            "savmarl.validation",
+            "savmarl.vocabulary",
+            "savmarl.csv_records",
+        ),
+    ),
     ("core", ("savmarl", "savmarl.sim", "savmarl.scenario")),
     ("envs", ("savmarl.envs", "savmarl.fleet_v0")),
     ("policies", ("savmarl.policies",)),

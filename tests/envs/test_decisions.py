@@ -257,6 +257,8 @@ def test_the_stay_actions_are_the_tables():
 # ---------------------------------------------------------------- no decision names outside
 DECISION_SOURCES = ("savmarl", "policies", "experiments")
 DECISIONS_MODULE = "savmarl/envs/decisions.py"
+
+
 def _literal_names(node: ast.AST) -> set[str]:
     """The decision names a comparison's operand spells out: a string, or a tuple, list or set
     of them."""

@@ -13,11 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from savmarl.csv_records import CsvRecordError, read_records
 from savmarl.errors import SavmarlError
-from savmarl.experiments.csv_records import CsvRecordError, read_records
 from savmarl.experiments.results import COLUMNS, ResultRow, Results
-from savmarl.experiments.runs import read_weeks_csv
-from savmarl.policies.records import WeekRecord
+from savmarl.policies.records import WeekRecord, read_weeks_csv
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 

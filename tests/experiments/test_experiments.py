@@ -21,9 +21,10 @@ from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
 from savmarl.experiments.headline import BEST_BASELINE, evaluation_table
 from savmarl.experiments.results import COLUMNS, EvaluationRow, Evaluations, collect_evaluations
-from savmarl.experiments.runs import Arm, RunSpec, execute, read_weeks_csv
+from savmarl.experiments.runs import Arm, RunSpec, execute
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.records import read_weeks_csv
 from savmarl.policies.seeds import week_seed
 
 PNG = b"\x89PNG\r\n\x1a\n"

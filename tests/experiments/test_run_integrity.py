@@ -19,8 +19,9 @@ from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.experiments.common import ExperimentArgs, prepare
 from savmarl.experiments.fleet_size import resolve_fleets
-from savmarl.experiments.runs import RunSpec, execute, read_weeks_csv
+from savmarl.experiments.runs import RunSpec, execute
 from savmarl.io import atomic_output, locked_folder
+from savmarl.policies.records import read_weeks_csv
 
 K2 = EnvConfig(k=2)  # tiny3 has 3 zones
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"

@@ -19,6 +19,7 @@ import pytest
 import torch
 
 from savmarl.cli import main
+from savmarl.csv_records import read_records
 from savmarl.errors import SavmarlError
 from savmarl.policies import checkpoint as checkpoint_module
 from savmarl.policies import records
@@ -30,7 +31,6 @@ from savmarl.policies.records import (
     WeekRecord,
     eval_record_class,
     read_evaluations_csv,
-    read_records_csv,
     read_weeks_csv,
     week_record_class,
     write_evaluations_csv,
@@ -147,12 +147,12 @@ def test_a_kpi_added_later_still_reads_the_stored_run(later_records, tmp_path):
     assert [
         {k: v for k, v in dataclasses.asdict(r).items() if k not in later} for r in weeks
     ] == saved["weeks"]
-    assert read_records_csv(COMPLETE / "weeks.csv", week) == weeks
-    assert read_records_csv(COMPLETE / "evaluation.csv", evaluation) == evaluations
+    assert read_records(COMPLETE / "weeks.csv", week) == weeks
+    assert read_records(COMPLETE / "evaluation.csv", evaluation) == evaluations
     # written again, the new columns come after the stored ones
     write_weeks_csv(tmp_path / "weeks.csv", weeks)
     assert _header(tmp_path / "weeks.csv") == [*WEEK_COLUMNS, "late_km", "late_legs"]
-    assert read_records_csv(tmp_path / "weeks.csv", week)[0].late_legs == -1
+    assert read_records(tmp_path / "weeks.csv", week)[0].late_legs == -1
 
 
 def _damaged(tmp_path: Path, damage) -> Path:
@@ -199,9 +199,9 @@ def test_a_stored_record_lacking_a_kpi_without_a_default_is_refused(later_record
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda h: h.replace("loss", "loss,surprise"), r"has the unknown field 'surprise'"),
-        (lambda h: h.replace(",served,", ",servd,"), r"has the unknown field 'servd'"),
-        (lambda h: h.replace(",loss", ""), r"lacks the field 'loss'"),
+        (lambda h: h.replace("loss", "loss,surprise"), r"unknown column 'surprise', expected"),
+        (lambda h: h.replace(",served,", ",servd,"), r"unknown column 'servd', expected"),
+        (lambda h: h.replace(",loss", ""), r"no column 'loss', a field of WeekRecord without"),
     ],
     ids=["extra column", "renamed column", "missing column"],
 )
@@ -211,7 +211,7 @@ def test_a_csv_with_an_unknown_or_a_needed_missing_column_is_one_clear_error(
     lines = (COMPLETE / "weeks.csv").read_text(encoding="utf-8").splitlines()
     bad = tmp_path / "weeks.csv"
     bad.write_text("\n".join([edit(lines[0]), *lines[1:]]) + "\n", encoding="utf-8")
-    with pytest.raises(SavmarlError, match=rf"^{bad}: not a WeekRecord CSV .*{message}$"):
+    with pytest.raises(SavmarlError, match=rf"^{bad}: {message}"):
         read_weeks_csv(bad)
 
 
@@ -219,7 +219,7 @@ def test_a_csv_with_a_bad_value_names_its_line_and_field(tmp_path):
     lines = (COMPLETE / "weeks.csv").read_text(encoding="utf-8").splitlines()
     bad = tmp_path / "weeks.csv"
     bad.write_text("\n".join([*lines[:2], lines[2].replace(",177,", ",many,")]) + "\n")
-    with pytest.raises(SavmarlError, match=r"line 3: field 'requests' is 'many', not a\(n\) int"):
+    with pytest.raises(SavmarlError, match=r"row 3, column 'requests': got 'many', expected an"):
         read_weeks_csv(bad)
 
 
