@@ -478,8 +478,14 @@ def summarize(hours: list[HourMetrics], fleet_size: int) -> EpisodeSummary:
 
 def shown_rows(summary: EpisodeSummary, kpis: Sequence[Kpi] = KPIS) -> list[tuple[str, str]]:
     """The ``(label, value)`` rows of a run's KPIs as ``savmarl simulate`` prints them: those
-    with a `Kpi.shown`, in declaration order, the dollars last."""
+    with a `Kpi.shown`, in declaration order, then the dollars: the reward's terms in its
+    order (waiting, empty driving, parking), any other dollars, and the total last."""
     values = dataclasses.asdict(summary)
     shown = [k for k in kpis if k.shown is not None]
-    shown = [k for k in shown if k.unit != "$"] + [k for k in shown if k.unit == "$"]
+    terms = ("wait_cost", "empty_cost", "parking_cost")
+    dollars = sorted(
+        (k for k in shown if k.unit == "$"),
+        key=lambda k: (k.name == "total_cost", terms.index(k.name) if k.name in terms else 3),
+    )
+    shown = [k for k in shown if k.unit != "$"] + dollars
     return [(k.shown[0], k.shown[1].format(**values)) for k in shown]
