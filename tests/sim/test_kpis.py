@@ -182,7 +182,7 @@ def test_a_float_kpi_stored_before_it_existed_reads_as_nan_and_an_int_as_its_def
 
 def test_the_rows_simulate_prints(hours):
     rows = dict(m.shown_rows(summarize(hours, 1000)))
-    assert list(rows)[-4:] == ["parking cost", "empty-driving cost", "wait cost", "total cost"]
+    assert list(rows)[-4:] == ["wait cost", "empty-driving cost", "parking cost", "total cost"]
     assert rows["served"].endswith("%)") and rows["total cost"].startswith("$")
 
 
