@@ -6,19 +6,19 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
-from savmarl.experiments.backends import run_specs
-from savmarl.experiments.report import collect, collect_evaluations
-from savmarl.experiments.runs import SPEC_OWNED, Arm, RunSpec
 from savmarl.io import make_folder, remove_stale_temporaries
 from savmarl.policies import fixed_policies
-from savmarl.policies.settings import LEARNING_ENV, Settings, read_settings, shipped_configs
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import BACKENDS
+
+if TYPE_CHECKING:  # the runs and settings load the envs (numba): imported where they are used
+    from savmarl.envs.core import EnvConfig
+    from savmarl.experiments.runs import Arm
+    from savmarl.policies.settings import Settings
 
 TAIL_WEEKS = 10
 """The honest tables also average each run's last 10 weeks: one week is one demand draw."""
@@ -79,6 +79,8 @@ class ExperimentArgs:
     (SCENARIO-ALGORITHM, docs/learners.md), under --config and --set."""
 
     def __post_init__(self) -> None:
+        from savmarl.experiments.runs import SPEC_OWNED
+
         for name in ("seeds", "weeks", "workers"):
             check_integer(name, getattr(self, name), 1)
         check_choice("backend", self.backend, BACKENDS)
@@ -104,6 +106,8 @@ class ExperimentArgs:
     @functools.cached_property
     def settings(self) -> Settings:
         """The ``--config`` file's settings with each ``--set`` over them."""
+        from savmarl.policies.settings import read_settings
+
         return read_settings(self.config, self.set)
 
     def settings_for(self, algorithm: str | None) -> Settings:
@@ -116,6 +120,8 @@ class ExperimentArgs:
     def learning_env(self, algorithm: str | None = None, **options: Any) -> EnvConfig:
         """The env of ``algorithm``'s training runs: `LEARNING_ENV`, the settings, then the
         experiment's own ``options`` (its action space)."""
+        from savmarl.policies.settings import LEARNING_ENV
+
         return self.settings_for(algorithm).env_config(LEARNING_ENV).replace(**options)
 
     def baseline_env(self, **options: Any) -> EnvConfig:
@@ -139,6 +145,8 @@ class ExperimentArgs:
 
 def tuned_settings(scenario: str, algorithm: str) -> Settings:
     """The learner settings shipped as tuned for ``algorithm`` on the built-in ``scenario``."""
+    from savmarl.policies.settings import read_settings, shipped_configs
+
     name = f"{scenario}-{algorithm}"
     shipped = shipped_configs()
     if name not in shipped:
@@ -174,6 +182,9 @@ def prepare(args: ExperimentArgs) -> Path:
 def run_arms(args: ExperimentArgs, arms: Sequence[Arm], experiment: str) -> Path:
     """Run every arm's spec on the chosen backend and collect them into ``results.csv`` (the
     training weeks) and ``evaluation.csv`` (the evaluation weeks) beside it."""
+    from savmarl.experiments.backends import run_specs
+    from savmarl.experiments.report import collect, collect_evaluations
+
     run_specs(
         [arm.spec for arm in arms],
         args.run_dir,
@@ -205,6 +216,8 @@ def baseline_arm(
     """The run of a fixed policy beside the learners: on the training runs' weeks (``weeks``
     of them, default ``args.weeks``; 0: the evaluation weeks only) and evaluation weeks, in the
     env of ``env`` options (the action space)."""
+    from savmarl.experiments.runs import Arm, RunSpec
+
     spec = RunSpec(
         "baseline", policy, env=args.baseline_env(**env), seed=seed,
         weeks=args.weeks if weeks is None else weeks, scenario=args.scenario,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
@@ -28,26 +29,14 @@ from savmarl.experiments.common import (
     prepare,
     run_arms,
 )
-from savmarl.experiments.report import (
-    KPI_HEADER,
-    Evaluations,
-    Results,
-    arm_summary,
-    best_of_first,
-    evaluation_section,
-    interval,
-    kpi_rows,
-    markdown_table,
-    number,
-    plot_component_costs,
-    plot_learning_curves,
-)
-from savmarl.experiments.runs import Arm, RunSpec
-from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, SHARING
+
+if TYPE_CHECKING:  # report, runs and stats load the envs and scipy: imported where used
+    from savmarl.experiments.report import Results
+    from savmarl.experiments.runs import Arm
 
 QUICK = QUICK_BUDGET
 HELP = "the centralised planner against decentralised zone agents"
@@ -102,6 +91,8 @@ def label(algorithm: str, sharing: str) -> str:
 
 def build_arms(args: Args) -> list[Arm]:
     """Every (algorithm, sharing, seed) training run, then the baselines' runs."""
+    from savmarl.experiments.runs import Arm, RunSpec
+
     return [
         Arm(
             label(algorithm, sharing),
@@ -128,6 +119,8 @@ def build_arms(args: Args) -> list[Arm]:
 
 def main(args: Args) -> Path:
     """Run the comparison into ``args.out`` and return the path of its report."""
+    from savmarl.experiments.report import Results
+
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "decentral"))
@@ -137,6 +130,21 @@ def main(args: Args) -> Path:
 def write_report(results: Results, args: Args, out: Path) -> Path:
     """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
     and ``evaluation.csv`` (the headline: the greedy evaluation each run reports) alone."""
+    from savmarl.experiments.report import (
+        KPI_HEADER,
+        Evaluations,
+        arm_summary,
+        best_of_first,
+        evaluation_section,
+        interval,
+        kpi_rows,
+        markdown_table,
+        number,
+        plot_component_costs,
+        plot_learning_curves,
+    )
+    from savmarl.experiments.stats import estimate, improvement
+
     evaluations = Evaluations.read(out / "evaluation.csv")
     centralised = label(args.algorithms[0], "centralised")
     headline, headline_json = evaluation_section(evaluations, results.arms, centralised)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
@@ -26,26 +27,14 @@ from savmarl.experiments.common import (
     prepare,
     run_arms,
 )
-from savmarl.experiments.report import (
-    KPI_HEADER,
-    Evaluations,
-    Results,
-    arm_summary,
-    best_of_first,
-    evaluation_section,
-    interval,
-    kpi_rows,
-    markdown_table,
-    number,
-    plot_component_costs,
-    plot_learning_curves,
-)
-from savmarl.experiments.runs import Arm, RunSpec
-from savmarl.experiments.stats import estimate, improvement
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import POLICIES, fixed_policies
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ALGORITHMS, STUDY_ALGORITHMS
+
+if TYPE_CHECKING:  # report, runs and stats load the envs and scipy: imported where used
+    from savmarl.experiments.report import Results
+    from savmarl.experiments.runs import Arm
 
 BASELINES = ("imbalance", "lp", "stay")
 REFERENCE = "imbalance"
@@ -91,6 +80,7 @@ class Args(ExperimentArgs):
 
 def build_arms(args: Args) -> list[Arm]:
     """The reference first, then the learners, then the other baselines; all seeds of each."""
+    from savmarl.experiments.runs import Arm, RunSpec
 
     def baseline(policy: str, seed: int, weeks: int | None = None) -> Arm:
         return baseline_arm(args, policy, seed, weeks, k=args.k)
@@ -118,6 +108,8 @@ def build_arms(args: Args) -> list[Arm]:
 
 def main(args: Args) -> Path:
     """Run experiment 2 into ``args.out`` and return the path of its report."""
+    from savmarl.experiments.report import Results
+
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "exp2"))
@@ -127,6 +119,21 @@ def main(args: Args) -> Path:
 def write_report(results: Results, args: Args, out: Path) -> Path:
     """Tables, figures, summary.json and report.md, from ``results.csv`` (the training weeks)
     and ``evaluation.csv`` (the headline: the greedy evaluation each run reports) alone."""
+    from savmarl.experiments.report import (
+        KPI_HEADER,
+        Evaluations,
+        arm_summary,
+        best_of_first,
+        evaluation_section,
+        interval,
+        kpi_rows,
+        markdown_table,
+        number,
+        plot_component_costs,
+        plot_learning_curves,
+    )
+    from savmarl.experiments.stats import estimate, improvement
+
     evaluations = Evaluations.read(out / "evaluation.csv")
     headline, headline_json = evaluation_section(evaluations, results.arms, REFERENCE)
     tail = min(TAIL_WEEKS, args.weeks)

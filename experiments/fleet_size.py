@@ -15,24 +15,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import NAMES, ExperimentArgs, action_name, prepare, run_arms
-from savmarl.experiments.report import (
-    Results,
-    interval,
-    markdown_table,
-    number,
-    plot_component_costs,
-    plot_fleet_kpis,
-)
-from savmarl.experiments.runs import Arm, RunSpec, file_sha256
-from savmarl.experiments.stats import estimate
 from savmarl.io import write_json_atomic, write_text_atomic
 from savmarl.policies import POLICIES, list_policies, trained_policies
 from savmarl.scenario import Scenario, load_scenario
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ACTION_KINDS
+
+if TYPE_CHECKING:  # report, runs and stats load the envs and scipy: imported where used
+    from savmarl.experiments.report import Results
+    from savmarl.experiments.runs import Arm
 
 QUICK = {"weeks": 1, "seeds": 1, "fleets": ("60%", "100%")}
 HELP = "served share, waits and empty km as the fleet grows"
@@ -117,6 +112,8 @@ def resolve_fleets(fleets: tuple[str, ...], base: int, spaces: int) -> list[int]
 
 def build_arms(args: Args, scenario: Scenario) -> list[Arm]:
     """One baseline run per (fleet size, seed)."""
+    from savmarl.experiments.runs import Arm, RunSpec, file_sha256
+
     fleets = resolve_fleets(args.fleets, scenario.fleet_size, int(scenario.parking_spaces.sum()))
     checkpoint = str(Path(args.checkpoint).resolve()) if args.checkpoint else None
     digest = file_sha256(checkpoint) if checkpoint else None
@@ -143,6 +140,8 @@ def build_arms(args: Args, scenario: Scenario) -> list[Arm]:
 
 def main(args: Args) -> Path:
     """Run the sweep into ``args.out`` and return the path of its report."""
+    from savmarl.experiments.report import Results
+
     out = prepare(args)
     scenario = load_scenario(args.scenario)
     arms = build_arms(args, scenario)
@@ -153,6 +152,15 @@ def main(args: Args) -> Path:
 def write_report(results: Results, args: Args, out: Path, base: int) -> Path:
     """Tables, figures, summary.json and report.md, from ``results.csv`` alone; ``base`` is
     the scenario's own fleet size."""
+    from savmarl.experiments.report import (
+        interval,
+        markdown_table,
+        number,
+        plot_component_costs,
+        plot_fleet_kpis,
+    )
+    from savmarl.experiments.stats import estimate
+
     fleets = [int(results.first(arm, "fleet_size")) for arm in results.arms]
     # weeks are independent episodes under a fixed policy: every (seed, week) is a sample
     samples = lambda arm, column: results.curves(arm, column).ravel()  # noqa: E731
