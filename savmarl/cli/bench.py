@@ -6,7 +6,6 @@ import argparse
 import json
 
 from savmarl.cli.args import add_scenario_option, number_arg, weeks_arg
-from savmarl.experiments.bench import bench_dict, format_bench, run_bench
 from savmarl.scenario import MAX_COUNT, load_scenario
 
 
@@ -46,6 +45,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``savmarl bench``."""
+    # the benchmarks load the envs (numba's kernels): only when one runs, not for --help
+    from savmarl.experiments.bench import bench_dict, format_bench, run_bench
+
     if args.import_:
         from savmarl.experiments.import_bench import (
             format_import_bench,

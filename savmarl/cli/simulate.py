@@ -7,9 +7,6 @@ import dataclasses
 import json
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
-from savmarl.envs.core import EnvConfig
-from savmarl.envs.planner import action_table
-from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, list_policies, make_policy
 from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS
@@ -45,6 +42,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``savmarl simulate``."""
+    # the envs load numba's kernels: only when a run starts, so that --help stays quick
+    from savmarl.envs.core import EnvConfig
+    from savmarl.envs.planner import action_table
+    from savmarl.envs.rollout import run_policy
+
     scenario = load_scenario(args.scenario)
     env = EnvConfig(actions=args.actions, k=args.k)
     table = action_table(scenario, env.actions, env.k)

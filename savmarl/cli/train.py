@@ -6,8 +6,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from savmarl.cli.args import (
     add_scenario_option,
@@ -16,7 +15,6 @@ from savmarl.cli.args import (
     seed_arg,
     weeks_arg,
 )
-from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.io import (
     locked_folder,
@@ -24,9 +22,12 @@ from savmarl.io import (
     remove_stale_temporaries,
     write_json_atomic,
 )
-from savmarl.policies.config import LearnerConfig
 from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS, ALGORITHMS, DECISIONS, NETWORKS, REWARDS, SHARING
+
+if TYPE_CHECKING:  # the envs load numba's kernels: imported when training starts
+    from savmarl.envs.core import EnvConfig
+    from savmarl.policies.config import LearnerConfig
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -65,6 +66,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``savmarl train``."""
+    import numpy as np
     import torch  # only when training: listing the commands needs no torch
 
     from savmarl.policies.settings import LEARNING_ENV
