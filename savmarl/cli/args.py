@@ -9,18 +9,52 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import functools
 import inspect
 import math
 import os
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from savmarl.scenario import list_scenarios
 
 
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, naming the command and its --help."""
+    """An argument parser whose errors are one line, naming the command and its --help.
+
+    With ``options``, a function that adds the parser's options, they are added when the
+    parser first parses or prints its help: options that take work to build (an experiment's,
+    read from its dataclass's source) then cost nothing to the start-up of other commands.
+    """
+
+    def __init__(
+        self,
+        *args: Any,
+        options: Callable[[argparse.ArgumentParser], None] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(*args, **kwargs)
+        self._pending_options = options
+
+    def _add_pending_options(self) -> None:
+        if self._pending_options is not None:
+            add, self._pending_options = self._pending_options, None
+            add(self)
+
+    def parse_known_args(
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        self._add_pending_options()
+        return super().parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        self._add_pending_options()
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self._add_pending_options()
+        return super().format_help()
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -137,7 +171,7 @@ def field_docs(cls: type) -> dict[str, str]:
     for klass in reversed(cls.__mro__):
         if not dataclasses.is_dataclass(klass):
             continue
-        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        body = _class_body(klass)
         for statement, following in zip(body, body[1:], strict=False):
             docstring = (
                 isinstance(following, ast.Expr)
@@ -147,6 +181,24 @@ def field_docs(cls: type) -> dict[str, str]:
             if isinstance(statement, ast.AnnAssign) and docstring:
                 docs[statement.target.id] = " ".join(following.value.value.split())
     return docs
+
+
+def _class_body(klass: type) -> list[ast.stmt]:
+    """The statements of a class's body, as written in its source file."""
+    path = inspect.getsourcefile(klass)
+    if path and klass.__qualname__ == klass.__name__:  # a module-level class: found by name
+        for node in _module_tree(path).body:
+            if isinstance(node, ast.ClassDef) and node.name == klass.__name__:
+                return node.body
+    return ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+
+
+@functools.cache
+def _module_tree(path: str) -> ast.Module:
+    # one parse per file: inspect.getsource tokenises a file again for each class, and the
+    # experiments' options read five classes (a quarter of the command's start-up)
+    with open(path, encoding="utf-8") as handle:
+        return ast.parse(handle.read(), path)
 
 
 def _help_text(doc: str, default: Any = None) -> str:

@@ -8,6 +8,7 @@ once. Bad values are `SavmarlError`s, which the ``savmarl`` command prints as on
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import math
 import time
@@ -91,15 +92,22 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
     )
     for name in EXPERIMENTS:
         module = _module(name)
-        parser = commands.add_parser(
-            name, help=module.HELP, description=module.DESCRIPTION + RESUME
+        commands.add_parser(
+            name,
+            help=module.HELP,
+            description=module.DESCRIPTION + RESUME,
+            options=functools.partial(_add_options, module=module),
         )
-        add_dataclass_options(parser, module.Args, TYPES)
-        parser.add_argument(
-            "--quick",
-            action="store_true",
-            help=f"small budgets for smoke tests: {_quick_text(module.QUICK)}".replace("%", "%%"),
-        )
+
+
+def _add_options(parser: argparse.ArgumentParser, module: ModuleType) -> None:
+    """An experiment's options: added when its command is parsed (`Parser`'s ``options``)."""
+    add_dataclass_options(parser, module.Args, TYPES)
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"small budgets for smoke tests: {_quick_text(module.QUICK)}".replace("%", "%%"),
+    )
 
 
 def build_args(args: argparse.Namespace):  # noqa: ANN201 - one of the experiments' Args
