@@ -1,12 +1,16 @@
-"""The savmarl command, run as a user runs it: in a subprocess."""
+"""The savmarl command, run as a user runs it: in a subprocess, where a run needs a process of
+its own; argument checks call `main` in this process (a subprocess pays the start-up)."""
 
 from __future__ import annotations
 
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+from savmarl.cli import main
 
 
 def savmarl(*args: str) -> subprocess.CompletedProcess:
@@ -15,14 +19,36 @@ def savmarl(*args: str) -> subprocess.CompletedProcess:
     )
 
 
+def in_process(*args: str) -> int:
+    """``main``'s exit status: its return value, or argparse's exit (help, usage errors)."""
+    try:
+        return main(list(args))
+    except SystemExit as stop:
+        return stop.code
+
+
 @pytest.mark.parametrize(
     "command",
     [(), ("simulate",), ("bench",), ("scenario",), ("scenario", "list"), ("scenario", "show")],
 )
-def test_every_command_has_help(command):
-    result = savmarl(*command, "--help")
-    assert result.returncode == 0, result.stderr
-    assert "usage: savmarl" in result.stdout
+def test_every_command_has_help(command, capsys):
+    assert in_process(*command, "--help") == 0
+    assert "usage: savmarl" in capsys.readouterr().out
+
+
+def test_the_console_script_exits_with_main_s_status():
+    """The installed ``savmarl`` script itself: help exits 0, a bad argument 2 with one line."""
+    script = Path(sys.executable).with_name("savmarl")
+    assert script.is_file(), f"no console script beside {sys.executable}"
+    helped = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=300)
+    assert helped.returncode == 0, helped.stderr
+    assert helped.stdout.startswith("usage: savmarl") and helped.stderr == ""
+    refused = subprocess.run(
+        [script, "simulate", "--weeks", "0"], capture_output=True, text=True, timeout=300
+    )
+    assert refused.returncode == 2 and refused.stdout == ""
+    assert refused.stderr.count("\n") == 1 and "Traceback" not in refused.stderr
+    assert refused.stderr.startswith("savmarl simulate: error: argument --weeks: expected")
 
 
 def test_simulate_json_reports_the_run():
@@ -83,10 +109,10 @@ def test_scenario_list_and_show():
         ((), "required"),
     ],
 )
-def test_bad_arguments_give_one_clear_line(args, needle):
-    result = savmarl(*args)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
+def test_bad_arguments_give_one_clear_line(args, needle, capsys):
+    assert in_process(*args) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
     assert needle in lines[0]

@@ -26,16 +26,19 @@ def savmarl(*args: str) -> subprocess.CompletedProcess:
     )
 
 
-def one_error_line(result: subprocess.CompletedProcess) -> str:
-    assert result.returncode == 2, result.stdout + result.stderr
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
+def one_error_line(capsys, *args: str) -> str:
+    """The error of ``main(args)`` run in this process: exit status 2, one line on stderr."""
+    status = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    assert status == 2, captured.out + captured.err
+    assert "Traceback" not in captured.err
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
     return lines[0]
 
 
-# Each subprocess pays the command's start-up (a few seconds), so the checks that need a real
-# process run in one each, and the rest call `main` in this process.
+# Each subprocess pays the command's start-up, so the checks that need a real process run in
+# one each, and the rest call `main` in this process.
 def test_validate_accepts_the_example_and_rejects_a_broken_copy(tmp_path, capsys):
     assert main(["scenario", "validate", str(TINY3)]) == 0
     out = capsys.readouterr().out
@@ -44,7 +47,7 @@ def test_validate_accepts_the_example_and_rejects_a_broken_copy(tmp_path, capsys
     (broken / "demand.csv").write_text(
         (broken / "demand.csv").read_text().replace("*, 1, 3, 0.25", "*, 1, 42, 0.25")
     )
-    line = one_error_line(savmarl("scenario", "validate", broken))
+    line = one_error_line(capsys, "scenario", "validate", broken)
     assert str(broken / "demand.csv") in line
     assert "field 'destination_id' at row 9: got 42" in line
 

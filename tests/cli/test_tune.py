@@ -10,6 +10,7 @@ import tomllib
 import pytest
 
 from savmarl import ConfigError
+from savmarl.cli import main
 from savmarl.experiments.tune import (
     SEARCH_SPACES,
     TuneArgs,
@@ -169,9 +170,7 @@ def test_dqn_cannot_be_tuned_on_a_box_decision(tmp_path):
         TuneArgs(algorithm="dqn", out=str(tmp_path), decision="rebalance")
 
 
-def test_the_cli_reports_a_bad_value_in_one_line(tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-m", "savmarl.cli", "tune", "ppo", "--trials", "0", "--out",
-         str(tmp_path)], capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
+def test_the_cli_reports_a_bad_value_in_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["tune", "ppo", "--trials", "0", "--out", str(tmp_path)])
+    assert stop.value.code == 2 and len(capsys.readouterr().err.strip().splitlines()) == 1
