@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all test-clients bench bench-import lint clean manhattan61
+.PHONY: demo test test-all test-clients bench bench-import bench-startup lint clean manhattan61
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -58,6 +58,10 @@ bench: $(STAMP)
 # import speed and memory on 5 million generated TLC records, as CSV and as Parquet
 bench-import: $(STAMP)
 	$(BIN)/savmarl bench --import --rows 5000000
+
+# wall time of `savmarl --help` and of every command's --help, each in a fresh process
+bench-startup: $(STAMP)
+	$(BIN)/python -m savmarl.cli.startup
 
 # Rebuild the shipped manhattan61 scenario from the TLC data beside the repository.
 manhattan61: $(STAMP)
