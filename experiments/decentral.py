@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
@@ -28,23 +29,14 @@ from savmarl.experiments.common import (
     prepare,
     run_arms,
 )
-from savmarl.experiments.report import (
-    BEST_BASELINE,
-    MEAN_OVER_SEEDS,
-    Comparison,
-    ReportSpec,
-    Table,
-    best,
-    gain,
-    mean,
-    write_report,
-)
-from savmarl.experiments.results import Results
-from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.policies import fixed_policies
 from savmarl.policies.algorithms import ALGORITHM_NAMES
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ACTION_KINDS, SHARING
+
+if TYPE_CHECKING:  # the report's modules and the runs load the envs: imported where used
+    from savmarl.experiments.report import ReportSpec
+    from savmarl.experiments.runs import Arm
 
 QUICK = QUICK_BUDGET
 HELP = "the centralised planner against decentralised zone agents"
@@ -99,6 +91,8 @@ def label(algorithm: str, sharing: str) -> str:
 
 def build_arms(args: Args) -> list[Arm]:
     """Every (algorithm, sharing, seed) training run, then the baselines' runs."""
+    from savmarl.experiments.runs import Arm, RunSpec
+
     return [
         Arm(
             label(algorithm, sharing),
@@ -125,6 +119,9 @@ def build_arms(args: Args) -> list[Arm]:
 
 def main(args: Args) -> Path:
     """Run the comparison into ``args.out`` and return the path of its report."""
+    from savmarl.experiments.report import write_report
+    from savmarl.experiments.results import Results
+
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "decentral"))
@@ -133,6 +130,17 @@ def main(args: Args) -> Path:
 
 def report_spec(args: Args) -> ReportSpec:
     """Every variant of each learner against its centralised planner, on the training weeks."""
+    from savmarl.experiments.report import (
+        BEST_BASELINE,
+        MEAN_OVER_SEEDS,
+        Comparison,
+        ReportSpec,
+        Table,
+        best,
+        gain,
+        mean,
+    )
+
     versus = "improvement_over_centralised_pct"
     return ReportSpec(
         experiment="decentral",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
@@ -26,24 +27,13 @@ from savmarl.experiments.common import (
     prepare,
     run_arms,
 )
-from savmarl.experiments.report import (
-    BEST_BASELINE,
-    MEAN_OVER_SEEDS,
-    STUDY_PROTOCOL,
-    Comparison,
-    ReportSpec,
-    Table,
-    best,
-    best_gain,
-    gain,
-    mean,
-    write_report,
-)
-from savmarl.experiments.results import Results
-from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.policies import fixed_policies
 from savmarl.policies.algorithms import STUDY_ALGORITHMS
 from savmarl.validation import check_choice
+
+if TYPE_CHECKING:  # the report's modules and the runs load the envs: imported where used
+    from savmarl.experiments.report import ReportSpec
+    from savmarl.experiments.runs import Arm
 
 SPACES = ("all", "nearest")
 QUICK = QUICK_BUDGET
@@ -87,6 +77,8 @@ def label(algorithm: str, actions: str, k: int) -> str:
 
 def build_arms(args: Args) -> list[Arm]:
     """Every (algorithm, action space, seed) training run, then the baselines' runs."""
+    from savmarl.experiments.runs import Arm, RunSpec
+
     return [
         Arm(
             label(algorithm, actions, args.k),
@@ -112,6 +104,9 @@ def build_arms(args: Args) -> list[Arm]:
 
 def main(args: Args) -> Path:
     """Run experiment 1 into ``args.out`` and return the path of its report."""
+    from savmarl.experiments.report import write_report
+    from savmarl.experiments.results import Results
+
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "exp1"))
@@ -120,6 +115,19 @@ def main(args: Args) -> Path:
 
 def report_spec(args: Args) -> ReportSpec:
     """Each learner's "4 nearest" against its "all zones", on the training weeks."""
+    from savmarl.experiments.report import (
+        BEST_BASELINE,
+        MEAN_OVER_SEEDS,
+        STUDY_PROTOCOL,
+        Comparison,
+        ReportSpec,
+        Table,
+        best,
+        best_gain,
+        gain,
+        mean,
+    )
+
     space = action_name("nearest", args.k)
     comparisons = [
         Comparison(label(a, "nearest", args.k), label(a, "all", args.k), (NAMES[a],),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from savmarl.errors import ConfigError
 from savmarl.experiments.common import (
@@ -26,24 +27,13 @@ from savmarl.experiments.common import (
     prepare,
     run_arms,
 )
-from savmarl.experiments.report import (
-    BEST_BASELINE,
-    MEAN_OVER_SEEDS,
-    STUDY_PROTOCOL,
-    Comparison,
-    ReportSpec,
-    Table,
-    best,
-    best_gain,
-    gain,
-    mean,
-    write_report,
-)
-from savmarl.experiments.results import Results
-from savmarl.experiments.runs import Arm, RunSpec
 from savmarl.policies import POLICIES, fixed_policies
 from savmarl.policies.algorithms import ALGORITHM_NAMES, STUDY_ALGORITHMS
 from savmarl.validation import check_choice
+
+if TYPE_CHECKING:  # the report's modules and the runs load the envs: imported where used
+    from savmarl.experiments.report import ReportSpec
+    from savmarl.experiments.runs import Arm
 
 BASELINES = ("imbalance", "lp", "stay")
 REFERENCE = "imbalance"
@@ -91,6 +81,7 @@ class Args(ExperimentArgs):
 
 def build_arms(args: Args) -> list[Arm]:
     """The reference first, then the learners, then the other baselines; all seeds of each."""
+    from savmarl.experiments.runs import Arm, RunSpec
 
     def baseline(policy: str, seed: int, weeks: int | None = None) -> Arm:
         return baseline_arm(args, policy, seed, weeks, k=args.k)
@@ -118,6 +109,9 @@ def build_arms(args: Args) -> list[Arm]:
 
 def main(args: Args) -> Path:
     """Run experiment 2 into ``args.out`` and return the path of its report."""
+    from savmarl.experiments.report import write_report
+    from savmarl.experiments.results import Results
+
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "exp2"))
@@ -127,6 +121,19 @@ def main(args: Args) -> Path:
 def report_spec(args: Args, arms: list[Arm]) -> ReportSpec:
     """Every method against imbalance, on the training weeks; the planners of evaluation-only
     runs have no training weeks and are in the headline alone."""
+    from savmarl.experiments.report import (
+        BEST_BASELINE,
+        MEAN_OVER_SEEDS,
+        STUDY_PROTOCOL,
+        Comparison,
+        ReportSpec,
+        Table,
+        best,
+        best_gain,
+        gain,
+        mean,
+    )
+
     labels = list(dict.fromkeys(arm.label for arm in arms if arm.spec.weeks > 0))
     learners = list(dict.fromkeys(arm.label for arm in arms if arm.spec.kind == "train"))
     others = [label for label in labels if label not in learners]

@@ -43,12 +43,7 @@ import numpy as np
 
 from savmarl.experiments.figures import plot_component_costs, plot_learning_curves
 from savmarl.experiments.headline import BEST_BASELINE, evaluation_section
-from savmarl.experiments.results import (  # collect and collect_evaluations: for common.py
-    Evaluations,
-    Results,
-    collect,
-    collect_evaluations,
-)
+from savmarl.experiments.results import Evaluations, Results
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.experiments.tables import (
     KPI_HEADER,
@@ -289,8 +284,6 @@ __all__ = [
     "Table",
     "best",
     "best_gain",
-    "collect",
-    "collect_evaluations",
     "gain",
     "mean",
     "write_report",
