@@ -7,7 +7,6 @@ decisions.py tells the decisions apart by comparing their names.
 
 from __future__ import annotations
 
-import ast
 import pickle
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from savmarl.envs.decisions import (
 )
 from savmarl.envs.planner import action_mask, stay_actions
 from savmarl.vocabulary import DECISIONS
+from tests.name_scan import name_comparisons, name_comparisons_under
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")  # upstream style advice
 
@@ -255,48 +255,9 @@ def test_the_stay_actions_are_the_tables():
 
 
 # ---------------------------------------------------------------- no decision names outside
-DECISION_SOURCES = ("savmarl", "policies", "experiments")
-DECISIONS_MODULE = "savmarl/envs/decisions.py"
-
-
-def _literal_names(node: ast.AST) -> set[str]:
-    """The decision names a comparison's operand spells out: a string, or a tuple, list or set
-    of them."""
-    if isinstance(node, ast.Constant) and isinstance(node.value, str):
-        return {node.value} & set(DECISIONS)
-    if isinstance(node, ast.Tuple | ast.List | ast.Set):
-        return set().union(*(_literal_names(element) for element in node.elts))
-    if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name):
-        return set(DECISIONS) if node.value.id == "DECISIONS" else set()  # DECISIONS[0]
-    return set()
-
-
 def decision_comparisons(source: str) -> list[tuple[int, list[str]]]:
-    """(line, names) of every comparison (``==``, ``!=``, ``in``, ``match``) in ``source`` of
-    a value against a decision name written out."""
-    found = []
-    for node in ast.walk(ast.parse(source)):
-        if isinstance(node, ast.Compare):
-            names = set().union(*map(_literal_names, [node.left, *node.comparators]))
-        elif isinstance(node, ast.MatchValue):
-            names = _literal_names(node.value)
-        else:
-            continue
-        if names:
-            found.append((node.lineno, sorted(names)))
-    return found
-
-
-def decision_comparisons_under(root: Path) -> dict[str, list[tuple[int, list[str]]]]:
-    """`decision_comparisons` of every package source under ``root`` but decisions.py."""
-    found = {}
-    for folder in DECISION_SOURCES:
-        for path in sorted((root / folder).rglob("*.py")):
-            name = path.relative_to(root).as_posix()
-            hits = decision_comparisons(path.read_text(encoding="utf-8"))
-            if hits and name != DECISIONS_MODULE:
-                found[name] = hits
-    return found
+    """(line, names) of every comparison in ``source`` against a decision name written out."""
+    return name_comparisons(source, DECISIONS, "DECISIONS")
 
 
 def test_the_scan_finds_every_form_of_comparison():
@@ -315,7 +276,7 @@ decision = "destination"
 
 
 def test_no_source_outside_decisions_compares_decision_names():
-    found = decision_comparisons_under(ROOT)
+    found = name_comparisons_under(ROOT, DECISIONS, "DECISIONS", "savmarl/envs/decisions.py")
     excess = [
         f"{name}:{line}: compares against {names}; ask its Decision object"
         for name, hits in found.items()
