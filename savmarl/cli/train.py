@@ -22,7 +22,7 @@ from savmarl.io import (
     remove_stale_temporaries,
     write_json_atomic,
 )
-from savmarl.policies.algorithms import ALGORITHM_NAMES
+from savmarl.policies.algorithms import ALGORITHM_NAMES, ALGORITHMS
 from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS, DECISIONS, NETWORKS, REWARDS, SHARING
 
@@ -31,11 +31,15 @@ if TYPE_CHECKING:  # the envs load numba's kernels: imported when training start
     from savmarl.policies.config import LearnerConfig
 
 
+LABELS = [entry.label for entry in ALGORITHMS.values()]
+"""The learners ``savmarl train`` trains, by their labels."""
+
+
 def add_parser(commands: argparse._SubParsersAction) -> None:
     """Add ``train`` to the ``savmarl`` command."""
     train = commands.add_parser(
         "train",
-        help="train DQN, Double DQN, REINFORCE, PPO or VDN",
+        help=f"train {', '.join(LABELS[:-1])} or {LABELS[-1]}",
         description="Train a learner week by week. Outputs go to --out: checkpoint.pt (resumed "
         "when the same command runs again), weeks.csv (training weeks), evaluation.csv (the "
         "greedy policy on the fixed evaluation weeks, every eval_every weeks and at the end), "
