@@ -4,10 +4,10 @@ A run is either a training run of a learner or a week-by-week evaluation of a fi
 (a baseline). Both write the same files into ``RUN_DIR/<run id>/``:
 
 - ``spec.json``: the run's fields, written first;
-- ``weeks.csv``: one row per week (the columns of `policies.training.WeekRecord`), rewritten
+- ``weeks.csv``: one row per week (the columns of `policies.records.WeekRecord`), rewritten
   atomically after every week;
 - ``evaluation.csv``: one row per evaluation week (the columns of
-  `policies.training.EvalRecord`): a training run's greedy policy every ``eval_every`` weeks
+  `policies.records.EvalRecord`): a training run's greedy policy every ``eval_every`` weeks
   and after the last, a baseline's policy once after its weeks; written at the end;
 - ``validation.csv``: a training run with ``learner.validation_weeks``: the same rows on the
   validation weeks, which choose the evaluation the run reports;

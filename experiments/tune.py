@@ -4,7 +4,7 @@ Recipe: each trial draws a configuration from the algorithm's search space (its 
 entry's ``search_space``, documented in docs/learners.md), trains it on the scenario for
 ``weeks`` weeks, and every
 ``eval_every`` weeks and at the end evaluates the greedy (mode) policy on ``eval_weeks``
-tuning weeks from the validation stream (`policies.training.validation_seeds`), whose env
+tuning weeks from the validation stream (`policies.seeds.validation_seeds`), whose env
 seeds never occur among the trial's training weeks nor among the evaluation weeks. The objective
 is the mean weekly total cost in dollars of the last evaluation (lower is better); each
 evaluation is reported to Optuna's median pruner, which stops a trial whose cost is worse than
