@@ -80,6 +80,14 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
             "savmarl.policies.rebalancing:OraclePolicy",
             summary="the same, simulated on the actual coming clients: an upper reference",
         ),
+        "flow_mpc": PolicyEntry(
+            "savmarl.policies.flow:FlowMPCPolicy",
+            summary="a time-expanded network LP over the next 3 hours on the expected requests",
+        ),
+        "flow_oracle": PolicyEntry(
+            "savmarl.policies.flow:FlowOraclePolicy",
+            summary="the same LP on the actual coming clients: a perfect-information reference",
+        ),
         # every learner's trained policy, from its registry entry
         **{
             name: PolicyEntry(entry.policy, trained=True, summary=entry.summary)

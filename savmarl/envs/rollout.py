@@ -56,6 +56,8 @@ def play_episode(
     policy.reset(policy_seed)
     if getattr(policy, "needs_what_if", False):
         policy.what_if = env.core.what_if
+    if getattr(policy, "needs_simulator", False):
+        policy.simulator = env.core.sim  # a planner that reads the state (flow_mpc)
     hours: list[HourMetrics] = []
     reward = 0.0
     illegal = 0

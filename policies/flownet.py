@@ -1,0 +1,543 @@
+"""Time-expanded network LPs of the fleet: the flow planners' model and the episode's bound.
+
+Nodes are (zone, step), a step being ``step_min`` minutes. Continuous flows carry vehicles that
+park, relocate, serve clients (from their own zone or any zone within the pick-up radius) and
+carry them to their destinations; clients wait in queues until a vehicle is dispatched to them.
+The objective is the simulator's own dollars: value of time x wait, energy cost x empty km and
+parking fees. docs/baselines.md ("The flow planners" and "The bound") states every variable,
+constraint and approximation.
+
+* `plan_lp` is what ``flow_oracle`` and ``flow_mpc`` solve every hour over the next few hours,
+  from the simulator's current state (`PlanState`). It is a model of the simulator, with its
+  approximations, and its first hour's relocations are carried out.
+* `bound_lp` is the same network over a whole episode with perfect information, relaxed so that
+  its optimum is at most the simulated cost of any policy on that episode.
+
+This module imports neither torch nor gymnasium.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_array
+
+from savmarl.envs.decisions import _quiet_highs
+from savmarl.errors import ConfigError, SavmarlError
+from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario
+from savmarl.sim import Requests
+
+
+class _Builder:
+    """Columns, rows and nonzeros of an LP, added in vectorised blocks, solved by HiGHS."""
+
+    def __init__(self) -> None:
+        self.n_cols = 0
+        self.n_rows = 0
+        self._cost: list[np.ndarray] = []
+        self._upper: list[np.ndarray] = []
+        self._lower_row: list[np.ndarray] = []
+        self._upper_row: list[np.ndarray] = []
+        self._rows: list[np.ndarray] = []
+        self._cols: list[np.ndarray] = []
+        self._vals: list[np.ndarray] = []
+
+    def columns(self, cost, upper=np.inf) -> np.ndarray:
+        """Add ``len(cost)`` columns ``0 <= x <= upper``; returns their indices."""
+        cost = np.asarray(cost, dtype=np.float64).reshape(-1)
+        index = np.arange(self.n_cols, self.n_cols + len(cost))
+        self.n_cols += len(cost)
+        self._cost.append(cost)
+        self._upper.append(np.broadcast_to(np.asarray(upper, np.float64), cost.shape).copy())
+        return index
+
+    def rows(self, lower, upper) -> np.ndarray:
+        """Add rows ``lower <= a x <= upper``; returns their indices."""
+        lower = np.asarray(lower, dtype=np.float64).reshape(-1)
+        upper = np.broadcast_to(np.asarray(upper, np.float64), lower.shape).copy()
+        index = np.arange(self.n_rows, self.n_rows + len(lower))
+        self.n_rows += len(lower)
+        self._lower_row.append(lower)
+        self._upper_row.append(upper)
+        return index
+
+    def entries(self, rows, cols, vals) -> None:
+        """Add nonzeros (duplicates add up)."""
+        rows, cols = np.asarray(rows).reshape(-1), np.asarray(cols).reshape(-1)
+        vals = np.broadcast_to(np.asarray(vals, np.float64), rows.shape).reshape(-1)
+        self._rows.append(rows)
+        self._cols.append(cols)
+        self._vals.append(vals)
+
+    def solve(self, *, method: str = "simplex") -> tuple[np.ndarray, float]:
+        """The optimal columns and the optimal objective."""
+        import highspy
+
+        cat = np.concatenate
+        matrix = coo_array(
+            (cat(self._vals), (cat(self._rows), cat(self._cols))),
+            shape=(self.n_rows, self.n_cols),
+        ).tocsc()
+        matrix.sum_duplicates()
+        solver = _quiet_highs()
+        solver.setOptionValue("solver", method)
+        solver.setOptionValue("threads", 1)
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = self.n_cols, self.n_rows
+        lp.col_cost_ = cat(self._cost)
+        lp.col_lower_ = np.zeros(self.n_cols)
+        upper = cat(self._upper)
+        lp.col_upper_ = np.where(np.isfinite(upper), upper, highspy.kHighsInf)
+        inf = highspy.kHighsInf
+        lower_row, upper_row = cat(self._lower_row), cat(self._upper_row)
+        lp.row_lower_ = np.where(np.isfinite(lower_row), lower_row, -inf)
+        lp.row_upper_ = np.where(np.isfinite(upper_row), upper_row, inf)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = matrix.indptr
+        lp.a_matrix_.index_ = matrix.indices
+        lp.a_matrix_.value_ = matrix.data
+        solver.passModel(lp)
+        solver.run()
+        if solver.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            status = solver.modelStatusToString(solver.getModelStatus())
+            raise SavmarlError(f"flow LP: HiGHS found no optimum ({status})")
+        return np.asarray(solver.getSolution().col_value), float(
+            solver.getInfo().objective_function_value
+        )
+
+
+def check_step(step_min: int) -> int:
+    """A step length in minutes that divides the hour."""
+    if not isinstance(step_min, (int, np.integer)) or step_min < 1 or 60 % step_min:
+        raise ConfigError("step_min", step_min, "a divisor of 60 minutes (1, 2, 3, 4, 5, 6, "
+                          "10, 12, 15, 20, 30 or 60)")  # fmt: skip
+    return int(step_min)
+
+
+# ---------------------------------------------------------------- the planners' model
+@dataclass(frozen=True)
+class PlanState:
+    """What the planning LP starts from, read off the simulator at an hour's start.
+
+    Times are minutes from now (the decision's hour start). Vehicles on a leg become free at
+    their leg's end zone and time: idle ones (relocating or cruising), those with a client on
+    board, and those driving to a pick-up (at their client's destination, a trip later).
+    """
+
+    hour_of_week: int
+    parked: np.ndarray
+    """(n,) vehicles parked per zone."""
+    free_zone: np.ndarray
+    """Where each vehicle on a leg becomes free."""
+    free_at: np.ndarray
+    """When, in minutes from now."""
+    queued_origin: np.ndarray
+    """Each queued client's origin, destination, value of time ($/h) and minutes waited."""
+    queued_destination: np.ndarray
+    queued_vot: np.ndarray
+    queued_waited: np.ndarray
+
+
+@dataclass(frozen=True)
+class Demand:
+    """The clients a plan expects, per step: counts by origin and destination and their mean
+    value of time; from the actual coming clients (`actual_demand`) or the rates
+    (`expected_demand`)."""
+
+    counts: np.ndarray
+    """(T, n, n) clients requesting in each step, by origin and destination."""
+    vot: np.ndarray
+    """(T, n) mean value of time of each step's clients by origin, $/h."""
+
+
+def actual_demand(hours: list[Requests], t0: float, n: int, step_min: int) -> Demand:
+    """The coming clients binned by step (request time), origin and destination."""
+    steps = len(hours) * 60 // step_min
+    counts = np.zeros((steps, n, n))
+    vot_sum = np.zeros((steps, n))
+    for requests in hours:
+        step = np.minimum(((requests.time - t0) // step_min).astype(np.int64), steps - 1)
+        np.add.at(counts, (step, requests.origin, requests.destination), 1.0)
+        np.add.at(vot_sum, (step, requests.origin), requests.value_of_time)
+    origins = counts.sum(axis=2)
+    return Demand(
+        counts, np.divide(vot_sum, origins, out=np.zeros_like(vot_sum), where=origins > 0)
+    )
+
+
+def expected_demand(scenario: Scenario, hour_of_week: int, hours: int, step_min: int) -> Demand:
+    """The scenario's expected requests of the coming hours, spread evenly over their steps."""
+    per_hour = 60 // step_min
+    of_week = (hour_of_week + np.arange(hours)) % HOURS_PER_WEEK
+    rates = np.repeat(scenario.demand_per_hour[of_week], per_hour, axis=0) / per_hour
+    vot = np.full(rates.shape[:2], scenario.value_of_time.mean)
+    return Demand(rates, vot)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A solved planning LP."""
+
+    moves: np.ndarray
+    """(n, n) whole parked vehicles to move at the hour's start."""
+    flows: np.ndarray
+    """(n, n) the LP's fractional hour-start relocations."""
+    objective: float
+    """The LP's optimum, $, less the constant waits it cannot change."""
+
+
+def plan_lp(
+    scenario: Scenario,
+    state: PlanState,
+    demand: Demand,
+    sources: np.ndarray,
+    targets: np.ndarray,
+    *,
+    step_min: int = 15,
+) -> Plan:
+    """Solve the planning network from ``state`` against ``demand`` and return its first moves.
+
+    Relocations leave only at hour starts and only parked vehicles move (as the ``rebalance``
+    decision does), along the allowed moves ``sources[e] -> targets[e]``. Between hour starts,
+    vehicles park (within each zone's spaces), are dispatched to clients, or overflow (cruise)
+    at a price. A client served ``s`` steps after their request step waits ``s`` steps plus
+    the pick-up leg; a client still unserved once their patience has run out is lost, having
+    waited it all, which is what the simulator books. docs/baselines.md lists the
+    approximations.
+    """
+    n = scenario.n_zones
+    step_min = check_step(step_min)
+    steps = demand.counts.shape[0]
+    per_hour = 60 // step_min
+    dt_h = step_min / 60.0
+    hours = (state.hour_of_week + np.arange(steps) // per_hour) % HOURS_PER_DAY
+    tt = scenario.travel_time_min[hours]  # (T, n, n): legs planned in each step's hour
+    km = scenario.distance_km
+    gas = scenario.energy_cost_per_km
+    fee = scenario.parking_fee_per_hour
+    b = _Builder()
+    exo = np.zeros((steps, n))
+    exo[0] += state.parked
+    due = state.free_at < steps * step_min
+    at = (np.maximum(state.free_at[due], 0.0) // step_min).astype(np.int64)
+    np.add.at(exo, (at, state.free_zone[due]), 1.0)
+    # vehicle balance of node (t, z): what enters - what leaves = - what is there anyway
+    node = b.rows(-exo.reshape(-1), -exo.reshape(-1)).reshape(steps, n)
+
+    # parking carry (t -> t+1) within spaces; overflow carry at a cruising price
+    park = b.columns(np.tile(fee * dt_h, steps), np.tile(scenario.parking_spaces, steps))
+    nearest_km = np.where(np.eye(n, dtype=bool), np.inf, km).min(axis=1)
+    nearest_km = np.where(np.isfinite(nearest_km), nearest_km, km.diagonal())
+    over = b.columns(np.tile(gas * nearest_km * per_hour * dt_h + fee.max() * dt_h, steps))
+    _carry(b, node, park, steps, n)
+    _carry(b, node, over, steps, n)
+
+    # hour-start relocations of parked vehicles along the allowed moves
+    flows = np.zeros((n, n))
+    starts = np.arange(0, steps, per_hour)
+    m = len(sources)
+    if m:
+        t_e = np.repeat(starts, m)
+        i_e, j_e = np.tile(sources, len(starts)), np.tile(targets, len(starts))
+        reloc = b.columns(gas * km[i_e, j_e])
+        arrive = t_e + np.rint(tt[t_e, i_e, j_e] / step_min).astype(np.int64)
+        b.entries(node[t_e, i_e], reloc, -1.0)
+        inside = arrive < steps
+        b.entries(node[arrive[inside], j_e[inside]], reloc[inside], 1.0)
+        # a zone sends at most the vehicles parked there at the hour's start: now, the parked
+        # ones; later, those parked through the step before
+        bound = np.zeros((len(starts), n))
+        bound[0] = state.parked
+        cap = b.rows(np.full(bound.size, -np.inf), bound.reshape(-1)).reshape(len(starts), n)
+        b.entries(cap[np.repeat(np.arange(len(starts)), m), i_e], reloc, 1.0)
+        park_tz = park.reshape(steps, n)
+        later = np.flatnonzero(starts > 0)
+        b.entries(cap[later].reshape(-1), park_tz[starts[later] - 1].reshape(-1), -1.0)
+
+    # dispatch from zone z to a client at o within the radius; the pick-up leg's wait and km
+    vot_all = demand.vot[demand.vot > 0]
+    mean_vot = float(vot_all.mean()) if vot_all.size else scenario.value_of_time.mean
+    reach_t, reach_z, reach_o = np.nonzero(tt <= scenario.max_pickup_min)
+    dispatch = b.columns(gas * km[reach_z, reach_o] + mean_vot * tt[reach_t, reach_z, reach_o] / 60)
+    b.entries(node[reach_t, reach_z], dispatch, -1.0)
+    pickup = b.rows(np.zeros(steps * n), 0.0).reshape(steps, n)  # dispatched = served, (t, o)
+    b.entries(pickup[reach_t, reach_o], dispatch, 1.0)
+
+    # cohorts of clients: those queued now, and each step's new ones, by origin
+    cohorts = _cohorts(scenario, state, demand, step_min)
+    c_first, c_last = cohorts["first"], cohorts["last"]
+    c_size, c_mix, c_vot, c_origin = (
+        cohorts["size"],
+        cohorts["mix"],
+        cohorts["vot"],
+        cohorts["origin"],
+    )
+    width = c_last - c_first + 1
+    ci = np.repeat(np.arange(len(c_first)), width)
+    st = c_first[ci] + _ranges(width)
+    # serving at step st saves the waits of the steps from st to the cohort's last
+    serve = b.columns(-c_vot[ci] * dt_h * (c_last[ci] - st + 1))
+    size_rows = b.rows(np.full(len(c_first), -np.inf), c_size)
+    b.entries(size_rows[ci], serve, 1.0)
+    b.entries(pickup[st, c_origin[ci]], serve, -1.0)
+    # the served ride to their destinations: each cohort's destination mix
+    o_s = c_origin[ci]
+    dests = np.arange(n)
+    ride = np.rint((tt[st, o_s, o_s][:, None] + tt[st[:, None], o_s[:, None], dests]) / step_min)
+    arrive = st[:, None] + np.maximum(ride.astype(np.int64), 1)
+    frac = c_mix[ci]
+    keep = (arrive < steps) & (frac > 0)
+    s_idx = np.broadcast_to(serve[:, None], frac.shape)
+    b.entries(node[arrive[keep], np.broadcast_to(dests, frac.shape)[keep]], s_idx[keep], frac[keep])
+
+    x, objective = b.solve()
+    if m:
+        first_moves = x[reloc[:m]]
+        np.add.at(flows, (sources, targets), first_moves)
+    return Plan(whole_moves(flows, state.parked), flows, objective)
+
+
+def _carry(b: _Builder, node: np.ndarray, carry: np.ndarray, steps: int, n: int) -> None:
+    """Carry columns (t, z) leave node (t, z) and enter node (t + 1, z)."""
+    c = carry.reshape(steps, n)
+    b.entries(node.reshape(-1), c.reshape(-1), -1.0)
+    b.entries(node[1:].reshape(-1), c[:-1].reshape(-1), 1.0)
+
+
+def _ranges(width: np.ndarray) -> np.ndarray:
+    """0..w-1 for each w, concatenated."""
+    total = int(width.sum())
+    starts = np.repeat(np.cumsum(width) - width, width)
+    return np.arange(total) - starts
+
+
+def _cohorts(scenario: Scenario, state: PlanState, demand: Demand, step_min: int) -> dict:
+    """Client cohorts: origin, first and last servable step, size, destination mix, vot."""
+    n = scenario.n_zones
+    steps = demand.counts.shape[0]
+    patience = float(scenario.max_wait_min)
+    firsts, lasts, sizes, mixes, vots, origins = [], [], [], [], [], []
+    # queued now: grouped by origin and the steps of patience they have left
+    if len(state.queued_origin):
+        left = np.maximum(patience - state.queued_waited, 0.0)
+        last = np.minimum(np.ceil(left / step_min).astype(np.int64) - 1, steps - 1)
+        last = np.maximum(last, 0)
+        key = state.queued_origin * (steps + 1) + last
+        for k in np.unique(key):
+            pick = key == k
+            o, lk = divmod(int(k), steps + 1)
+            mix = np.bincount(state.queued_destination[pick], minlength=n).astype(float)
+            firsts.append(0)
+            lasts.append(lk)
+            sizes.append(float(pick.sum()))
+            mixes.append(mix / mix.sum())
+            vots.append(float(state.queued_vot[pick].mean()))
+            origins.append(o)
+    window = max(1, math.ceil(patience / step_min))
+    origin_counts = demand.counts.sum(axis=2)  # (T, n)
+    t_idx, o_idx = np.nonzero(origin_counts > 0)
+    firsts.extend(t_idx.tolist())
+    lasts.extend(np.minimum(t_idx + window - 1, steps - 1).tolist())
+    sizes.extend(origin_counts[t_idx, o_idx].tolist())
+    mix = demand.counts[t_idx, o_idx] / origin_counts[t_idx, o_idx][:, None]
+    mixes.extend(list(mix))
+    vots.extend(demand.vot[t_idx, o_idx].tolist())
+    origins.extend(o_idx.tolist())
+    return {
+        "first": np.asarray(firsts, np.int64),
+        "last": np.asarray(lasts, np.int64),
+        "size": np.asarray(sizes, float),
+        "mix": np.asarray(mixes, float).reshape(-1, n),
+        "vot": np.asarray(vots, float),
+        "origin": np.asarray(origins, np.int64),
+    }
+
+
+def whole_moves(flows: np.ndarray, parked: np.ndarray) -> np.ndarray:
+    """(n, n) whole vehicles from fractional flows: rounded, never more than a zone holds."""
+    moves = np.rint(flows).astype(np.int64)
+    np.fill_diagonal(moves, 0)
+    moves = np.maximum(moves, 0)
+    for i in np.flatnonzero(moves.sum(axis=1) > parked):
+        # too many after rounding: take back from the smallest fractional flows first
+        while moves[i].sum() > parked[i]:
+            j = int(np.argmin(np.where(moves[i] > 0, flows[i], np.inf)))
+            moves[i, j] -= 1
+    return moves
+
+
+# ---------------------------------------------------------------- the episode's bound
+@dataclass(frozen=True)
+class Bound:
+    """A lower bound on any policy's simulated cost of one episode."""
+
+    value: float
+    """The bound, $: the LP's optimum plus the waits no policy can avoid."""
+    unavoidable_wait: float
+    """Of which: every client's shortest possible wait, at their own value of time, $."""
+    step_min: int
+    columns: int
+    rows: int
+    seconds: float
+    """The LP's build and solve time (process CPU seconds)."""
+
+
+def bound_lp(
+    scenario: Scenario,
+    hours: list[Requests],
+    *,
+    start_hour: int = 0,
+    step_min: int = 20,
+    method: str = "ipm",
+) -> Bound:
+    """The network over a whole episode with perfect information, relaxed to a lower bound.
+
+    ``hours`` are the episode's clients, hour by hour from its start (``start_hour`` of the
+    week); the bound holds for every policy that meets exactly these clients, from the
+    scenario's initial fleet. docs/baselines.md ("The bound") lists each relaxation and why it
+    keeps the bound.
+    """
+    import time
+
+    started = time.process_time()
+    step_min = check_step(step_min)
+    n = scenario.n_zones
+    dt = float(step_min)
+    steps = len(hours) * 60 // step_min
+    t_end = steps * dt
+    tt_all = scenario.travel_time_min
+    km = scenario.distance_km
+    gas = scenario.energy_cost_per_km
+    fee = scenario.parking_fee_per_hour
+    minute = start_hour * 60 + np.arange(steps) * dt
+    hour = (minute // 60).astype(np.int64) % HOURS_PER_DAY
+    t_idx = np.arange(steps)
+    tt_min = tt_all.min(axis=0)
+    tt_max = tt_all.max(axis=0)
+    # the share of a leg's km booked before the episode ends, at least
+    left = np.maximum((steps - t_idx - 1) * dt, 0.0)
+
+    def booked(t, i, j):
+        return np.minimum(1.0, left[t] / tt_max[i, j])
+
+    # ---- the clients
+    time_ = np.concatenate([h.time for h in hours])  # minutes since the start
+    origin = np.concatenate([h.origin for h in hours])
+    destination = np.concatenate([h.destination for h in hours])
+    vot = np.concatenate([h.value_of_time for h in hours])
+    radius = float(scenario.max_pickup_min)
+    reach = tt_min <= radius  # (z, o): a vehicle in z can ever pick up in o
+    tau_o = np.where(reach, tt_min, np.inf).min(axis=0)  # the shortest pick-up into o
+    patience = float(scenario.max_wait_min)
+    unavoidable = float(
+        (vot * np.minimum(np.minimum(tau_o[origin], t_end - time_), patience)).sum() / 60.0
+    )
+    e_min = float(vot.min()) if len(vot) else 0.0
+    step_of = np.minimum((time_ // dt).astype(np.int64), steps - 1)
+    counts = np.zeros((steps, n, n))
+    np.add.at(counts, (step_of, origin, destination), 1.0)
+    pair = origin * n + destination
+    e_pair = np.full(n * n, np.inf)
+    np.minimum.at(e_pair, pair, vot)
+    first = np.full(n * n, steps)
+    np.minimum.at(first, pair, step_of)
+    classes = np.flatnonzero(first < steps)
+    c_o, c_d = classes // n, classes % n
+    c_first, c_e = first[classes], e_pair[classes]
+
+    b = _Builder()
+    exo = np.zeros((steps, n))
+    exo[0] = scenario.initial_vehicles
+    pool = b.rows(-exo.reshape(-1), -exo.reshape(-1)).reshape(steps, n)
+    # fresh arrivals may wait one step unparked (F1), and those a second one (F2); after that a
+    # vehicle that waits parks: a leg rounded down ends up to a step early, and its end and the
+    # next start may fall anywhere in their steps, so a vehicle parked c - b minutes is parked
+    # through at least (its LP wait - 2) whole steps, and those steps it is truly parked
+    f1 = b.columns(np.zeros(steps * n))
+    f2_upper = np.ones((steps, n)) * np.inf
+    f2_upper[0] = 0.0
+    f2 = b.columns(np.zeros(steps * n), f2_upper.reshape(-1))
+    park = b.columns(np.tile(fee * dt / 60.0, steps), np.tile(scenario.parking_spaces, steps))
+    for carry in (f1, f2, park):
+        _carry(b, pool, carry, steps, n)
+    fresh = b.rows(np.full(steps * n, -np.inf), exo.reshape(-1)).reshape(steps, n)
+    b.entries(fresh.reshape(-1), f1, 1.0)  # F1 - (fresh arrivals) <= initial vehicles
+    second = b.rows(np.full(steps * n, -np.inf), 0.0).reshape(steps, n)
+    b.entries(second.reshape(-1), f2, 1.0)  # F2(t) <= F1(t - 1)
+    b.entries(second[1:].reshape(-1), f1.reshape(steps, n)[:-1].reshape(-1), -1.0)
+
+    def arrive(cols, t_arr, zone, weight=1.0):
+        inside = t_arr < steps
+        w = np.broadcast_to(np.asarray(weight, float), cols.shape)[inside]
+        b.entries(pool[t_arr[inside], zone[inside]], cols[inside], w)
+        b.entries(fresh[t_arr[inside], zone[inside]], cols[inside], -w)
+
+    # relocations and cruises: any zone to any other, at every step, legs rounded down
+    i_r, j_r = np.nonzero(~np.eye(n, dtype=bool))
+    t_r = np.repeat(t_idx, len(i_r))
+    i_r, j_r = np.tile(i_r, steps), np.tile(j_r, steps)
+    reloc = b.columns(gas * km[i_r, j_r] * booked(t_r, i_r, j_r))
+    b.entries(pool[t_r, i_r], reloc, -1.0)
+    arrive(reloc, t_r + (tt_all[hour[t_r], i_r, j_r] // dt).astype(np.int64), j_r)
+    del i_r, j_r, t_r
+
+    # dispatch from z to a client in o: the pick-up's km and its wait beyond o's shortest
+    z_d, o_d = np.nonzero(reach)
+    t_d = np.repeat(t_idx, len(z_d))
+    z_d, o_d = np.tile(z_d, steps), np.tile(o_d, steps)
+    surely_done = (t_d + 1) * dt + tt_max[z_d, o_d] <= t_end  # picked up before the end
+    extra = np.where(surely_done, e_min * (tt_min[z_d, o_d] - tau_o[o_d]) / 60.0, 0.0)
+    dispatch = b.columns(gas * km[z_d, o_d] * booked(t_d, z_d, o_d) + extra)
+    b.entries(pool[t_d, z_d], dispatch, -1.0)
+    pickup = b.rows(np.zeros(steps * n), 0.0).reshape(steps, n)  # dispatched = served
+    b.entries(pickup[t_d, o_d], dispatch, 1.0)
+    del z_d, o_d, t_d
+
+    # each origin-destination pair's clients: served, carried in the queue, or never served
+    width = steps - c_first
+    ci = np.repeat(np.arange(len(classes)), width)
+    st = c_first[ci] + _ranges(width)
+    o_s, d_s = c_o[ci], c_d[ci]
+    arrivals = counts[st, o_s, d_s]
+    balance = b.rows(arrivals, arrivals)  # w(t) - w(t-1) + S(t) + U(t) = A(t)
+    serve = b.columns(np.zeros(len(st)))
+    b.entries(balance, serve, 1.0)
+    b.entries(pickup[st, o_s], serve, -1.0)
+    # the ride: after at least the shortest pick-up and the trip in any hour it may start in
+    reach_min = min(radius, float(tt_all.max()))
+    last_hour = ((start_hour * 60 + (st + 1) * dt + reach_min) // 60).astype(np.int64)
+    ride = np.full(len(st), np.inf)
+    for k in range(int((last_hour - (minute[st] // 60).astype(np.int64)).max()) + 1):
+        h = (minute[st] // 60).astype(np.int64) + k
+        ok = h <= last_hour
+        ride = np.where(ok, np.minimum(ride, tt_all[h % HOURS_PER_DAY, o_s, d_s]), ride)
+    arrive(serve, st + ((tau_o[o_s] + ride) // dt).astype(np.int64), d_s)
+    # queue carry: the clients requested before step t and still waiting after it pay a step
+    # (the first step a request falls in is free: it may come at the step's end)
+    charged = st <= steps - 2 - math.ceil(float(tau_o[np.isfinite(tau_o)].max(initial=0.0)) / dt)
+    fresh_pair = arrivals > 0
+    carry_cost = np.where(charged & ~fresh_pair, c_e[ci] * dt / 60.0, 0.0)
+    queue = b.columns(carry_cost)
+    b.entries(balance, queue, 1.0)
+    b.entries(balance[1:][ci[1:] == ci[:-1]], queue[:-1][ci[1:] == ci[:-1]], -1.0)
+    k_at = np.flatnonzero(charged & fresh_pair)  # k >= w - A where fresh clients may be carried
+    k_col = b.columns(c_e[ci[k_at]] * dt / 60.0)
+    k_row = b.rows(-arrivals[k_at], np.inf)
+    b.entries(k_row, k_col, 1.0)
+    b.entries(k_row, queue[k_at], -1.0)
+    u_at = np.flatnonzero(fresh_pair)
+    never = np.minimum(patience, t_end - (st[u_at] + 1) * dt) - tau_o[o_s[u_at]]
+    u_col = b.columns(c_e[ci[u_at]] * np.maximum(never, 0.0) / 60.0, arrivals[u_at])
+    b.entries(balance[u_at], u_col, 1.0)
+
+    _, objective = b.solve(method=method)
+    return Bound(
+        value=objective + unavoidable,
+        unavoidable_wait=unavoidable,
+        step_min=step_min,
+        columns=b.n_cols,
+        rows=b.n_rows,
+        seconds=time.process_time() - started,
+    )
