@@ -1,11 +1,16 @@
 """How much relocation could gain on a scenario: ``savmarl scenario headroom NAME``.
 
-Runs ``stay``, the count-moving baselines, ``mpc`` and the perfect-information ``oracle`` on
-the same weeks (the same env seeds for every policy) and reports, over seeds:
+Runs ``stay``, the count-moving baselines, ``mpc``, ``flow_mpc`` and the perfect-information
+``oracle`` and ``flow_oracle`` on the same weeks (the same env seeds for every policy), solves
+the network bound of each seed's episode (``bound``: no policy can cost less on it), and
+reports, over seeds:
 
 * each policy's weekly total cost, mean wait, served share and empty km, with 95% intervals;
 * the share of ``stay``'s weekly cost that each policy saves, paired by seed, split by cost
   component and into peak and off-peak hours;
+* each policy's cost as a share of ``stay``'s, and where it sits between ``stay`` and the best
+  reference: the share of the gap from ``stay`` to the better oracle it closes (the field's
+  "% of the oracle"), and the share of the gap from ``stay`` to the bound, all paired by seed;
 * the off-peak mean wait of ``stay`` against the intra-zone floor: a trip inside one zone is
   the shortest pick-up there is, so no relocation can take the wait below it.
 
@@ -22,13 +27,21 @@ import numpy as np
 
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import run_policy
+from savmarl.errors import ConfigError
 from savmarl.experiments.stats import estimate
 from savmarl.policies import PolicyContext, make_policy
 from savmarl.scenario import HOURS_PER_DAY, Scenario
 from savmarl.sim import HourMetrics
 from savmarl.validation import check_integer
 
-POLICIES = ("stay", "imbalance", "lp", "lp_surplus", "lp_parking", "mpc", "oracle")
+POLICIES = (
+    "stay", "imbalance", "lp", "lp_surplus", "lp_parking", "mpc", "flow_mpc", "oracle",
+    "flow_oracle",
+)  # fmt: skip
+ORACLES = ("oracle", "flow_oracle")
+"""The perfect-information references a policy's gap closed is read against."""
+BOUND = "bound"
+"""The report's name for the episode's network bound (`savmarl.policies.flow.episode_bound`)."""
 COMPONENTS = ("wait_cost", "empty_cost", "parking_cost")
 PEAK_QUANTILE = 0.75
 
@@ -72,21 +85,38 @@ def _served_mean(hours: list[HourMetrics], pick) -> float:
 
 
 def run_headroom(
-    scenario: Scenario, *, weeks: int = 1, seeds: int = 5, policies=POLICIES, k: int = 4
+    scenario: Scenario,
+    *,
+    weeks: int = 1,
+    seeds: int = 5,
+    first_seed: int = 0,
+    policies=POLICIES,
+    k: int = 4,
+    bound: bool = True,
+    bound_step_min: int = 20,
 ) -> dict:
     """Every policy on the same weeks; the figures `format_headroom` prints, as a dict.
 
-    The baselines move along each zone's ``k`` nearest zones (every zone in a smaller city).
+    Seeds ``first_seed``, ``first_seed + 1``, ... ``first_seed + seeds - 1``. The baselines
+    move along each zone's ``k`` nearest zones (every zone in a smaller city). ``bound``: also
+    solve each seed's network bound in steps of ``bound_step_min`` minutes (minutes of CPU on
+    ``atlanta21``; far more on a city of ``manhattan61``'s size).
     """
+    from savmarl.policies.flow import episode_bound
+
     check_integer("weeks", weeks, 1)
     check_integer("seeds", seeds, 1)
+    check_integer("first_seed", first_seed, 0)
     k = min(check_integer("k", k, 1), scenario.n_zones)
+    if "stay" not in policies:
+        raise ConfigError("policies", list(policies), "a list that includes 'stay'")
+    seed_list = list(range(first_seed, first_seed + seeds))
     table = action_table(scenario, "nearest", k)
     peak = peak_hours(scenario)
     runs: dict[str, PolicyRun] = {}
     for name in policies:
         per_seed = PolicyRun([], {c: [] for c in COMPONENTS}, [], [], [], [], [], [], [])
-        for seed in range(seeds):
+        for seed in seed_list:
             policy = make_policy(name, PolicyContext(scenario, table))
             result = run_policy(scenario, policy, weeks=weeks, seed=seed, k=k)
             hours, summary = result.hours, result.summary
@@ -105,10 +135,22 @@ def run_headroom(
             per_seed.empty_km.append(summary.empty_km / weeks)
             per_seed.relocations.append(summary.relocations / weeks)
         runs[name] = per_seed
-    return _report(scenario, weeks, seeds, runs, peak)
+    bounds = None
+    if bound:
+        bounds = [
+            episode_bound(scenario, seed, weeks=weeks, step_min=bound_step_min)
+            for seed in seed_list
+        ]
+    return _report(scenario, weeks, seed_list, runs, peak, bounds)
 
 
-def _report(scenario, weeks, seeds, runs, peak) -> dict:
+def _gap_closed(stay: np.ndarray, cost: np.ndarray, reference: np.ndarray) -> list[float]:
+    """Per seed, the share of the stay-to-reference saving that ``cost`` achieves."""
+    gap = stay - reference
+    return [float(x) for x in np.where(gap > 0, (stay - cost) / np.where(gap > 0, gap, 1), np.nan)]
+
+
+def _report(scenario, weeks, seed_list, runs, peak, bounds=None) -> dict:
     stay = runs["stay"]
     stay_total = np.array(stay.total_cost)
     rows = {}
@@ -132,11 +174,37 @@ def _report(scenario, weeks, seeds, runs, peak) -> dict:
         ) / stay_total
         row["saving_share_of_stay"] = {key: estimate(list(v)).as_dict() for key, v in saved.items()}
         rows[name] = row
+    oracles = [runs[name].total_cost for name in ORACLES if name in runs]
+    best_oracle = np.min(oracles, axis=0) if oracles else None
+    bound_cost = None
+    if bounds is not None:
+        bound_cost = np.array([b.value for b in bounds]) / weeks
+        rows[BOUND] = {
+            "weekly_total_cost": estimate(list(bound_cost)).as_dict(),
+            "weekly_total_cost_per_seed": list(map(float, bound_cost)),
+            "unavoidable_wait_cost_per_seed": [b.unavoidable_wait / weeks for b in bounds],
+            "step_min": bounds[0].step_min,
+            "solve_seconds_per_seed": [b.seconds for b in bounds],
+            "columns": bounds[0].columns,
+            "rows": bounds[0].rows,
+        }
+    for row in rows.values():
+        cost = np.array(row["weekly_total_cost_per_seed"])
+        row["cost_share_of_stay"] = estimate(list(cost / stay_total)).as_dict()
+        if best_oracle is not None:
+            closed = _gap_closed(stay_total, cost, best_oracle)
+            row["gap_closed_to_best_oracle"] = estimate(closed).as_dict()
+        if bound_cost is not None:
+            row["gap_closed_to_bound"] = estimate(
+                _gap_closed(stay_total, cost, bound_cost)
+            ).as_dict()
     return {
         "scenario": scenario.name,
         "fleet_size": scenario.fleet_size,
         "weeks": weeks,
-        "seeds": seeds,
+        "seeds": len(seed_list),
+        "seed_list": seed_list,
+        "references": {"oracles": [n for n in ORACLES if n in runs], "bound": BOUND},
         "peak_hours_per_week": int(peak.sum()),
         "offpeak_wait_min_stay": estimate(stay.offpeak_wait_min).as_dict(),
         "offpeak_intra_zone_floor_min": intra_zone_floor(scenario, ~peak),
@@ -144,7 +212,9 @@ def _report(scenario, weeks, seeds, runs, peak) -> dict:
     }
 
 
-def _interval(e: dict, scale: float = 1.0, digits: int = 3) -> str:
+def _interval(e: dict | None, scale: float = 1.0, digits: int = 3) -> str:
+    if e is None or e["mean"] is None:
+        return "-"
     if e["ci95"] is None:
         return f"{e['mean'] * scale:.{digits}f}"
     return f"{e['mean'] * scale:.{digits}f} ± {e['ci95'] * scale:.{digits}f}"
@@ -154,12 +224,16 @@ def format_headroom(report: dict) -> str:
     """The report as the command prints it."""
     lines = [
         f"savmarl scenario headroom: {report['scenario']}, {report['fleet_size']:,} SAVs, "
-        f"{report['weeks']} week(s) x {report['seeds']} seed(s); mean ± 95% interval over seeds",
+        f"{report['weeks']} week(s) x {report['seeds']} seed(s) "
+        f"({_seeds(report['seed_list'])}); mean ± 95% interval over seeds",
         "",
         f"{'policy':<11} {'weekly cost ($M)':>18} {'saves of stay':>16} {'mean wait':>14} "
         f"{'served':>8} {'empty km/week':>15} {'moves/week':>10}",
     ]
     for name, row in report["policies"].items():
+        if name == BOUND:
+            lines.append(f"{name:<11} {_interval(row['weekly_total_cost'], 1e-6):>18}")
+            continue
         saved = row["saving_share_of_stay"]["total"]
         lines.append(
             f"{name:<11} {_interval(row['weekly_total_cost'], 1e-6):>18} "
@@ -167,11 +241,30 @@ def format_headroom(report: dict) -> str:
             f"{row['served_share']['mean']:>8.2%} {row['weekly_empty_km']['mean']:>15,.0f} "
             f"{row['weekly_relocations']['mean']:>10,.0f}"
         )
+    lines += [
+        "",
+        "against the references, paired by seed (%): cost as a share of stay's; share of the gap "
+        "from stay to the better oracle, and to the bound, that the policy closes",
+        f"{'policy':<11} {'cost of stay':>16} {'% of the oracle':>16} {'% of the bound':>16}",
+    ]
+    for name, row in report["policies"].items():
+        lines.append(
+            f"{name:<11} {_interval(row['cost_share_of_stay'], 100, 1):>16} "
+            f"{_interval(row.get('gap_closed_to_best_oracle'), 100, 1):>16} "
+            f"{_interval(row.get('gap_closed_to_bound'), 100, 1):>16}"
+        )
+    if BOUND in report["policies"]:
+        row = report["policies"][BOUND]
+        lines.append(
+            f"bound: the episode's network LP in {row['step_min']}-minute steps "
+            f"({row['columns']:,} columns, {row['rows']:,} rows), "
+            f"{np.mean(row['solve_seconds_per_seed']):.0f} s of CPU a seed; no policy costs less"
+        )
     lines += ["", "share of stay's weekly cost saved, by part (%):"]
     parts = ("wait_cost", "empty_cost", "parking_cost", "peak_hours", "offpeak_hours")
     lines.append(f"{'policy':<11} " + " ".join(f"{p:>16}" for p in parts))
     for name, row in report["policies"].items():
-        if name == "stay":
+        if name in ("stay", BOUND):
             continue
         saved = row["saving_share_of_stay"]
         lines.append(f"{name:<11} " + " ".join(f"{_interval(saved[p], 100, 2):>16}" for p in parts))
@@ -185,4 +278,18 @@ def format_headroom(report: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["POLICIES", "format_headroom", "intra_zone_floor", "peak_hours", "run_headroom"]
+def _seeds(seed_list: list[int]) -> str:
+    if len(seed_list) == 1:
+        return f"seed {seed_list[0]}"
+    return f"seeds {seed_list[0]}-{seed_list[-1]}"
+
+
+__all__ = [
+    "BOUND",
+    "ORACLES",
+    "POLICIES",
+    "format_headroom",
+    "intra_zone_floor",
+    "peak_hours",
+    "run_headroom",
+]

@@ -83,7 +83,6 @@ class _Builder:
         matrix.sum_duplicates()
         solver = _quiet_highs()
         solver.setOptionValue("solver", method)
-        solver.setOptionValue("threads", 1)
         lp = highspy.HighsLp()
         lp.num_col_, lp.num_row_ = self.n_cols, self.n_rows
         lp.col_cost_ = cat(self._cost)

@@ -119,16 +119,30 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
 
     headroom = commands.add_parser(
         "headroom",
-        help="what relocation could gain: stay, the baselines, mpc and the oracle",
-        description="Run stay, imbalance, lp, lp_surplus, lp_parking, mpc and the "
-        "perfect-information oracle on the same weeks and report each one's weekly cost, "
-        "wait, served share and empty km, the share of stay's cost each saves (by cost "
-        "component, and in peak and off-peak hours), and stay's off-peak wait against the "
-        "intra-zone floor.",
+        help="what relocation could gain: stay, the baselines, the planners, the oracles, a bound",
+        description="Run stay, imbalance, lp, lp_surplus, lp_parking, mpc, flow_mpc and the "
+        "perfect-information oracle and flow_oracle on the same weeks, solve each week's "
+        "network bound (no policy can cost less), and report each one's weekly cost, wait, "
+        "served share and empty km, its cost as a share of stay's, the share of the gap from "
+        "stay to the better oracle and to the bound it closes, the share of stay's cost each "
+        "saves (by cost component, and in peak and off-peak hours), and stay's off-peak wait "
+        "against the intra-zone floor.",
     )
     headroom.add_argument("name", metavar="NAME_OR_PATH", type=scenario_arg)
     headroom.add_argument("--weeks", type=weeks_arg, default=1, help="weeks per run")
     headroom.add_argument("--seeds", type=positive_int, default=5, help="seeds (default 5)")
+    headroom.add_argument(
+        "--first-seed",
+        type=number_arg(0, integer=True, high=MAX_COUNT),
+        default=0,
+        help="run seeds N, N+1, ... (default 0)",
+    )
+    headroom.add_argument(
+        "--no-bound",
+        action="store_true",
+        help="skip the network bound (minutes of CPU a seed on atlanta21, far more on larger "
+        "cities)",
+    )
     headroom.add_argument(
         "--fleet-size",
         type=number_arg(1, integer=True, high=MAX_COUNT),
@@ -171,7 +185,13 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.name)
         if args.fleet_size is not None:
             scenario = scenario.with_fleet(args.fleet_size)
-        report = run_headroom(scenario, weeks=args.weeks, seeds=args.seeds)
+        report = run_headroom(
+            scenario,
+            weeks=args.weeks,
+            seeds=args.seeds,
+            first_seed=args.first_seed,
+            bound=not args.no_bound,
+        )
         print(json.dumps(report, indent=2) if args.json else format_headroom(report))
         return 0
     if command == "plot":
