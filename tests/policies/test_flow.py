@@ -204,3 +204,24 @@ def test_headroom_reads_flow_oracle_against_the_better_oracle():
     assert rows["flow_oracle"]["gap_closed_to_best_oracle"]["mean"] == pytest.approx(1.0)
     share = rows["flow_oracle"]["cost_share_of_stay"]["mean"]
     assert share == pytest.approx(np.mean(flow / stay))
+
+
+def one_zone(rate: float = 3.0, fleet: int = 4):
+    """One zone, its trips 2 min and 1 km: staying, every client is met by a parked vehicle
+    in 2 minutes, which no policy can beat, so the bound must sit just below stay's cost."""
+    city = line_city(spaces=(10,), initial=(fleet,), fees=(2.0,))
+    return city.replace(demand_per_hour=np.full((168, 1, 1), rate))
+
+
+@pytest.mark.parametrize("step_min", [5, 10])
+def test_the_bound_is_tight_where_staying_is_optimal(step_min):
+    scenario = one_zone()
+    hours = 24
+    clients = episode_clients(scenario, 0)[:hours]
+    bound = bound_lp(scenario, clients, step_min=step_min).value
+    stay = cost_of(scenario, "stay", 0, hours)
+    # what the relaxation may give away: each vehicle's arrival (a drop-off, or the start) may
+    # wait two steps unparked, and each trip (4 minutes) may be rounded down to a step
+    arrivals = sum(len(h.time) for h in clients) + scenario.fleet_size
+    slack = arrivals * 2 * step_min / 60 * 2.0 + arrivals * 4 / 60 * 2.0
+    assert stay - slack <= bound <= stay
