@@ -291,7 +291,9 @@ def plan_lp(
     s_idx = np.broadcast_to(serve[:, None], frac.shape)
     b.entries(node[arrive[keep], np.broadcast_to(dests, frac.shape)[keep]], s_idx[keep], frac[keep])
 
-    x, objective = b.solve()
+    # the interior point method (with crossover, so a vertex) is steadier here than the dual
+    # simplex, which took several times longer on some peak hours of manhattan61
+    x, objective = b.solve(method="ipm")
     if m:
         first_moves = x[reloc[:m]]
         np.add.at(flows, (sources, targets), first_moves)

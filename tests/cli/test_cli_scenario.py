@@ -160,10 +160,16 @@ def test_headroom_reports_every_policy_against_stay(capsys):
         "lp_surplus",
         "lp_parking",
         "mpc",
+        "flow_mpc",
         "oracle",
+        "flow_oracle",
+        "bound",
     ]
+    assert report["seed_list"] == [0, 1]
     stay = np.array(policies["stay"]["weekly_total_cost_per_seed"])
+    bound = np.array(policies.pop("bound")["weekly_total_cost_per_seed"])
     for name, row in policies.items():
+        assert (np.array(row["weekly_total_cost_per_seed"]) >= bound).all(), name
         saved = row["saving_share_of_stay"]
         cost = np.array(row["weekly_total_cost_per_seed"])
         assert saved["total"]["mean"] == pytest.approx(np.mean((stay - cost) / stay)), name
