@@ -225,3 +225,17 @@ def test_the_bound_is_tight_where_staying_is_optimal(step_min):
     arrivals = sum(len(h.time) for h in clients) + scenario.fleet_size
     slack = arrivals * 2 * step_min / 60 * 2.0 + arrivals * 4 / 60 * 2.0
     assert stay - slack <= bound <= stay
+
+
+def test_savmarl_simulate_runs_flow_mpc(capsys):
+    import json
+
+    from savmarl.cli import main
+
+    tiny3 = str(EXAMPLES / "tiny3")
+    assert (
+        main(["simulate", "--scenario", tiny3, "--policy", "flow_mpc", "--k", "3", "--json"]) == 0
+    )
+    report = json.loads(capsys.readouterr().out)
+    assert report["policy"] == "flow_mpc" and report["illegal_actions"] == 0
+    assert report["relocations"] > 0
