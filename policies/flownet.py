@@ -71,8 +71,15 @@ class _Builder:
         self._cols.append(cols)
         self._vals.append(vals)
 
-    def solve(self, *, method: str = "simplex") -> tuple[np.ndarray, float]:
-        """The optimal columns and the optimal objective."""
+    def solve(
+        self, *, method: str = "simplex", crossover: bool = True, log_file: str = ""
+    ) -> tuple[np.ndarray, float]:
+        """The optimal columns and the optimal objective.
+
+        ``crossover=False`` stops the interior point method at its optimal interior point
+        (objective within its tolerance of the optimum) rather than a vertex; ``log_file``
+        receives HiGHS's log.
+        """
         import highspy
 
         cat = np.concatenate
@@ -83,6 +90,12 @@ class _Builder:
         matrix.sum_duplicates()
         solver = _quiet_highs()
         solver.setOptionValue("solver", method)
+        if not crossover:
+            solver.setOptionValue("run_crossover", "off")
+        if log_file:
+            solver.setOptionValue("output_flag", True)
+            solver.setOptionValue("log_to_console", False)
+            solver.setOptionValue("log_file", log_file)
         lp = highspy.HighsLp()
         lp.num_col_, lp.num_row_ = self.n_cols, self.n_rows
         lp.col_cost_ = cat(self._cost)
@@ -391,7 +404,7 @@ def bound_lp(
     *,
     start_hour: int = 0,
     step_min: int = 20,
-    method: str = "ipm",
+    log_file: str = "",
 ) -> Bound:
     """The network over a whole episode with perfect information, relaxed to a lower bound.
 
@@ -533,7 +546,11 @@ def bound_lp(
     u_col = b.columns(c_e[ci[u_at]] * np.maximum(never, 0.0) / 60.0, arrivals[u_at])
     b.entries(balance[u_at], u_col, 1.0)
 
-    _, objective = b.solve(method=method)
+    # the interior point optimum, without the crossover to a vertex (minutes on a week of
+    # atlanta21); its objective is within HiGHS's relative tolerance (1e-8) of the LP's
+    # optimum, and a margin a hundred times wider keeps the bound below it
+    _, objective = b.solve(method="ipm", crossover=False, log_file=log_file)
+    objective -= 1e-6 * abs(objective)
     return Bound(
         value=objective + unavoidable,
         unavoidable_wait=unavoidable,
