@@ -239,3 +239,20 @@ def test_savmarl_simulate_runs_flow_mpc(capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["policy"] == "flow_mpc" and report["illegal_actions"] == 0
     assert report["relocations"] > 0
+
+
+@pytest.mark.slow
+def test_savmarl_scenario_headroom_takes_a_first_seed_and_skips_the_bound(capsys):
+    import json
+
+    from savmarl.cli import main
+
+    tiny3 = str(EXAMPLES / "tiny3")
+    argv = ["scenario", "headroom", tiny3, "--seeds", "2", "--first-seed", "3", "--no-bound"]
+    assert main([*argv, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["seed_list"] == [3, 4]
+    assert "bound" not in report["policies"]
+    assert {"flow_mpc", "flow_oracle", "oracle"} <= set(report["policies"])
+    closed = report["policies"]["oracle"]["gap_closed_to_best_oracle"]["mean"]
+    assert closed <= 1.0 + 1e-12  # the better oracle closes all of its own gap, no more
