@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import coo_array
 
-from savmarl.envs.decisions import _quiet_highs
+from savmarl.envs.decisions import quiet_highs
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario
 from savmarl.sim import Requests
@@ -88,7 +88,7 @@ class _Builder:
             shape=(self.n_rows, self.n_cols),
         ).tocsc()
         matrix.sum_duplicates()
-        solver = _quiet_highs()
+        solver = quiet_highs()
         solver.setOptionValue("solver", method)
         if not crossover:
             solver.setOptionValue("run_crossover", "off")

@@ -89,7 +89,7 @@ def desired_counts(shares: np.ndarray, idle: np.ndarray) -> tuple[np.ndarray, in
     return counts, int(bad.sum())
 
 
-def _quiet_highs():
+def quiet_highs():
     """A HiGHS instance that prints nothing.
 
     Its constructor writes a banner to the process's standard output before any option can be
@@ -152,7 +152,7 @@ class FixedLP:
     def _build(self):
         import highspy
 
-        solver = _quiet_highs()
+        solver = quiet_highs()
         rows, columns = self.matrix.shape
         lp = highspy.HighsLp()
         lp.num_col_, lp.num_row_ = columns, rows
