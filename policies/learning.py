@@ -118,6 +118,15 @@ class TorchLearner:
         self.steps = 0
         self.updates = 0
         self.last_loss = float("nan")
+        self._grad_norms: list[torch.Tensor] = []  # the last step's, before clipping
+
+    @property
+    def last_grad_norm(self) -> float:
+        """The last update's gradient norm before clipping, over all its parameters (nan
+        before the first update). Kept as tensors and read here: no device sync per step."""
+        if not self._grad_norms:
+            return float("nan")
+        return float(torch.stack([n.double() for n in self._grad_norms]).square().sum().sqrt())
 
     @classmethod
     def build(
@@ -158,8 +167,11 @@ class TorchLearner:
         check_finite(self.last_loss, "the loss", self.steps)
         self.optimizer.zero_grad()
         loss.backward()
-        for group in groups if groups is not None else [self.network.parameters()]:
-            torch.nn.utils.clip_grad_norm_(group, self.config.max_grad_norm)
+        # clipping returns each group's norm before clipping: kept for the training log
+        self._grad_norms = [
+            torch.nn.utils.clip_grad_norm_(group, self.config.max_grad_norm).detach()
+            for group in (groups if groups is not None else [self.network.parameters()])
+        ]
         self.optimizer.step()
         self.updates += 1
 

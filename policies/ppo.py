@@ -241,6 +241,7 @@ class PPOLearner(TorchLearner):
         if config.network == "graph" and adjacency is None:
             raise ConfigError("network", "graph", "a zone adjacency (make_learner builds it)")
         super().__init__(n_zones, n_actions, config, state_dim)
+        self._entropy: torch.Tensor | None = None
         self.decision = decision
         self.mode = decision_mode(decision)
         """The decision's object: the form of the actor's outputs and of the action."""
@@ -424,14 +425,21 @@ class PPOLearner(TorchLearner):
                     log_probs, old_log_probs[index], batch, c.clip_range
                 )
                 value_loss = ((value - returns_t[index]) ** 2).mean()
+                mean_entropy = entropy.mean().float()
                 loss = (
                     policy_loss.float()
                     + c.value_coef * value_loss
-                    - (c.entropy_coef * entropy.mean().float())
+                    - (c.entropy_coef * mean_entropy)
                 )
+                self._entropy = mean_entropy.detach()  # for the training log only
                 # actor and critic clipped apart: the critic's errors (values of about -100)
                 # must not shrink the actor's steps
                 self.step_optimizer(loss, (self.actor_parameters, self.critic_parameters))
+
+    @property
+    def last_entropy(self) -> float:
+        """The last minibatch's mean policy entropy (nan before the first update)."""
+        return float("nan") if self._entropy is None else float(self._entropy)
 
     # --- checkpoints
     def state_dict(self) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from savmarl.policies.checkpoint import (
     saved_weeks,
 )
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.eventlog import TrainingLog, learner_stats
 from savmarl.policies.factory import learner_for_env, make_env
 from savmarl.policies.learning import check_finite
 from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, mean_cost
@@ -74,9 +75,13 @@ def train(
     env: EnvConfig | None = None,
     checkpoint: str | os.PathLike | None = None,
     on_week: Callable[[WeekRecord], None] | None = None,
+    log: TrainingLog | None = None,
 ) -> TrainResult:
     """Train for ``config.weeks`` weeks on the env ``env``; resume from ``checkpoint`` if it
     exists.
+
+    ``log`` (a `TrainingLog`) is given each week's record and its learner's counters after
+    the week's checkpoint: it reads what training computed and changes nothing of it.
 
     The checkpoint is rewritten atomically after every week, so an interrupted run resumes
     from its last completed week and ends with exactly the numbers of an uninterrupted one.
@@ -104,6 +109,8 @@ def train(
         else []
     )
     testing = [evaluation_seed(index) for index in range(config.eval_weeks)]
+    if log is not None:
+        log.catch_up(records, evaluations, validations, learner.steps)
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
         hours: list[HourMetrics] = []
@@ -135,6 +142,14 @@ def train(
         if path is not None:
             save_checkpoint(path, config, meta, learner, records, evaluations, validations,
                             selected)  # fmt: skip
+        if log is not None:
+            after = week + 1
+            log.week(
+                record,
+                learner_stats(learner),
+                [r for r in evaluations if r.after_week == after],
+                [r for r in validations if r.after_week == after],
+            )
         if on_week is not None:
             on_week(record)
     chosen = None if selected is None else selected["after_week"]

@@ -44,7 +44,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "when the same command runs again), weeks.csv (training weeks), evaluation.csv (the "
         "greedy policy on the fixed evaluation weeks, every eval_every weeks and at the end), "
         "validation.csv (with learner.validation_weeks: the weeks the reported network is "
-        "chosen on) and config.json.",
+        "chosen on), config.json and tb/ (TensorBoard event files: tensorboard --logdir OUT).",
     )
     train.add_argument("algorithm", choices=ALGORITHM_NAMES)
     train.add_argument(
@@ -67,6 +67,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     add_settings_options(train)
     train.add_argument("--out", required=True, help="run directory")
     train.add_argument("--quiet", action="store_true", help="no per-week progress lines")
+    train.add_argument(
+        "--no-tensorboard",
+        dest="tensorboard",
+        action="store_false",
+        help="write no TensorBoard event files (default: OUT/tb/, docs/watching.md)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -159,12 +165,20 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
             file=sys.stderr,
         )
 
-    result = train(scenario, config, env=env, checkpoint=checkpoint, on_week=on_week)
+    log = open_log(out / "tb", scenario, config, env) if args.tensorboard else None
+    try:
+        result = train(scenario, config, env=env, checkpoint=checkpoint, on_week=on_week, log=log)
+    except BaseException:
+        if log is not None:  # the weeks logged stay readable; a rerun appends after them
+            log.close()
+        raise
     write_weeks_csv(out / "weeks.csv", result.weeks)
     write_evaluations_csv(out / "evaluation.csv", result.evaluations)
     if result.validations:
         write_evaluations_csv(out / "validation.csv", result.validations)
     reported = result.reported_evaluation()
+    if log is not None:
+        log.close(sum(r.total_cost for r in reported) / len(reported) if reported else None)
     if reported:  # the headline is the greedy evaluation, dollars first
         cost = sum(r.total_cost for r in reported) / len(reported)
         paper = sum(r.paper_reward for r in reported) / len(reported)
@@ -188,3 +202,11 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
         f"{time.perf_counter() - started:.1f} s; {headline}; checkpoint {checkpoint}"
     )
     return 0
+
+
+def open_log(folder: Path, scenario, config: LearnerConfig, env: EnvConfig):
+    """The run's `TrainingLog` in ``folder``, with the resolved config as its hparams."""
+    from savmarl.policies.eventlog import TrainingLog
+
+    hparams = {"scenario": scenario.name, "learner": config.as_dict(), "env": env.as_dict()}
+    return TrainingLog(folder, hparams)

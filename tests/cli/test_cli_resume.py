@@ -23,7 +23,7 @@ def test_a_run_with_a_changed_env_option_is_refused_and_its_files_kept(
     out = tmp_path / "run"
     assert main([*RUN, "--out", str(out)]) == 0
     first = capsys.readouterr().out
-    files = {path.name: path.read_bytes() for path in out.iterdir()}
+    files = {path.name: path.read_bytes() for path in out.iterdir() if path.is_file()}
     assert main([*RUN, "--out", str(out)]) == 0  # the same run: done, answered again
     assert capsys.readouterr().out.split(" in ")[0] == first.split(" in ")[0]
 
@@ -35,7 +35,7 @@ def test_a_run_with_a_changed_env_option_is_refused_and_its_files_kept(
     assert lines[0].startswith(f"savmarl train: error: env.{option} (resuming "), lines[0]
     assert "as when it was made" in lines[0]
     # config.json still describes the run the folder holds
-    assert {path.name: path.read_bytes() for path in out.iterdir()} == files
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == files
     assert (
         json.loads(files["config.json"])["env"][option]
         == {"move_parked": False, "start_hour": 0}[option]
