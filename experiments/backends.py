@@ -66,11 +66,11 @@ def watch_parent(parent: int, poll_s: float = PARENT_POLL_S) -> threading.Thread
     return thread
 
 
-def run_in_worker(spec: RunSpec, run_dir: str) -> str:
+def run_in_worker(spec: RunSpec, run_dir: str, tensorboard: bool = True) -> str:
     """`execute` in a worker process; an error comes back as a picklable `SavmarlError`."""
     setup_worker()
     try:
-        return str(execute(spec, run_dir))
+        return str(execute(spec, run_dir, tensorboard=tensorboard))
     except SavmarlError as error:
         # savmarl's error types take several constructor arguments and do not unpickle
         raise SavmarlError(f"run {spec.run_id}: {error}") from None
@@ -84,12 +84,14 @@ def run_specs(
     backend: str = "local",
     address: str | None = None,
     progress: bool = True,
+    tensorboard: bool = True,
 ) -> list[Path]:
     """Run every spec not yet complete and return the run folders, in the order of ``specs``.
 
     ``backend="local"`` runs in this process when ``workers == 1`` and in a pool of
     ``workers`` spawned processes otherwise. ``backend="ray"`` runs on the Ray cluster at
     ``address``, or on a local Ray instance with ``workers`` CPUs. Progress bars go to stderr.
+    ``tensorboard``: each training run writes event files in its folder's ``tb/``.
     """
     check_choice("backend", backend, BACKENDS)
     check_integer("workers", workers, 1)
@@ -100,11 +102,11 @@ def run_specs(
     bar = _bar(progress, total=len(unique), initial=len(unique) - len(pending), desc="runs")
     try:
         if pending and backend == "ray":
-            _run_ray(longest_first(pending), run_dir, workers, address, bar)
+            _run_ray(longest_first(pending), run_dir, workers, address, bar, tensorboard)
         elif pending and workers > 1:
-            _run_pool(longest_first(pending), run_dir, workers, bar)
+            _run_pool(longest_first(pending), run_dir, workers, bar, tensorboard)
         elif pending:
-            _run_serial(pending, run_dir, bar, progress)
+            _run_serial(pending, run_dir, bar, progress, tensorboard)
     finally:
         bar.close()
     return [run_dir / spec.run_id for spec in specs]
@@ -123,7 +125,9 @@ def longest_first(specs: Sequence[RunSpec]) -> list[RunSpec]:
     return sorted(specs, key=lambda spec: -cost(spec))
 
 
-def _run_serial(pending: list[RunSpec], run_dir: Path, bar, progress: bool) -> None:
+def _run_serial(
+    pending: list[RunSpec], run_dir: Path, bar, progress: bool, tensorboard: bool = True
+) -> None:
     setup_worker()
     for spec in pending:
         weeks = _bar(progress, total=spec.weeks, initial=0, desc=spec.run_id, leave=False)
@@ -133,19 +137,21 @@ def _run_serial(pending: list[RunSpec], run_dir: Path, bar, progress: bool) -> N
             weeks.refresh()
 
         try:
-            execute(spec, run_dir, on_week=on_week)
+            execute(spec, run_dir, on_week=on_week, tensorboard=tensorboard)
         finally:
             weeks.close()
         bar.update(1)
 
 
-def _run_pool(pending: list[RunSpec], run_dir: Path, workers: int, bar) -> None:
+def _run_pool(
+    pending: list[RunSpec], run_dir: Path, workers: int, bar, tensorboard: bool = True
+) -> None:
     # spawn, not fork: torch and numba state must not be copied half-initialised
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(
         max_workers=min(workers, len(pending)), mp_context=context, initializer=setup_pool_worker
     ) as pool:
-        futures = [pool.submit(run_in_worker, spec, str(run_dir)) for spec in pending]
+        futures = [pool.submit(run_in_worker, spec, str(run_dir), tensorboard) for spec in pending]
         try:
             for future in concurrent.futures.as_completed(futures):
                 future.result()
@@ -185,10 +191,17 @@ def ray_session(workers: int, address: str | None):
             ray.shutdown()
 
 
-def _run_ray(pending: list[RunSpec], run_dir: Path, workers: int, address: str | None, bar) -> None:
+def _run_ray(
+    pending: list[RunSpec],
+    run_dir: Path,
+    workers: int,
+    address: str | None,
+    bar,
+    tensorboard: bool = True,
+) -> None:
     with ray_session(workers, address) as ray:
         task = ray.remote(num_cpus=1, max_retries=0)(run_in_worker)
-        waiting = [task.remote(spec, str(run_dir)) for spec in pending]
+        waiting = [task.remote(spec, str(run_dir), tensorboard) for spec in pending]
         while waiting:
             finished, waiting = ray.wait(waiting, num_returns=1)
             ray.get(finished[0])

@@ -66,6 +66,9 @@ class ExperimentArgs:
     """With the ray backend: the cluster's address (none: start a local Ray)."""
     progress: bool = True
     """Progress bars on stderr."""
+    tensorboard: bool = True
+    """Event files for TensorBoard of each learner's run, in its folder's tb/ (no part of a
+    run's id or results)."""
     runs: str | None = field(default=None, metadata={"metavar": "DIR"})
     """Where the runs live (default OUT/runs); experiments sharing one reuse its runs."""
     config: str | None = field(default=None, metadata={"metavar": "FILE.toml"})
@@ -192,6 +195,7 @@ def run_arms(args: ExperimentArgs, arms: Sequence[Arm], experiment: str) -> Path
         backend=args.backend,
         address=args.address,
         progress=args.progress,
+        tensorboard=args.tensorboard,
     )
     collect_evaluations(arms, args.run_dir, Path(args.out) / "evaluation.csv", experiment)
     return collect(arms, args.run_dir, Path(args.out) / "results.csv", experiment)

@@ -60,6 +60,8 @@ EVALUATION = "evaluation.csv"
 VALIDATION = "validation.csv"
 SPEC = "spec.json"
 CHECKPOINT = "checkpoint.pt"
+TENSORBOARD = "tb"
+"""A training run's TensorBoard event files (a folder), beside its CSVs."""
 
 
 @dataclass(frozen=True)
@@ -287,13 +289,17 @@ def execute(
     spec: RunSpec,
     run_dir: str | os.PathLike,
     on_week: Callable[[Any], None] | None = None,
+    *,
+    tensorboard: bool = True,
 ) -> Path:
     """Run ``spec`` into ``run_dir/<run id>/`` and return that folder.
 
     A complete run is left as it is. A half-finished training run resumes from its checkpoint
     and a half-finished baseline run from the weeks in its ``weeks.csv``; either way the files
     end exactly as an uninterrupted run leaves them. ``on_week(record)`` is called after each
-    newly simulated week (for progress bars).
+    newly simulated week (for progress bars). ``tensorboard``: a training run writes
+    TensorBoard event files in the folder's ``tb/`` (`savmarl.policies.eventlog`); they are
+    no part of the run's id or results.
     """
     folder = Path(run_dir) / spec.run_id
     if (folder / DONE).exists():
@@ -305,11 +311,16 @@ def execute(
         if (folder / DONE).exists():  # another process finished it while we waited
             return folder
         remove_stale_temporaries(folder)  # what a killed writer of this run left
-        _execute(spec, folder, on_week)
+        _execute(spec, folder, on_week, tensorboard)
     return folder
 
 
-def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None) -> None:
+def _execute(
+    spec: RunSpec,
+    folder: Path,
+    on_week: Callable[[Any], None] | None,
+    tensorboard: bool = True,
+) -> None:
     from savmarl.policies.records import write_evaluations_csv, write_weeks_csv
 
     scenario = load_scenario(spec.scenario)
@@ -325,7 +336,7 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
         scenario = scenario.with_fleet(spec.fleet_size)
     validations: list = []
     if spec.kind == "train":
-        result = _train(spec, scenario, folder, on_week)
+        result = _train(spec, scenario, folder, on_week, tensorboard)
         records, evaluations, validations = result.weeks, result.evaluations, result.validations
         reported_week = result.reported_week
     else:
@@ -346,8 +357,11 @@ def _execute(spec: RunSpec, folder: Path, on_week: Callable[[Any], None] | None)
     write_json_atomic(folder / DONE, done)
 
 
-def _train(spec: RunSpec, scenario, folder: Path, on_week) -> Any:  # a TrainResult
+def _train(
+    spec: RunSpec, scenario, folder: Path, on_week, tensorboard: bool = True
+) -> Any:  # a TrainResult
     from savmarl.policies.checkpoint import load_checkpoint
+    from savmarl.policies.eventlog import TrainingLog
     from savmarl.policies.records import WeekRecord, write_weeks_csv
     from savmarl.policies.training import train
 
@@ -365,7 +379,23 @@ def _train(spec: RunSpec, scenario, folder: Path, on_week) -> Any:  # a TrainRes
         if on_week is not None:
             on_week(record)
 
-    return train(scenario, config, env=spec.env, checkpoint=folder / CHECKPOINT, on_week=after_week)
+    log = None
+    if tensorboard:
+        hparams = {"run_id": spec.run_id, "learner": config.as_dict(), "env": spec.env.as_dict()}
+        log = TrainingLog(folder / TENSORBOARD, hparams)
+    try:
+        result = train(
+            scenario, config, env=spec.env, checkpoint=folder / CHECKPOINT, on_week=after_week,
+            log=log,
+        )  # fmt: skip
+    except BaseException:
+        if log is not None:
+            log.close()
+        raise
+    if log is not None:
+        reported = result.reported_evaluation()
+        log.close(sum(r.total_cost for r in reported) / len(reported) if reported else None)
+    return result
 
 
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:

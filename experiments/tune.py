@@ -120,6 +120,8 @@ class TuneArgs:
     """Trials at a time with the ray backend (the local backend runs one)."""
     address: str | None = None
     progress: bool = True
+    tensorboard: bool = True
+    """Event files of each trial in ``OUT/tb/<trial>/``, its tuned values as hparams."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Fixed `LearnerConfig` values for every trial, besides the tuned ones."""
 
@@ -235,9 +237,14 @@ def _pruner(optuna):
     return optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
 
 
+TUNE_METRIC = "tune/cost"
+"""The tag of a trial's tuning cost (its pruning value) in its event files."""
+
+
 def make_objective(args: TuneArgs, out: Path) -> Callable:
     """The objective of one trial: train, evaluate, report, maybe prune; the last cost."""
     optuna = _optuna()
+    from savmarl.policies.eventlog import TrainingLog
     from savmarl.policies.learning import TrainingError
     from savmarl.policies.records import write_weeks_csv
     from savmarl.policies.seeds import training_seeds, validation_seeds
@@ -269,15 +276,24 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
             if week % args.eval_every == 0 or week == args.weeks:
                 cost = evaluation_cost(scenario, args.algorithm, checkpoint, args.env, seeds)
                 last[0] = cost
+                if log is not None:
+                    log.scalar(TUNE_METRIC, cost, week)
                 trial.report(cost, step=week)
                 if week < args.weeks and trial.should_prune():
                     raise optuna.TrialPruned(f"pruned at week {week}: ${cost:,.0f} a week")
 
+        log = None
+        if args.tensorboard:  # the hparams: the tuned values first, then the whole config
+            hparams = {"trial": trial.number, "tuned": tuned, "learner": config.as_dict()}
+            log = TrainingLog(out / "tb" / str(trial.number), hparams, metric=TUNE_METRIC)
         try:
-            train(scenario, config, env=args.env, checkpoint=checkpoint, on_week=on_week)
+            train(scenario, config, env=args.env, checkpoint=checkpoint, on_week=on_week, log=log)
         except TrainingError as error:
             trial.set_user_attr("error", str(error))
             raise
+        finally:
+            if log is not None:
+                log.close(last[0])
         return last[0]
 
     return objective

@@ -73,12 +73,19 @@ def learner_stats(learner: Any) -> dict[str, float]:
 class TrainingLog:
     """A training run's TensorBoard events in ``folder`` (created if needed)."""
 
-    def __init__(self, folder: str | os.PathLike, hparams: Mapping[str, Any] | None = None):
+    def __init__(
+        self,
+        folder: str | os.PathLike,
+        hparams: Mapping[str, Any] | None = None,
+        metric: str = HPARAM_METRIC,
+    ) -> None:
         self.folder = Path(folder)
         marker = self.folder / LOGGED
         self.logged = json.loads(marker.read_text())["weeks"] if marker.exists() else 0
         """Weeks already in the event files (written by an earlier, interrupted process)."""
         self._hparams = flat_hparams(hparams or {})
+        self.metric = metric
+        """The scalar tag the hparams view shows beside the hparams."""
         self._writer: Any = None
         self._clock = time.perf_counter()
         self._steps: float | None = None
@@ -98,7 +105,7 @@ class TrainingLog:
             if self._hparams and self.logged == 0:  # one hparams session a run, not a resume
                 from tensorboardX.summary import hparams as hparams_summary
 
-                experiment, start, _ = hparams_summary(self._hparams, {HPARAM_METRIC: math.nan})
+                experiment, start, _ = hparams_summary(self._hparams, {self.metric: math.nan})
                 self._writer.file_writer.add_summary(experiment)
                 self._writer.file_writer.add_summary(start)
         return self._writer
@@ -144,6 +151,10 @@ class TrainingLog:
         self._evaluations("validation", validations)
         self._mark(record.week + 1)
 
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        """One more scalar (a tuning trial's cost), written with the next week's flush."""
+        self.writer.add_scalar(tag, value, step)
+
     def _week(self, record: Any, stats: Mapping[str, float]) -> None:
         step = record.week + 1  # the training weeks done, as the evaluations' after_week
         for field in dataclasses.fields(record):
@@ -177,14 +188,14 @@ class TrainingLog:
             write_json_atomic(self.folder / LOGGED, {"weeks": weeks})
 
     def close(self, final_cost: float | None = None) -> None:
-        """Close the event file; with ``final_cost`` (the reported greedy cost, which the
-        hparams view shows as ``eval/total_cost``'s last value) end the hparams session."""
+        """Close the event file; with ``final_cost`` (the reported cost, which the hparams
+        view shows as the metric's last value) end the hparams session."""
         if self._writer is None:  # nothing was logged
             return
         if self._hparams and final_cost is not None and _finite(final_cost):
             from tensorboardX.summary import hparams as hparams_summary
 
-            _, _, end = hparams_summary(self._hparams, {HPARAM_METRIC: final_cost})
+            _, _, end = hparams_summary(self._hparams, {self.metric: final_cost})
             self.writer.file_writer.add_summary(end)
         self._writer.close()
         self._writer = None

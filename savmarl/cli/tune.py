@@ -67,6 +67,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "--workers", type=positive_int, default=1, help="trials at a time (--backend ray)"
     )
     tune.add_argument("--address", default=None, help="a Ray cluster's address (--backend ray)")
+    tune.add_argument(
+        "--no-tensorboard",
+        dest="tensorboard",
+        action="store_false",
+        help="write no TensorBoard event files (default: OUT/tb/TRIAL/, docs/watching.md)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         weeks=args.weeks, seed=args.seed, sharing=args.sharing, network=args.network,
         decision=args.decision, eval_every=args.eval_every, eval_weeks=args.eval_weeks,
         backend=args.backend, workers=args.workers, address=args.address,
-        actions=args.actions, k=args.k, extra=dict(args.fixed),
+        actions=args.actions, k=args.k, extra=dict(args.fixed), tensorboard=args.tensorboard,
         **{name: getattr(args, name) for name in ("observation", "reward")
            if getattr(args, name) is not None},  # unset: savmarl train's env
     )  # fmt: skip
