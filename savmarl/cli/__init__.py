@@ -14,12 +14,13 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from savmarl.cli import bench, experiment, scenario, simulate, train, tune
+from savmarl.cli import bench, experiment, render, scenario, simulate, train, tune
 from savmarl.cli.args import Parser
 from savmarl.errors import SavmarlError
 
 COMMANDS = {
     "simulate": simulate,
+    "render": render,
     "bench": bench,
     "train": train,
     "scenario": scenario,

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from savmarl.envs.decisions import Decision, decision_mode, decisions_where
+from savmarl.envs.decisions import Decision, HourPlan, decision_mode, decisions_where
 from savmarl.envs.planner import (
     action_mask,
     action_table,
@@ -188,6 +188,8 @@ class FleetCore:
         self.sim = Simulator(scenario, start_hour=config.start_hour)
         self.episode_hours = config.episode_hours
         self.last_metrics: HourMetrics | None = None
+        self.last_plan: HourPlan | None = None
+        """The last step's routing and moves (what `savmarl render` draws); None at reset."""
         self._mask: np.ndarray | None = None
         self._renderer = None
         self.decision: Decision = decision_mode(config.decision)
@@ -233,6 +235,7 @@ class FleetCore:
         self.sim.reset(rng=rng)
         self.episode_hours = episode_hours
         self.last_metrics = None
+        self.last_plan = None
         self._mask = action_mask(self.sim, self.table, self._parked_move)
 
     def require_reset(self, what: str) -> None:
@@ -285,6 +288,7 @@ class FleetCore:
         )
         metrics = sim.step(plan.routing, rebalance=plan.moves)
         self.last_metrics = metrics
+        self.last_plan = plan
         self._mask = action_mask(sim, self.table, self._parked_move)
         info = self.info(plan.illegal)
         return self.hour_reward(metrics), info, self.sim.hour >= self.episode_hours

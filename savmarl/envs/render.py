@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from savmarl.sim.state import STATE_NAMES
 
 STATE_COLOURS = ("#4c72b0", "#dd8452", "#8172b3", "#c44e52", "#55a868")
 WAITING_COLOUR = "#d62728"
+MOVE_COLOUR = "#333333"
 
 
 class Renderer:
@@ -35,6 +37,7 @@ class Renderer:
         self._plt = plt
         self.figure = plt.figure(figsize=(size_px / 100, size_px / 100), dpi=100)
         self.axes = self.figure.add_axes((0.02, 0.08, 0.96, 0.84))
+        self._caption = self.figure.text(0.5, 0.02, "", ha="center", fontsize=8)
         centroids = scenario.centroids_km
         span = np.ptp(centroids, axis=0).max() if scenario.n_zones > 1 else 1.0
         self._offsets = 0.035 * span * np.stack(
@@ -50,12 +53,24 @@ class Renderer:
             for name, colour in zip(STATE_NAMES, STATE_COLOURS, strict=True)
         ] + [Line2D([], [], marker="x", linestyle="", color=WAITING_COLOUR, label="waiting")]
 
-    def draw(self, sim: Simulator, metrics: HourMetrics | None = None) -> np.ndarray | None:
-        """Draw the current state; pixels (H, W, 3) uint8 in ``rgb_array`` mode."""
+    def draw(
+        self,
+        sim: Simulator,
+        metrics: HourMetrics | None = None,
+        moves: np.ndarray | None = None,
+        caption: str | None = None,
+    ) -> np.ndarray | None:
+        """Draw the current state; pixels (H, W, 3) uint8 in ``rgb_array`` mode.
+
+        ``moves``: (n, n) vehicles sent from zone i to zone j in the last hour, drawn as arrows
+        between the centroids, their width by count. ``caption``: a line under the map (the
+        run's KPIs so far)."""
         ax = self.axes
         ax.clear()
         scenario = self.scenario
         xy = scenario.centroids_km
+        if moves is not None:
+            self._arrows(xy, moves)
         spaces = scenario.parking_spaces
         ax.scatter(xy[:, 0], xy[:, 1], s=40 + 400 * spaces / max(spaces.max(), 1),
                    facecolors="none", edgecolors="#999999", linewidths=1.0)  # fmt: skip
@@ -78,12 +93,31 @@ class Renderer:
         if metrics is not None:
             title += f"  served {metrics.served}  reward {metrics.paper_reward:.2f}"
         ax.set_title(title, fontsize=9)
+        if caption is not None:
+            self._caption.set_text(caption)
         self.figure.canvas.draw()
         if self.mode == "human":
             self._plt.pause(0.001)
             return None
         pixels = np.asarray(self.figure.canvas.buffer_rgba())
         return pixels[:, :, :3].copy()
+
+    def _arrows(self, xy: np.ndarray, moves: np.ndarray) -> None:
+        sources, targets = np.nonzero(moves)
+        keep = sources != targets
+        sources, targets = sources[keep], targets[keep]
+        if not len(sources):
+            return
+        counts = moves[sources, targets].astype(float)
+        widths = 0.3 + 2.7 * counts / counts.max()  # the edges, in points: width by count
+        start, delta = xy[sources], xy[targets] - xy[sources]
+        # one quiver call for every arrow: per-arrow patches would cost seconds a frame
+        self.axes.quiver(
+            start[:, 0], start[:, 1], delta[:, 0], delta[:, 1], angles="xy",
+            scale_units="xy", scale=1.0, width=0.003, headwidth=3, headlength=4,
+            color=MOVE_COLOUR,
+            edgecolor=MOVE_COLOUR, linewidths=widths, alpha=0.8, zorder=3,
+        )  # fmt: skip
 
     def close(self) -> None:
         """Close the figure."""
@@ -102,3 +136,21 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: int = 4
         images[0].save(temporary, format="GIF", save_all=True, append_images=images[1:],
                        duration=int(1000 / fps), loop=0)  # fmt: skip
     return path
+
+
+def moves_of(plan: Any, n: int) -> np.ndarray:
+    """(n, n) the vehicles an hour's plan (`savmarl.envs.decisions.HourPlan`) sends between
+    zones: its moves of parked vehicles, or, where it routes freed vehicles to one
+    destination per zone, one for each zone that sends them elsewhere (the kernel does not
+    count them by pair)."""
+    moves = np.zeros((n, n), np.int64)
+    if plan is None:
+        return moves
+    if plan.moves is not None:
+        moves += np.asarray(plan.moves, np.int64)
+    routing = np.asarray(plan.routing)
+    if routing.ndim == 1:
+        zones = np.arange(n)
+        away = (routing >= 0) & (routing != zones)
+        moves[zones[away], routing[away]] += 1
+    return moves
