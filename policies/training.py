@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,7 @@ import numpy as np
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
+from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.policies.checkpoint import (
     check_compatible,
     load_checkpoint,
@@ -29,6 +31,19 @@ from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, mean_c
 from savmarl.policies.seeds import evaluation_seed, training_seeds, validation_seeds, week_seed
 from savmarl.scenario import Scenario
 from savmarl.sim import HourMetrics, summarize
+
+
+def warn_if_never_updates(config: LearnerConfig) -> None:
+    """Warn (once, a `UserWarning`) when the run's ``learning_starts`` exceeds its env steps:
+    a learner that waits for it would end as it started."""
+    total = config.weeks * config.episode_hours
+    if "learning_starts" in ALGORITHMS[config.algorithm].section and config.learning_starts > total:
+        warnings.warn(
+            f"learner.learning_starts={config.learning_starts} exceeds the run's {total} env "
+            f"steps ({config.weeks} weeks of {config.episode_hours} hours): the learner never "
+            "updates its network",
+            stacklevel=3,
+        )
 
 
 def evaluation_due(weeks_done: int, config: LearnerConfig) -> bool:
@@ -89,6 +104,7 @@ def train(
     fleet_env = make_env(scenario, config, env)
     view = _PlannerView(fleet_env)
     learner = learner_for_env(fleet_env, config)
+    warn_if_never_updates(config)
     meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
     evaluations: list[EvalRecord] = []

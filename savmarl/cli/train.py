@@ -44,7 +44,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "when the same command runs again), weeks.csv (training weeks), evaluation.csv (the "
         "greedy policy on the fixed evaluation weeks, every eval_every weeks and at the end), "
         "validation.csv (with learner.validation_weeks: the weeks the reported network is "
-        "chosen on), config.json and tb/ (TensorBoard event files: tensorboard --logdir OUT).",
+        "chosen on), config.json and tb/ (TensorBoard event files: tensorboard --logdir OUT). "
+        "The empty .lock file stays: it is the folder's lock, held only while a run is in it.",
     )
     train.add_argument("algorithm", choices=ALGORITHM_NAMES)
     train.add_argument(
