@@ -80,8 +80,7 @@ class TrainingLog:
         metric: str = HPARAM_METRIC,
     ) -> None:
         self.folder = Path(folder)
-        marker = self.folder / LOGGED
-        self.logged = json.loads(marker.read_text())["weeks"] if marker.exists() else 0
+        self.logged = _logged_weeks(self.folder / LOGGED)
         """Weeks already in the event files (written by an earlier, interrupted process)."""
         self._hparams = flat_hparams(hparams or {})
         self.metric = metric
@@ -199,6 +198,16 @@ class TrainingLog:
             self.writer.file_writer.add_summary(end)
         self._writer.close()
         self._writer = None
+
+
+def _logged_weeks(marker: Path) -> int:
+    """The weeks ``marker`` counts; 0 if it is missing or unreadable (an edited file): the
+    log then repeats weeks rather than stop a training run."""
+    try:
+        weeks = json.loads(marker.read_text(encoding="utf-8"))["weeks"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+    return weeks if isinstance(weeks, int) and weeks >= 0 else 0
 
 
 def _finite(value: Any) -> bool:

@@ -108,3 +108,13 @@ def test_a_resumed_run_logs_each_week_once(tmp_path):
     assert [v for _, v in scalars["train/total_cost"]] == pytest.approx(
         [r.total_cost for r in result.weeks]
     )
+
+
+@pytest.mark.parametrize("text", ["", "{", '{"weeks": "3"}', '{"weeks": -1}', "[]"])
+def test_an_unreadable_week_count_counts_none(tmp_path, text):
+    from savmarl.policies.eventlog import LOGGED, TrainingLog
+
+    (tmp_path / LOGGED).write_text(text)
+    assert TrainingLog(tmp_path).logged == 0
+    (tmp_path / LOGGED).write_text('{"weeks": 3}')
+    assert TrainingLog(tmp_path).logged == 3
