@@ -396,7 +396,9 @@ def test_exp1_quick(tmp_path, run_store):
         "--no-progress",
     )
     assert result.returncode == 0, result.stderr
-    assert result.stderr == ""
+    # one week is under DQN's learning_starts: one note says so, and nothing else is printed
+    notes = result.stderr.splitlines()
+    assert len(notes) == 1 and "note: learner.learning_starts=500 exceeds" in notes[0], notes
     # 2 learners x 2 action spaces, and stay beside them, x 2 seeds
     summary = check_outputs(out, 10, 1, ("learning_curves.png", "component_costs.png"))
     assert [row["algorithm"] for row in summary["study_table"]] == ["dqn", "reinforce"]
