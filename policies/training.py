@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,7 @@ import numpy as np
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
+from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.policies.checkpoint import (
     check_compatible,
     load_checkpoint,
@@ -22,12 +24,26 @@ from savmarl.policies.checkpoint import (
     saved_weeks,
 )
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.eventlog import TrainingLog, learner_stats
 from savmarl.policies.factory import learner_for_env, make_env
 from savmarl.policies.learning import check_finite
 from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, mean_cost
 from savmarl.policies.seeds import evaluation_seed, training_seeds, validation_seeds, week_seed
 from savmarl.scenario import Scenario
 from savmarl.sim import HourMetrics, summarize
+
+
+def warn_if_never_updates(config: LearnerConfig) -> None:
+    """Warn (once, a `UserWarning`) when the run's ``learning_starts`` exceeds its env steps:
+    a learner that waits for it would end as it started."""
+    total = config.weeks * config.episode_hours
+    if "learning_starts" in ALGORITHMS[config.algorithm].section and config.learning_starts > total:
+        warnings.warn(
+            f"learner.learning_starts={config.learning_starts} exceeds the run's {total} env "
+            f"steps ({config.weeks} weeks of {config.episode_hours} hours): the learner never "
+            "updates its network",
+            stacklevel=3,
+        )
 
 
 def evaluation_due(weeks_done: int, config: LearnerConfig) -> bool:
@@ -74,9 +90,13 @@ def train(
     env: EnvConfig | None = None,
     checkpoint: str | os.PathLike | None = None,
     on_week: Callable[[WeekRecord], None] | None = None,
+    log: TrainingLog | None = None,
 ) -> TrainResult:
     """Train for ``config.weeks`` weeks on the env ``env``; resume from ``checkpoint`` if it
     exists.
+
+    ``log`` (a `TrainingLog`) is given each week's record and its learner's counters after
+    the week's checkpoint: it reads what training computed and changes nothing of it.
 
     The checkpoint is rewritten atomically after every week, so an interrupted run resumes
     from its last completed week and ends with exactly the numbers of an uninterrupted one.
@@ -84,6 +104,7 @@ def train(
     fleet_env = make_env(scenario, config, env)
     view = _PlannerView(fleet_env)
     learner = learner_for_env(fleet_env, config)
+    warn_if_never_updates(config)
     meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
     evaluations: list[EvalRecord] = []
@@ -104,6 +125,8 @@ def train(
         else []
     )
     testing = [evaluation_seed(index) for index in range(config.eval_weeks)]
+    if log is not None:
+        log.catch_up(records, evaluations, validations, learner.steps)
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
         hours: list[HourMetrics] = []
@@ -135,6 +158,14 @@ def train(
         if path is not None:
             save_checkpoint(path, config, meta, learner, records, evaluations, validations,
                             selected)  # fmt: skip
+        if log is not None:
+            after = week + 1
+            log.week(
+                record,
+                learner_stats(learner),
+                [r for r in evaluations if r.after_week == after],
+                [r for r in validations if r.after_week == after],
+            )
         if on_week is not None:
             on_week(record)
     chosen = None if selected is None else selected["after_week"]
