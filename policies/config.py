@@ -9,7 +9,15 @@ from typing import Any
 from savmarl.errors import ConfigError
 from savmarl.policies.algorithms import ALGORITHM_NAMES, check_supported
 from savmarl.scenario import HOURS_PER_WEEK
-from savmarl.validation import check_choice, check_flag, check_integer, check_number
+from savmarl.validation import (
+    MAX_SEED,
+    MAX_STEPS,
+    check_choice,
+    check_flag,
+    check_integer,
+    check_memory,
+    check_number,
+)
 from savmarl.vocabulary import NETWORKS, REINFORCE_BASELINES, SHARING
 
 
@@ -103,20 +111,21 @@ class LearnerConfig:
         check_choice("sharing", self.sharing, SHARING)
         if self.device not in ("cpu", "cuda") and not str(self.device).startswith("cuda:"):
             raise ConfigError("device", self.device, "'cpu' or 'cuda'")
-        for name in ("weeks", "episode_hours", "buffer_size", "batch_size", "train_every",
-                     "target_update_every"):  # fmt: skip
-            check_integer(name, getattr(self, name), 1)
-        check_integer("seed", self.seed, 0)
-        check_integer("learning_starts", self.learning_starts, 0)
-        check_integer("eval_every", self.eval_every, 1)
-        check_integer("update_hours", self.update_hours, 1)
-        check_integer("episodes_per_batch", self.episodes_per_batch, 1)
-        check_integer("eval_weeks", self.eval_weeks, 0)
-        check_integer("validation_weeks", self.validation_weeks, 0)
+        # every count within what numpy and torch take and the memory budget allows, so a
+        # value from a flag, --set, a TOML file or a checkpoint fails here, not in an allocation
+        for name, low, high in LIMITS:
+            check_integer(name, getattr(self, name), low, high)
         if not isinstance(self.hidden, tuple) or not self.hidden:
             raise ConfigError("hidden", self.hidden, "a non-empty tuple of layer sizes")
         for size in self.hidden:
-            check_integer("hidden", size, 1)
+            check_integer("hidden", size, 1, MAX_WIDTH)
+        # the hidden layers alone, before the scenario's sizes are known (`check_network_size`
+        # adds the input and output layers); float32 weights, a target copy and Adam's two
+        check_memory(
+            "hidden", self.hidden, 16.0 * sum(a * b for a, b in zip(self.hidden, self.hidden[1:])),
+            "network",
+        )
+        check_memory("buffer_size", self.buffer_size, 16.0 * self.buffer_size, "replay buffer")
         check_number("gamma", self.gamma, 0.0, 1.0)
         check_number("learning_rate", self.learning_rate, 0.0, open_low=True)
         check_number("reward_scale", self.reward_scale, 0.0, open_low=True)
@@ -130,9 +139,6 @@ class LearnerConfig:
 
     def _check_beyond_the_study(self) -> None:
         """The fields of PPO, its graph network and VDN."""
-        for name in ("rollout_hours", "ppo_epochs", "minibatch_size", "graph_layers",
-                     "graph_neighbours"):  # fmt: skip
-            check_integer(name, getattr(self, name), 1)
         check_number("clip_range", self.clip_range, 0.0, open_low=True)
         check_number("gae_lambda", self.gae_lambda, 0.0, 1.0)
         check_number("entropy_coef", self.entropy_coef, 0.0)
@@ -169,6 +175,46 @@ class LearnerConfig:
         if "hidden" in values and isinstance(values["hidden"], list):
             values["hidden"] = tuple(values["hidden"])
         return cls(**values)
+
+
+MAX_WEEKS = 10_000
+"""Training, evaluation and validation weeks at most (as ``--weeks``): a run keeps every week's
+record, and every evaluation week's demand is drawn up front."""
+MAX_WIDTH = 65_536
+"""A hidden layer's width at most; `check_network_size` bounds the whole network."""
+LIMITS = (
+    ("weeks", 1, MAX_WEEKS),
+    ("episode_hours", 1, HOURS_PER_WEEK * MAX_WEEKS),
+    ("seed", 0, MAX_SEED),
+    ("buffer_size", 1, MAX_STEPS),
+    ("batch_size", 1, 10**6),
+    ("learning_starts", 0, MAX_STEPS),
+    ("train_every", 1, MAX_STEPS),
+    ("target_update_every", 1, MAX_STEPS),
+    ("eval_every", 1, MAX_WEEKS),
+    ("eval_weeks", 0, MAX_WEEKS),
+    ("validation_weeks", 0, MAX_WEEKS),
+    ("update_hours", 1, HOURS_PER_WEEK * MAX_WEEKS),
+    ("episodes_per_batch", 1, MAX_WEEKS),
+    ("rollout_hours", 1, HOURS_PER_WEEK * MAX_WEEKS),
+    ("ppo_epochs", 1, 10_000),
+    ("minibatch_size", 1, 10**6),
+    ("graph_layers", 1, 100),
+    ("graph_neighbours", 1, 500),
+)
+"""Each integer field's range (low, high): within int64 and the memory budget (see
+docs/reliability.md)."""
+
+
+def check_network_size(
+    config: LearnerConfig, inputs: int, outputs: int, copies: int = 1, *, error=ConfigError
+) -> None:
+    """Refuse ``copies`` networks of ``inputs`` -> ``config.hidden`` -> ``outputs`` whose
+    float32 weights, target copy and Adam moments exceed the memory budget, before any is
+    built."""
+    widths = (inputs, *config.hidden, outputs)
+    weights = copies * sum(a * b + b for a, b in zip(widths, widths[1:]))
+    check_memory("hidden", config.hidden, 16.0 * weights, "network", error=error)
 
 
 ADDED_LATER = {"validation_weeks": 0}

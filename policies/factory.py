@@ -10,10 +10,11 @@ from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
 from savmarl.policies.algorithms import check_supported
-from savmarl.policies.config import LearnerConfig
+from savmarl.policies.config import LearnerConfig, check_network_size
 from savmarl.policies.learning import Learner
 from savmarl.policies.settings import LEARNING_ENV
 from savmarl.scenario import Scenario
+from savmarl.validation import check_memory
 
 
 def make_env(
@@ -54,10 +55,28 @@ def make_learner(
     entry = check_supported(
         config.algorithm, decision=decision, sharing=config.sharing, network=config.network
     )
+    check_learner_size(n_zones, n_actions, config, state_dim)
     return entry.learner_class().build(
         n_zones, n_actions, config, state_dim=state_dim, stay=stay, decision=decision,
         scenario=scenario,
     )  # fmt: skip
+
+
+def check_learner_size(
+    n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None
+) -> None:
+    """Refuse, before anything is allocated, a learner whose network or replay buffer for
+    this city would exceed the memory budget (a `ConfigError` naming the field)."""
+    state_dim = 3 * n_zones if state_dim is None else state_dim
+    copies = n_zones if config.sharing == "independent" else 1
+    # an upper bound over the learners: a zone's one-hot beside the state, every zone's actions
+    check_network_size(config, state_dim + n_zones, n_zones * n_actions, copies)
+    if config.algorithm in ("dqn", "ddqn", "vdn"):
+        per_step = 8 * state_dim + 8 * n_zones + 4 + n_zones * n_actions
+        check_memory(
+            "buffer_size", config.buffer_size, float(config.buffer_size) * per_step,
+            "replay buffer for this city",
+        )  # fmt: skip
 
 
 def learner_for_env(

@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from savmarl.envs.core import EnvConfig
-from savmarl.errors import ConfigError, SavmarlError
+from savmarl.errors import ConfigError, SavmarlError, short_text
+from savmarl.io import parse_toml, read_bounded
 from savmarl.policies.config import LearnerConfig
 
 LEARNING_ENV = EnvConfig(observation="extended", reward="cost_per_vehicle")
@@ -158,7 +159,7 @@ def coerce(section: str, name: str, value: Any, source: str) -> Any:
 def parse_value(text: str) -> Any:
     """A ``--set`` value: a TOML value, or the text itself where it is not one."""
     try:
-        return tomllib.loads(f"value = {text}")["value"]
+        return parse_toml(f"value = {text}", f"--set value {short_text(text)}")["value"]
     except tomllib.TOMLDecodeError:
         return text
 
@@ -186,8 +187,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     """A TOML file's table; a missing or malformed file is one `SavmarlError`."""
     path = Path(path)
     try:
-        with open(path, "rb") as handle:
-            return tomllib.load(handle)
+        return parse_toml(read_bounded(path, "--config").decode("utf-8"), f"--config {path}")
     except FileNotFoundError:
         raise SavmarlError(
             f"--config {path}: no such file, nor a shipped configuration "

@@ -310,3 +310,67 @@ def write_csv_atomic(
     writer.writerow(header)
     writer.writerows(rows)
     return write_atomic(path, buffer.getvalue())
+
+
+# --- bounded reading: what savmarl opens is a plain file of checked size and depth -----------
+
+MAX_TEXT_BYTES = 16 * 2**20
+"""A TOML or JSON file savmarl reads (a config, a manifest, a study's record) at most: 16 MiB."""
+MAX_NESTING = 64
+"""Lists and tables inside one another in a TOML or JSON value at most."""
+
+
+def check_regular_file(path: str | os.PathLike, what: str) -> os.stat_result:
+    """``path``'s status where it is a plain file. A folder raises `IsADirectoryError`, a
+    missing file `FileNotFoundError`; a FIFO, device or socket (which would block a read or
+    never end) is a `SavmarlError` naming ``what`` and the path."""
+    import stat
+
+    status = os.stat(path)
+    if stat.S_ISDIR(status.st_mode):
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    if not stat.S_ISREG(status.st_mode):
+        raise SavmarlError(
+            f"{what} {path}: not a regular file (a FIFO, device or socket); savmarl reads only "
+            "plain files"
+        )
+    return status
+
+
+def read_bounded(path: str | os.PathLike, what: str, limit: int = MAX_TEXT_BYTES) -> bytes:
+    """A plain file's bytes, refused (a `SavmarlError` naming ``what``) beyond ``limit``."""
+    check_regular_file(path, what)
+    with open(path, "rb") as handle:
+        data = handle.read(limit + 1)
+    if len(data) > limit:
+        raise SavmarlError(f"{what} {path}: larger than {limit} bytes, the limit for such a file")
+    return data
+
+
+def nesting_depth(value: Any, limit: int = MAX_NESTING) -> int:
+    """How deep lists and dicts nest in ``value``, counted without recursion up to ``limit + 1``."""
+    deepest = 0
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (list, tuple, dict)):
+            depth += 1
+            deepest = max(deepest, depth)
+            if depth > limit:
+                return depth
+            stack.extend((v, depth) for v in (item.values() if isinstance(item, dict) else item))
+    return deepest
+
+
+def parse_toml(text: str, what: str) -> dict[str, Any]:
+    """A TOML text's table, nested at most `MAX_NESTING` deep. A value nested too deep for the
+    parser is a `SavmarlError` naming ``what``; `tomllib.TOMLDecodeError` passes through."""
+    import tomllib
+
+    try:
+        table = tomllib.loads(text)
+    except RecursionError:
+        table = None
+    if table is None or nesting_depth(table) > MAX_NESTING:
+        raise SavmarlError(f"{what}: values nested more than {MAX_NESTING} deep")
+    return table

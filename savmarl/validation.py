@@ -114,3 +114,52 @@ def check_flag(name: str, value: Any, *, error: ErrorFactory = ConfigError) -> b
     if not isinstance(value, bool):
         raise error(name, value, "True or False")
     return value
+
+
+# --- the memory budget and the limits derived from it -----------------------------------
+
+MEMORY_BUDGET_VARIABLE = "SAVMARL_MEMORY_BUDGET"
+"""The environment variable that sets the memory budget, in bytes (``4e9``, ``8GB``, ``512MB``)."""
+DEFAULT_MEMORY_BUDGET = 4 * 10**9
+"""Bytes one array, network, buffer or file savmarl allocates may take unless told otherwise:
+sizes declared by a config, checkpoint or scenario are checked against it before allocating."""
+MAX_SEED = 2**32 - 1
+"""The largest seed numpy's legacy seeding takes."""
+MAX_STEPS = 2**53
+"""The largest step count a config may name: exact as a float, well inside int64."""
+_UNITS = {"": 1, "B": 1, "KB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12,
+          "KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40}  # fmt: skip
+
+
+def memory_budget() -> int:
+    """The memory budget in bytes: `MEMORY_BUDGET_VARIABLE` where it is set, else the default.
+
+    A value that is not a positive size is a `ConfigError` naming the variable."""
+    import os
+    import re
+
+    text = os.environ.get(MEMORY_BUDGET_VARIABLE)
+    if text is None or not text.strip():
+        return DEFAULT_MEMORY_BUDGET
+    found = re.fullmatch(r"\s*(\d+(?:\.\d+)?(?:[eE]\d{1,2})?)\s*([A-Za-z]*)\s*", text)
+    unit = found and _UNITS.get(found.group(2).upper())
+    if not found or unit is None or not 1e6 <= float(found.group(1)) * unit <= 1e15:
+        raise ConfigError(
+            MEMORY_BUDGET_VARIABLE, text, "a size from 1MB to 1PB, such as 4e9, 8GB or 512MiB"
+        )
+    return int(float(found.group(1)) * unit)
+
+
+def check_memory(
+    name: str, value: Any, nbytes: float, what: str, *, error: ErrorFactory = ConfigError
+) -> None:
+    """Refuse ``value`` of field ``name`` where what it asks for (``what``, ``nbytes``) is over
+    the memory budget, before anything of that size is allocated."""
+    budget = memory_budget()
+    if nbytes > budget:
+        raise error(
+            name,
+            value,
+            f"a size whose {what} fits the memory budget ({nbytes:.3g} bytes asked, "
+            f"{budget:.3g} allowed; set {MEMORY_BUDGET_VARIABLE} to change it)",
+        )
