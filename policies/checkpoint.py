@@ -20,14 +20,14 @@ import torch
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import observation_size, stay_actions
-from savmarl.errors import ConfigError, SavmarlError, error_cause
-from savmarl.io import atomic_output, make_folder
+from savmarl.errors import ConfigError, SavmarlError, error_cause, short
+from savmarl.io import atomic_output, check_regular_file, make_folder
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.factory import make_learner
 from savmarl.policies.learning import Learner
 from savmarl.policies.records import EvalRecord, WeekRecord
 from savmarl.scenario import Scenario
-from savmarl.validation import check_choice
+from savmarl.validation import check_choice, check_memory
 from savmarl.vocabulary import DECISIONS, OBSERVATIONS
 
 CHECKPOINT_FORMAT = 1
@@ -106,8 +106,11 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     """
     path = Path(path)
     try:
+        check_archive(path)
         with torch.serialization.safe_globals(list(CHECKPOINT_GLOBALS)):
             saved = torch.load(path, map_location="cpu", weights_only=True)
+    except SavmarlError:
+        raise
     except FileNotFoundError:
         raise SavmarlError(f"checkpoint {path}: no such file") from None
     except IsADirectoryError:
@@ -115,7 +118,8 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     except OSError as error:
         raise SavmarlError(f"checkpoint {path}: {error.strerror or error}") from None
     except pickle.UnpicklingError as error:
-        found = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(error))
+        # torch words it "Unsupported global: GLOBAL x" or "unsupported GLOBAL x whose module"
+        found = re.search(r"GLOBAL ([\w.]+)", str(error))
         if found is None:
             raise SavmarlError(f"checkpoint {path}: unreadable (UnpicklingError)") from None
         raise SavmarlError(
@@ -128,6 +132,35 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
         raise SavmarlError(f"checkpoint {path}: not a savmarl checkpoint of format 1")
     _check_structure(path, saved)
     return saved
+
+
+def check_archive(path: Path) -> None:
+    """Refuse, before torch reads a byte of it, a checkpoint that is not a plain file (a FIFO
+    would block forever), is larger than the memory budget, or whose zip members are
+    compressed (torch writes them stored; a compressed one could expand without bound) or
+    declare more bytes than the budget. A file that is not a zip is left for torch to refuse."""
+    import zipfile
+
+    status = check_regular_file(path, "checkpoint")
+    check_memory("checkpoint", str(path), float(status.st_size), "file", error=_checkpoint_error)
+    if not zipfile.is_zipfile(path):
+        return
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive.infolist()
+    except (zipfile.BadZipFile, ValueError, EOFError):
+        return  # torch reports the damage
+    if any(m.compress_type != zipfile.ZIP_STORED for m in members):
+        raise SavmarlError(
+            f"checkpoint {path}: refused: it holds compressed members (savmarl writes "
+            "checkpoints uncompressed, and a compressed member could expand without bound)"
+        )
+    declared = float(sum(m.file_size for m in members))
+    check_memory("checkpoint", str(path), declared, "contents", error=_checkpoint_error)
+
+
+def _checkpoint_error(field: str, value: Any, expected: str) -> SavmarlError:
+    return SavmarlError(f"{field} {value}: expected {expected}")
 
 
 def _check_structure(path: Path, saved: dict[str, Any]) -> None:
@@ -205,6 +238,24 @@ def _record_label(key: str, row: int) -> str:
     return f"week {row}" if key == "weeks" else f"{key} row {row}"
 
 
+def check_saved_weeks(path: str | os.PathLike, saved: dict[str, Any], weeks: int) -> None:
+    """A checkpoint's week records are weeks 0, 1, ... in order and no more than the run's
+    ``weeks``: anything else did not come from this run, and resuming it would write a
+    wrong ``weeks.csv``."""
+    rows = saved["weeks"]
+    if len(rows) > weeks:
+        raise SavmarlError(
+            f"checkpoint {path}: holds {len(rows)} finished weeks, more than the {weeks} this run "
+            "trains: it is not this run's"
+        )
+    for index, record in enumerate(rows):
+        if record.get("week") != index:
+            raise SavmarlError(
+                f"checkpoint {path}: {_record_label('weeks', index)} is numbered "
+                f"{short(record.get('week'))}, expected {index} (weeks in order from 0)"
+            )
+
+
 def saved_weeks(path: str | os.PathLike, saved: dict[str, Any]) -> list[WeekRecord]:
     """The week records of a checkpoint; a KPI added since it was written takes its default."""
     return [
@@ -278,6 +329,7 @@ def check_compatible(
     """A checkpoint resumes only the run that wrote it: same config, scenario and actions."""
     old = saved["config"]
     new = config.as_dict()
+    check_saved_weeks(path, saved, config.weeks)
     for key in sorted(set(old) | set(new)):
         if old.get(key) != new.get(key):
             raise ConfigError(
@@ -306,6 +358,17 @@ def check_compatible(
             )  # fmt: skip
 
 
+def saved_config(path: str | os.PathLike, saved: dict[str, Any]) -> LearnerConfig:
+    """A checkpoint's learner config, checked like any other (ranges and the memory budget),
+    on the CPU; a bad one is one `SavmarlError` naming the file."""
+    try:
+        return LearnerConfig.from_dict({**saved["config"], "device": "cpu"})
+    except ConfigError as error:
+        raise SavmarlError(f"checkpoint {path}: config {error}") from None
+    except TypeError as error:  # a field of the wrong kind the checks cannot compare
+        raise SavmarlError(f"checkpoint {path}: config unreadable ({error_cause(error)})") from None
+
+
 def load_trained(
     path: str | os.PathLike | None, algorithm: str, context_table: np.ndarray, scenario: Scenario
 ) -> tuple[Learner, str, str]:
@@ -321,7 +384,7 @@ def load_trained(
             "checkpoint", None, f"a checkpoint path for policy {algorithm!r} (savmarl train)"
         )
     saved = load_checkpoint(path)
-    config = LearnerConfig.from_dict({**saved["config"], "device": "cpu"})
+    config = saved_config(path, saved)
     if config.algorithm != algorithm:
         raise ConfigError(
             "checkpoint", str(path), f"a {algorithm} checkpoint, not {config.algorithm}"
@@ -337,10 +400,13 @@ def load_trained(
     # checkpoints from before the Box decisions were trained on "destination"
     decision = saved.get("decision", "destination")
     check_choice("decision", decision, DECISIONS)
-    learner = make_learner(
-        n, width, config, observation_size(n, observation), stay_actions(context_table),
-        decision=decision, scenario=scenario,
-    )  # fmt: skip
+    try:
+        learner = make_learner(
+            n, width, config, observation_size(n, observation), stay_actions(context_table),
+            decision=decision, scenario=scenario,
+        )  # fmt: skip
+    except ConfigError as error:  # its network is beyond the memory budget
+        raise SavmarlError(f"checkpoint {path}: config {error}") from None
     restore_learner(path, saved, learner)
     use_selected_network(path, saved, learner)
     learner.network.eval()

@@ -122,7 +122,9 @@ class LearnerConfig:
         # the hidden layers alone, before the scenario's sizes are known (`check_network_size`
         # adds the input and output layers); float32 weights, a target copy and Adam's two
         check_memory(
-            "hidden", self.hidden, 16.0 * sum(a * b for a, b in zip(self.hidden, self.hidden[1:])),
+            "hidden",
+            self.hidden,
+            16.0 * sum(a * b for a, b in zip(self.hidden, self.hidden[1:], strict=False)),
             "network",
         )
         check_memory("buffer_size", self.buffer_size, 16.0 * self.buffer_size, "replay buffer")
@@ -213,7 +215,7 @@ def check_network_size(
     float32 weights, target copy and Adam moments exceed the memory budget, before any is
     built."""
     widths = (inputs, *config.hidden, outputs)
-    weights = copies * sum(a * b + b for a, b in zip(widths, widths[1:]))
+    weights = copies * sum(a * b + b for a, b in zip(widths, widths[1:], strict=False))
     check_memory("hidden", config.hidden, 16.0 * weights, "network", error=error)
 
 

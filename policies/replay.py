@@ -93,6 +93,11 @@ class ReplayBuffer:
                 )
             if value.dtype.kind == "f" and not np.isfinite(value).all():
                 raise ValueError(f"replay buffer {name} holds NaN or infinite values")
+            # an index out of range would fail deep in a later update, far from the file
+            high = {"actions": self.next_masks.shape[-1] - 1, "next_masks": 1}.get(name)
+            if high is not None and value.size and (value.min() < 0 or value.max() > high):
+                bad = value[(value < 0) | (value > high)].flat[0]
+                raise ValueError(f"replay buffer {name} holds {bad}, expected values in 0..{high}")
             arrays[name] = value
         for name, value in arrays.items():
             getattr(self, name)[:size] = value

@@ -178,10 +178,11 @@ def check_resumable(
     known to be allowed.
     """
     path = Path(path)
+    # the env's own checks (--k beyond the zones, say) come before any file is written too
+    fleet_env = make_env(scenario, config, env)
     if not path.exists():
         return []
     saved = load_checkpoint(path)
-    fleet_env = make_env(scenario, config, env)
     check_compatible(path, saved, config, run_meta(scenario, fleet_env.config))
     restore_learner(path, saved, learner_for_env(fleet_env, config))
     return saved_weeks(path, saved)

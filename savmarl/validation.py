@@ -143,9 +143,9 @@ def memory_budget() -> int:
         return DEFAULT_MEMORY_BUDGET
     found = re.fullmatch(r"\s*(\d+(?:\.\d+)?(?:[eE]\d{1,2})?)\s*([A-Za-z]*)\s*", text)
     unit = found and _UNITS.get(found.group(2).upper())
-    if not found or unit is None or not 1e6 <= float(found.group(1)) * unit <= 1e15:
+    if not found or unit is None or not 1e5 <= float(found.group(1)) * unit <= 1e15:
         raise ConfigError(
-            MEMORY_BUDGET_VARIABLE, text, "a size from 1MB to 1PB, such as 4e9, 8GB or 512MiB"
+            MEMORY_BUDGET_VARIABLE, text, "a size from 100KB to 1PB, such as 4e9, 8GB or 512MiB"
         )
     return int(float(found.group(1)) * unit)
 

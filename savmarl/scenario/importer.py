@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ScenarioError
-from savmarl.io import check_not_inside
+from savmarl.io import check_not_inside, parse_toml, read_bounded
 from savmarl.scenario.folder import save_scenario
 from savmarl.scenario.model import (
     DAY_NAMES,
@@ -128,7 +128,7 @@ class ImportOptions:
         """Options from a TOML file of ``key = value`` lines, then ``overrides`` (not None)."""
         source = str(path)
         try:
-            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+            data = parse_toml(read_bounded(path, "config").decode("utf-8"), source)
         except (OSError, UnicodeDecodeError) as error:
             raise ScenarioError(
                 "config", str(error), "a readable TOML file", source=source

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ScenarioError
-from savmarl.validation import check_integer, is_integer, is_number
+from savmarl.validation import check_integer, is_integer, is_number, memory_budget
 
 HOURS_PER_DAY = 24
 HOURS_PER_WEEK = 168
@@ -32,6 +32,23 @@ MAX_ZONES = 500
 """The most zones a scenario may have. Its demand array alone is 168 x n x n floats (336 MB at
 500 zones), and the simulator keeps more of that size, so a file declaring more zones is
 refused before anything that size is allocated (docs/reliability.md)."""
+MAX_AMOUNT = 1e6
+"""The largest distance (km), time (minutes), price ($) or value of time ($/h) a scenario may
+hold, the importer's caps: with every value below it and demand below `MAX_TRIPS_PER_HOUR`, no
+cost can overflow to infinity."""
+MAX_SIGMA = 10.0
+"""The largest log-space spread of a lognormal value of time (as ``--vot-sigma``)."""
+BYTES_PER_VEHICLE = 512
+"""What the simulator keeps per vehicle, with room for its events: the fleet limit is the
+memory budget over this (`max_fleet`)."""
+
+
+def max_fleet() -> int:
+    """The largest fleet a scenario may have: the memory budget over `BYTES_PER_VEHICLE` (7.8
+    million vehicles at the default 4 GB), and never above `MAX_COUNT`."""
+    return min(MAX_COUNT, memory_budget() // BYTES_PER_VEHICLE)
+
+
 MAX_TRIPS_PER_HOUR = 1e6
 """The most trip requests per hour a scenario may expect, for one zone pair and for the whole
 city: about 20 times New York's taxi peak, far below what overflows a Poisson draw."""
@@ -54,8 +71,8 @@ class ValueOfTime:
             raise ScenarioError(
                 "value_of_time.distribution", self.distribution, "'lognormal' or 'fixed'"
             )
-        _check_scalar("value_of_time.median", self.median, positive=True)
-        _check_scalar("value_of_time.sigma", self.sigma)
+        _check_scalar("value_of_time.median", self.median, positive=True, high=MAX_AMOUNT)
+        _check_scalar("value_of_time.sigma", self.sigma, high=MAX_SIGMA)
         if self.distribution == "fixed" and self.sigma != 0:
             raise ScenarioError("value_of_time.sigma", self.sigma, "0 for a fixed value of time")
 
@@ -83,12 +100,16 @@ def first_true(mask: np.ndarray) -> tuple[int, ...] | None:
     return tuple(int(i) for i in np.unravel_index(k, mask.shape))
 
 
-def _check_scalar(name: str, value: Any, *, positive: bool = False) -> float:
+def _check_scalar(
+    name: str, value: Any, *, positive: bool = False, high: float = math.inf
+) -> float:
     if not is_number(value):
         raise ScenarioError(name, value, "a number")
     value = float(value)
     if not math.isfinite(value):
         raise ScenarioError(name, value, "a finite number")
+    if value > high:  # a finite value this large would make the costs overflow to infinity
+        raise ScenarioError(name, value, f"a number at most {high:g}")
     if positive and value <= 0:
         raise ScenarioError(name, value, "a number > 0")
     if value < 0:
@@ -104,8 +125,10 @@ def _check_array(
     integer: bool = False,
     positive: bool = False,
     any_sign: bool = False,
+    high: float = math.inf,
 ) -> np.ndarray:
-    """Convert ``value`` to a read-only array of ``shape`` and check its entries."""
+    """Convert ``value`` to a read-only array of ``shape`` and check its entries (each at most
+    ``high`` in size)."""
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -117,6 +140,13 @@ def _check_array(
         index = first_true(~finite)
         raise ScenarioError(name, float(array[index]), "finite numbers", row=_row(index))
     del finite
+    if not math.isinf(high):
+        over = np.abs(array) > high
+        if over.any():
+            index = first_true(over)
+            raise ScenarioError(name, float(array[index]), f"numbers at most {high:g}",
+                                row=_row(index))  # fmt: skip
+        del over
     bad = array <= 0 if positive else array < 0
     if not any_sign and bad.any():
         index = first_true(bad)
@@ -237,14 +267,24 @@ class Scenario:
                 raise ScenarioError("zone_names", zone_name, "a non-empty string", row=i)
         set_("zone_names", names)
 
-        set_("centroids_km", _check_array("centroids_km", self.centroids_km, (n, 2), any_sign=True))
+        centroids = _check_array(
+            "centroids_km", self.centroids_km, (n, 2), any_sign=True, high=MAX_AMOUNT
+        )
+        set_("centroids_km", centroids)
         set_(
             "travel_time_min",
             _check_array(
-                "travel_time_min", self.travel_time_min, (HOURS_PER_DAY, n, n), positive=True
+                "travel_time_min",
+                self.travel_time_min,
+                (HOURS_PER_DAY, n, n),
+                positive=True,
+                high=MAX_AMOUNT,
             ),
         )
-        set_("distance_km", _check_array("distance_km", self.distance_km, (n, n), positive=True))
+        distances = _check_array(
+            "distance_km", self.distance_km, (n, n), positive=True, high=MAX_AMOUNT
+        )
+        set_("distance_km", distances)
         demand = _check_array("demand_per_hour", self.demand_per_hour, (HOURS_PER_WEEK, n, n))
         _check_demand_bounds(demand)
         set_("demand_per_hour", demand)
@@ -254,12 +294,17 @@ class Scenario:
         )
         set_(
             "parking_fee_per_hour",
-            _check_array("parking_fee_per_hour", self.parking_fee_per_hour, (n,)),
+            _check_array("parking_fee_per_hour", self.parking_fee_per_hour, (n,), high=MAX_AMOUNT),
         )
         if isinstance(self.fleet_size, bool) or not isinstance(self.fleet_size, (int, np.integer)):
             raise ScenarioError("fleet_size", self.fleet_size, "an integer")
         if self.fleet_size < 1:
             raise ScenarioError("fleet_size", self.fleet_size, "an integer >= 1")
+        if self.fleet_size > max_fleet():
+            raise ScenarioError(
+                "fleet_size", self.fleet_size, f"at most {max_fleet()} vehicles (the memory "
+                f"budget over {BYTES_PER_VEHICLE} bytes a vehicle; SAVMARL_MEMORY_BUDGET)",
+            )  # fmt: skip
         set_("fleet_size", int(self.fleet_size))
         initial = _check_array("initial_vehicles", self.initial_vehicles, (n,), integer=True)
         set_("initial_vehicles", initial)
@@ -282,8 +327,14 @@ class Scenario:
         # so an idle vehicle always finds a space somewhere
         if not isinstance(self.value_of_time, ValueOfTime):
             raise ScenarioError("value_of_time", self.value_of_time, "a ValueOfTime")
-        set_("energy_cost_per_km", _check_scalar("energy_cost_per_km", self.energy_cost_per_km))
-        set_("max_wait_min", _check_scalar("max_wait_min", self.max_wait_min, positive=True))
+        set_(
+            "energy_cost_per_km",
+            _check_scalar("energy_cost_per_km", self.energy_cost_per_km, high=MAX_AMOUNT),
+        )
+        set_(
+            "max_wait_min",
+            _check_scalar("max_wait_min", self.max_wait_min, positive=True, high=MAX_AMOUNT),
+        )
         radius = self.max_pickup_min
         if not is_number(radius) or math.isnan(radius) or radius <= 0:
             raise ScenarioError("max_pickup_min", radius, "a number of minutes > 0, or inf")

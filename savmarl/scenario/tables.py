@@ -9,21 +9,43 @@ import csv
 import gzip
 import io
 import math
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
 from savmarl.errors import ScenarioError
+from savmarl.io import check_regular_file
 from savmarl.scenario.model import MAX_COUNT
+from savmarl.validation import memory_budget
 
 
-def read_text(path: Path, what: str) -> str:
-    """A text file's contents (UTF-8, with or without a BOM; ``.gz`` files decompressed)."""
+def text_limit() -> int:
+    """The most bytes a scenario table may hold, decompressed: a quarter of the memory budget
+    (its text, as bytes and decoded, and what is parsed from it must fit)."""
+    return memory_budget() // 4
+
+
+def read_text(path: Path, what: str, limit: int | None = None) -> str:
+    """A text file's contents (UTF-8, with or without a BOM; ``.gz`` files decompressed), at
+    most ``limit`` bytes decompressed (default `text_limit`): a gzip bomb is refused as its
+    output passes the limit, not after."""
+    limit = text_limit() if limit is None else limit
     if not path.is_file():
         raise ScenarioError("file", str(path), f"the {what} file {path.name}", source=str(path))
     try:
-        data = path.read_bytes()
-        if path.suffix == ".gz":
-            data = gzip.decompress(data)
+        check_regular_file(path, what)
+        with open(path, "rb") as raw:
+            if path.suffix == ".gz":
+                with gzip.GzipFile(fileobj=raw) as handle:
+                    data = handle.read(limit + 1)
+            else:
+                data = raw.read(limit + 1)
+        if len(data) > limit:
+            raise ScenarioError(
+                "file", f"over {limit} bytes{' decompressed' if path.suffix == '.gz' else ''}",
+                f"a {what} file of at most {limit} bytes (a quarter of the memory budget, "
+                "SAVMARL_MEMORY_BUDGET)", source=str(path),
+            )  # fmt: skip
         return data.decode("utf-8-sig")  # spreadsheets often write a BOM
     except UnicodeDecodeError as error:
         raise ScenarioError(
@@ -103,8 +125,11 @@ def check_header(
     """Every header name is one of ``columns``, given once; every required column is there."""
     for name in header:
         if name not in columns:
+            # a header that is no column name at all may be another file's first line (a
+            # hard link to a system file): it is not echoed
+            plausible = re.fullmatch(r"[A-Za-z_][A-Za-z0-9_ ]{0,40}", name) is not None
             raise ScenarioError(
-                name,
+                name if plausible else "header",
                 "an unknown column",
                 f"only the columns {', '.join(columns)} (units are fixed by the column names)",
                 source=source,
@@ -117,12 +142,20 @@ def check_header(
             raise ScenarioError(name, "a missing column", "this column", source=source, row=line)
 
 
+NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+"""A decimal number as a cell holds it: no underscores (Python's float reads ``0_5`` as 5),
+hex, ``inf`` or ``nan``."""
+
+
 def number(text: str, column: str, source: str, line: int) -> float:
-    """A number cell."""
-    try:
-        return float(text.strip())
-    except ValueError:
-        raise ScenarioError(column, text, "a number", source=source, row=line) from None
+    """A number cell, parsed strictly (`NUMBER`)."""
+    cell = text.strip()
+    if NUMBER.fullmatch(cell) is None:
+        raise ScenarioError(
+            column, text, "a decimal number (digits, a point, an exponent)", source=source,
+            row=line,
+        )  # fmt: skip
+    return float(cell)
 
 
 def count(text: str, column: str, source: str, line: int) -> float:
@@ -144,8 +177,8 @@ def check_new_zone_id(zone_id: int, seen: dict[int, int], source: str, line: int
 
 
 def zone_id(text: str, column: str, source: str, line: int) -> int:
-    """An integer zone-id cell."""
-    try:
-        return int(text.strip())
-    except ValueError:
-        raise ScenarioError(column, text, "an integer zone id", source=source, row=line) from None
+    """An integer zone-id cell: decimal digits only (``int`` would read ``1_0`` as 10)."""
+    cell = text.strip()
+    if re.fullmatch(r"[+-]?\d{1,18}", cell) is None:
+        raise ScenarioError(column, text, "an integer zone id", source=source, row=line)
+    return int(cell)

@@ -23,6 +23,7 @@ import numpy as np
 
 import savmarl.scenario.tables as tables
 from savmarl.errors import ScenarioError
+from savmarl.io import MAX_TEXT_BYTES, parse_toml
 from savmarl.scenario.folder.layout import (
     ALL_HOURS,
     ARRAY_FORMS,
@@ -130,7 +131,7 @@ def _forbid(path: Path, manifest_path: Path, form: str) -> None:
 def _read_manifest(path: Path) -> dict[str, Any]:
     source = str(path)
     try:
-        manifest = tomllib.loads(tables.read_text(path, "manifest"))
+        manifest = parse_toml(tables.read_text(path, "manifest", MAX_TEXT_BYTES), source)
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError("toml", str(error), "valid TOML", source=source) from None
     # unknown keys first: a misspelt key is also a missing one, and the typo is the news
