@@ -28,14 +28,17 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ScenarioError
-from savmarl.io import check_not_inside, parse_toml, read_bounded
+from savmarl.io import MAX_TEXT_BYTES, check_not_inside, parse_toml, read_bounded
 from savmarl.scenario.folder import save_scenario
 from savmarl.scenario.model import (
     DAY_NAMES,
     HOURS_PER_DAY,
     HOURS_PER_WEEK,
+    MAX_COUNT,
+    MAX_ZONES,
     Scenario,
     ValueOfTime,
+    max_fleet,
     proportional_placement,
 )
 from savmarl.scenario.tables import check_new_zone_id, csv_rows
@@ -155,14 +158,31 @@ class ImportOptions:
                 raise ScenarioError(name, value, "a number", source=source)
             if not (math.isfinite(value) and value > 0):
                 raise ScenarioError(name, value, "a finite number > 0", source=source)
+            if value > OPTION_CAPS[name]:  # as the command's flags cap them
+                raise ScenarioError(
+                    name, value, f"a number at most {OPTION_CAPS[name]:g}", source=source
+                )
         if self.detour_factor < 1:
             raise ScenarioError("detour_factor", self.detour_factor, "a number >= 1", source=source)
         for name in ("fleet_size", "parking_spaces"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
                 raise ScenarioError(name, value, "an integer", source=source)
+            high = max_fleet() if name == "fleet_size" else MAX_COUNT
+            if value is not None and not 0 <= value <= high:
+                raise ScenarioError(name, value, f"an integer in 0..{high}", source=source)
         if self.name is not None and (not isinstance(self.name, str) or not self.name.strip()):
             raise ScenarioError("name", self.name, "a non-empty string", source=source)
+
+
+OPTION_CAPS = {
+    "fallback_speed_kmh": 1000.0,
+    "detour_factor": 10.0,
+    "spaces_per_vehicle": 1000.0,
+    "fleet_per_peak_vehicle_hour": 1000.0,
+}
+"""The largest value of each estimate's parameter (``--fallback-speed-kmh`` and
+``--detour-factor`` as the flags cap them)."""
 
 
 # ====================================================================================== report
@@ -261,7 +281,14 @@ def read_zone_table(path: str | os.PathLike[str]) -> ZoneTable:
     """
     path = Path(path)
     source = str(path)
-    rows = list(csv_rows(path, ZONE_TABLE_COLUMNS, required=("id", "name")))
+    # a zone table is small: its text is capped, and its rows counted before any array of
+    # their number squared is allocated
+    rows = list(csv_rows(path, ZONE_TABLE_COLUMNS, required=("id", "name"), limit=MAX_TEXT_BYTES))
+    if len(rows) > MAX_ZONES:
+        raise ScenarioError(
+            "id", f"{len(rows)} zones", f"at most {MAX_ZONES} zone rows (docs/reliability.md)",
+            source=source, row=rows[MAX_ZONES][0],
+        )  # fmt: skip
     header = rows[0][1] if rows else {}
     columns = set(header)
     xy, latlon = {"x_km", "y_km"} <= columns, {"lat", "lon"} <= columns
@@ -491,7 +518,14 @@ def _fleet(options: ImportOptions, demand: np.ndarray, travel_time: np.ndarray) 
         day = slice(start, start + HOURS_PER_DAY)
         busy[day] = (demand[day] * travel_time).sum(axis=(1, 2))
     busy /= 60.0
-    fleet = max(1, math.ceil(options.fleet_per_peak_vehicle_hour * busy.max()))
+    wanted = options.fleet_per_peak_vehicle_hour * busy.max()
+    if not wanted <= max_fleet():  # also an infinite product: refused, not overflowed
+        raise ScenarioError(
+            "fleet_per_peak_vehicle_hour", options.fleet_per_peak_vehicle_hour,
+            f"a margin giving at most {max_fleet()} vehicles (it gives {wanted:.3g}); set "
+            "fleet_size instead",
+        )  # fmt: skip
+    fleet = max(1, math.ceil(wanted))
     return fleet, (
         f"default: {options.fleet_per_peak_vehicle_hour:g} x the peak hour's "
         f"{busy.max():,.0f} occupied vehicle-hours"

@@ -59,17 +59,21 @@ def read_text(path: Path, what: str, limit: int | None = None) -> str:
 
 
 def csv_rows(
-    path: Path, columns: tuple[str, ...], required: tuple[str, ...] | None = None
+    path: Path,
+    columns: tuple[str, ...],
+    required: tuple[str, ...] | None = None,
+    limit: int | None = None,
 ) -> Iterator[tuple[int, dict[str, str]]]:
     """(line number, row) pairs of a CSV file whose header holds ``columns``, each once.
 
-    Every column is required unless ``required`` names the ones that are.
+    Every column is required unless ``required`` names the ones that are. The file holds at
+    most ``limit`` bytes, decompressed (`read_text`).
 
     Blank lines and lines starting with ``#`` are skipped; leading spaces after commas are
     ignored, so a hand-aligned file reads as expected.
     """
     source = str(path)
-    text = without_comments(read_text(path, "CSV"))
+    text = without_comments(read_text(path, "CSV", limit))
     reader = csv.reader(io.StringIO(text, newline=""), skipinitialspace=True, strict=True)
     header: list[str] | None = None
     try:

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from savmarl.errors import SavmarlError
 from savmarl.vocabulary import REWARDS
 
 # Slots of the kernel's per-hour output vector (plain ints: the numba kernel indexes with them).
@@ -473,6 +474,12 @@ def summarize(hours: list[HourMetrics], fleet_size: int) -> EpisodeSummary:
     run: dict[str, Any] = {}
     for declared in _RUN_KPIS:
         run[declared.summary_name] = _aggregate(declared, hours, run, fleet_size)
+    # a cost that overflowed is no result: refuse it rather than report "Infinity" as one
+    if not math.isfinite(run["total_cost"]):
+        raise SavmarlError(
+            f"the run's total cost is {run['total_cost']}, not a finite number of dollars: a "
+            "distance, price or value of time in the scenario is too large to add up"
+        )
     return EpisodeSummary(hours=len(hours), **run)
 
 

@@ -230,7 +230,7 @@ def _read_zones(path: Path) -> _Zones:
     numbers: list[list[float]] = []
     lines: list[int] = []
     seen: dict[int, int] = {}
-    for line, row in tables.csv_rows(path, ZONE_COLUMNS):
+    for line, row in tables.csv_rows(path, ZONE_COLUMNS, limit=MAX_TEXT_BYTES):
         if len(ids) == MAX_ZONES:  # refuse before the arrays of this many zones are allocated
             raise ScenarioError(
                 "id", f"more than {MAX_ZONES} zones",
