@@ -21,10 +21,11 @@ checkpoint and weeks), ``best.toml`` (the best configuration as ``[learner]`` ke
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,10 +36,11 @@ from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
-from savmarl.errors import ConfigError, SavmarlError
+from savmarl.errors import ConfigError, SavmarlError, error_cause
 from savmarl.experiments.common import scenario_key
 from savmarl.io import (
     atomic_output,
+    check_regular_file,
     locked_folder,
     make_folder,
     remove_stale_temporaries,
@@ -211,7 +213,8 @@ def _optuna():
         import optuna
     except ImportError:
         raise SavmarlError("savmarl tune needs Optuna: pip install optuna") from None
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    # a failed trial is reported by savmarl in one line; optuna would log its traceback first
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
     return optuna
 
 
@@ -283,18 +286,77 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
     return objective
 
 
+SQLITE_MAGIC = b"SQLite format 3\x00"
+"""The first 16 bytes of every SQLite database file."""
+
+
+def check_study_file(out: Path) -> None:
+    """Refuse a ``study.db`` that is no SQLite database (random bytes, a text file, a folder, a
+    FIFO) before Optuna opens it; an absent one is made by the study."""
+    path = out / STUDY_FILE
+    if not os.path.lexists(path):
+        return
+    if path.is_symlink():
+        raise SavmarlError(f"{path}: a symbolic link, not the study's own file")
+    try:
+        check_regular_file(path, "study")
+    except IsADirectoryError:
+        raise SavmarlError(f"{path}: a folder, not an Optuna study (SQLite file)") from None
+    with open(path, "rb") as handle:
+        head = handle.read(100)
+    if head and (len(head) < 100 or not head.startswith(SQLITE_MAGIC)):
+        raise SavmarlError(
+            f"{path}: not an Optuna study (not an SQLite database); move it away or choose "
+            "another --out"
+        )
+
+
+@contextlib.contextmanager
+def study_errors(out: Path) -> Iterator[None]:
+    """The database's own errors (a damaged or truncated ``study.db``, a full disk at any
+    point) as one `SavmarlError` naming the file, not a traceback from SQLAlchemy."""
+    try:
+        yield
+    except SavmarlError:
+        raise
+    except Exception as error:
+        kind = type(error)
+        if not kind.__module__.startswith(("sqlalchemy", "optuna.exceptions", "sqlite3")):
+            raise
+        cause = error_cause(getattr(error, "orig", None) or error)
+        raise SavmarlError(
+            f"{out / STUDY_FILE}: the study could not be read or written ({cause}); is the "
+            "file damaged or the disk full?"
+        ) from None
+
+
 def _open_study(optuna, args: TuneArgs, out: Path):
+    check_study_file(out)
+    storage = _storage(optuna, out)
+    name = f"savmarl-{args.algorithm}"
+    others = sorted(
+        other for other in optuna.get_all_study_names(storage) if other != name
+    )  # one study a folder: a trial folder of another algorithm would be resumed otherwise
+    if others:
+        raise ConfigError(
+            f"--out {out}", args.algorithm, f"the algorithm of the study it holds "
+            f"({others[0].removeprefix('savmarl-')}); tune {args.algorithm} into another folder",
+        )  # fmt: skip
     study = optuna.create_study(
-        storage=_storage(optuna, out), sampler=_sampler(optuna, args.seed),
-        pruner=_pruner(optuna), study_name=f"savmarl-{args.algorithm}", direction="minimize",
+        storage=storage, sampler=_sampler(optuna, args.seed),
+        pruner=_pruner(optuna), study_name=name, direction="minimize",
         load_if_exists=True,
     )  # fmt: skip
     settings = args.settings()
+    # the scenario's content, not only its path: an edited folder is another study
+    settings["scenario_sha256"] = load_scenario(args.scenario).content_digest()
     before = study.user_attrs.get("settings")
     if before is None:
         study.set_user_attr("settings", settings)
     else:
         for key in sorted(settings):
+            if key == "scenario_sha256" and key not in before:
+                continue  # a study from before digests were recorded: checked by path only
             made = before.get(key, SETTINGS_BEFORE_RECORDED.get(key))
             if made != settings[key]:
                 raise ConfigError(
@@ -346,7 +408,7 @@ def tune(args: TuneArgs) -> Path:
     """Run (or resume) the study into ``args.out``; the path of ``best.toml``."""
     optuna = _optuna()
     out = make_folder(Path(args.out))
-    with locked_folder(out, wait=False, what="tune"):
+    with locked_folder(out, wait=False, what="tune"), study_errors(out):
         remove_stale_temporaries(out)
         study = _open_study(optuna, args, out)
         _retry_interrupted(study, optuna)

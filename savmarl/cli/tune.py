@@ -7,6 +7,8 @@ import tomllib
 from typing import Any
 
 from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
+from savmarl.errors import SavmarlError
+from savmarl.io import parse_toml
 from savmarl.policies.algorithms import ALGORITHM_NAMES
 from savmarl.vocabulary import (
     ACTION_KINDS,
@@ -93,9 +95,11 @@ def setting_arg(text: str) -> tuple[str, Any]:
     if not sep or not key.strip():
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
     try:
-        parsed = tomllib.loads(f"value = {value}")["value"]
+        parsed = parse_toml(f"value = {value}", "--set value")["value"]
     except tomllib.TOMLDecodeError:
         parsed = value
+    except SavmarlError as error:  # nested too deep
+        raise argparse.ArgumentTypeError(str(error)) from None
     if isinstance(parsed, list):
         parsed = tuple(parsed)
     return key.strip(), parsed

@@ -12,6 +12,8 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
+import time
 import zipfile
 from pathlib import Path
 
@@ -208,6 +210,13 @@ def test_a_checkpoint_with_weeks_out_of_order_is_refused(trained, tmp_path, caps
 def test_a_fifo_as_the_checkpoint_is_refused_without_blocking(trained, tmp_path, capsys):
     fifo = tmp_path / "ckpt.pt"
     os.mkfifo(fifo)
+
+    def unblock() -> None:  # where a reader blocks on the FIFO, end it, so a failure is quick
+        time.sleep(3)
+        descriptor = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+        os.close(descriptor)
+
+    threading.Thread(target=unblock, daemon=True).start()
     assert in_process(*simulate_args(trained, fifo)) == 2
     assert "not a regular file" in one_line(capsys, "simulate")
 
