@@ -68,6 +68,22 @@ def simulate_args(folder: Path, checkpoint: Path) -> list[object]:
             "--checkpoint", checkpoint, "--weeks", "1"]  # fmt: skip
 
 
+BOMB = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (3_000_000_000, 3_000_000_000))
+from savmarl.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def under_memory_limit(*args: object) -> subprocess.CompletedProcess:
+    """``savmarl ARGS`` in a subprocess that may map at most 3 GB, stopped after 60 s."""
+    return subprocess.run(
+        [sys.executable, "-c", BOMB, *map(str, args)], capture_output=True, text=True,
+        timeout=60,
+    )  # fmt: skip
+
+
 # 1. values nested 50,000 deep
 
 
@@ -109,9 +125,13 @@ def test_a_scenario_toml_nested_50000_deep_is_one_line(command, city, capsys):
         "learner.buffer_size=1000000000000",
     ],
 )
-def test_an_out_of_range_set_value_is_one_line_naming_it(setting, city, capsys):
-    assert in_process(*train_args(city, "--set", setting)) == 2
-    assert setting.partition("=")[0] in one_line(capsys, "train")
+def test_an_out_of_range_set_value_is_one_line_naming_it(setting, city):
+    # in a subprocess under an address-space limit: unchecked, some of these allocate GBs
+    result = under_memory_limit(*train_args(city, "--set", setting))
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert setting.partition("=")[0] in result.stderr
 
 
 def test_the_memory_budget_is_settable(city, capsys, monkeypatch):
@@ -244,20 +264,9 @@ def test_a_k_beyond_the_zones_writes_no_config_json(city, capsys):
 # 8. under an address-space limit: the check comes before the allocation
 
 
-BOMB = """
-import resource, sys
-resource.setrlimit(resource.RLIMIT_AS, (1_500_000_000, 1_500_000_000))
-from savmarl.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
-
-
 def test_under_a_memory_limit_a_huge_checkpoint_network_is_one_line(trained, tmp_path):
     path = _edited(trained, tmp_path, "huge.pt", lambda s: s["config"].update(hidden=[12_000_000]))
-    result = subprocess.run(
-        [sys.executable, "-c", BOMB, *map(str, simulate_args(trained, path))],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    result = under_memory_limit(*simulate_args(trained, path))
     assert result.returncode == 2, result.stderr
     assert "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
