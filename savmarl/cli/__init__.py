@@ -71,6 +71,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    except RecursionError:  # a value nested past every reader's depth check: still one line
+        print(
+            f"savmarl {args.command}: error: a value is nested too deeply to read "
+            "(docs/reliability.md: at most 64 levels)",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt:
         print(f"savmarl {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -133,3 +133,17 @@ def test_a_gzip_bomb_zone_table_is_refused_as_it_expands(tmp_path, capsys):
     args[args.index(tmp_path / "z.csv")] = bomb
     assert in_process(*args) == 2
     assert "bytes" in one_line(capsys, "scenario")
+
+
+def test_a_trip_file_with_one_huge_line_is_refused_as_it_is_read(tmp_path, capsys):
+    args = _import_files(tmp_path, "id,name,x_km,y_km\n1,A,0,0\n2,B,0,2\n")
+    trips = tmp_path / "t.csv.gz"
+    with gzip.open(trips, "wb", compresslevel=1) as handle:
+        handle.write(TRIPS.encode())
+        handle.write(b"1,2018-01-01 08:10:00,")
+        for _ in range(40):  # one 40 MB line, over the 16 MiB cap
+            handle.write(b"9" * 2**20)
+        handle.write(b"\n")
+    args[args.index(tmp_path / "t.csv")] = trips
+    assert in_process(*args) == 2
+    assert "at most" in one_line(capsys, "scenario")

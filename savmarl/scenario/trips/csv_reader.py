@@ -24,6 +24,18 @@ from savmarl.scenario.trips.batch import BATCH, Batch, Position
 from savmarl.scenario.trips.files import TripFile, open_csv
 
 CSV_BLOCK = 4 << 20
+MAX_LINE_BYTES = 16 << 20
+"""The longest line a trip file may hold (16 MiB; a trip record is under 1 KB): a longer one
+is refused as it is read, before a line of gigabytes is held whole."""
+
+
+def _too_long(source: str, line: int) -> ScenarioError:
+    return ScenarioError(
+        "line", f"over {MAX_LINE_BYTES} bytes", f"lines of at most {MAX_LINE_BYTES} bytes (a trip "
+        "record is a short line)", source=source, row=line,
+    )  # fmt: skip
+
+
 """Bytes of CSV text parsed at a time (about 70,000 TLC records)."""
 MAX_RECORD_LINES = 100
 """The most lines one record's quoted field may span before its opening quote is taken as stray."""
@@ -63,6 +75,8 @@ def csv_batches(trip_file: TripFile, at: Position) -> Iterator[Batch]:
             bom = 3 if data.startswith(codecs.BOM_UTF8) else 0
             end = data.find(b"\n")
             while end < 0:  # a header longer than a block
+                if len(data) > MAX_LINE_BYTES:
+                    raise _too_long(source, 1)
                 more = stream.read(CSV_BLOCK)
                 if not more:
                     end = len(data)
@@ -83,6 +97,8 @@ def csv_batches(trip_file: TripFile, at: Position) -> Iterator[Batch]:
                     break
                 cut = len(data) if not more else data.rfind(b"\n") + 1
                 if cut == 0:  # a line longer than a block
+                    if len(data) > MAX_LINE_BYTES:
+                        raise _too_long(source, line + 1)
                     carry = data
                     continue
                 block, carry = data[:cut], data[cut:]
