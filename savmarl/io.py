@@ -337,11 +337,25 @@ def check_regular_file(path: str | os.PathLike, what: str) -> os.stat_result:
     return status
 
 
+def read_at_most(handle: Any, limit: int) -> bytes:
+    """Up to ``limit + 1`` bytes of a stream (a decompressing one too), a megabyte at a time:
+    ``read(limit + 1)`` would allocate all of ``limit`` up front."""
+    chunks: list[bytes] = []
+    total = 0
+    while total <= limit:
+        chunk = handle.read(min(1 << 20, limit + 1 - total))
+        if not chunk:
+            break
+        chunks.append(chunk)
+        total += len(chunk)
+    return b"".join(chunks)
+
+
 def read_bounded(path: str | os.PathLike, what: str, limit: int = MAX_TEXT_BYTES) -> bytes:
     """A plain file's bytes, refused (a `SavmarlError` naming ``what``) beyond ``limit``."""
     check_regular_file(path, what)
     with open(path, "rb") as handle:
-        data = handle.read(limit + 1)
+        data = read_at_most(handle, limit)
     if len(data) > limit:
         raise SavmarlError(f"{what} {path}: larger than {limit} bytes, the limit for such a file")
     return data

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from savmarl.errors import ScenarioError
-from savmarl.io import check_regular_file
+from savmarl.io import check_regular_file, read_at_most
 from savmarl.scenario.model import MAX_COUNT
 from savmarl.validation import memory_budget
 
@@ -37,9 +37,9 @@ def read_text(path: Path, what: str, limit: int | None = None) -> str:
         with open(path, "rb") as raw:
             if path.suffix == ".gz":
                 with gzip.GzipFile(fileobj=raw) as handle:
-                    data = handle.read(limit + 1)
+                    data = read_at_most(handle, limit)
             else:
-                data = raw.read(limit + 1)
+                data = read_at_most(raw, limit)
         if len(data) > limit:
             raise ScenarioError(
                 "file", f"over {limit} bytes{' decompressed' if path.suffix == '.gz' else ''}",
