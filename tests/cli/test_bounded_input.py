@@ -160,7 +160,8 @@ def test_a_checkpoint_declaring_a_huge_network_is_refused_before_building_it(
 ):
     path = _edited(trained, tmp_path, "huge.pt", lambda s: s["config"].update(hidden=[width]))
     assert in_process(*simulate_args(trained, path)) == 2
-    assert str(path) in one_line(capsys, "simulate")
+    line = one_line(capsys, "simulate")
+    assert str(path) in line and "config hidden" in line
 
 
 def test_a_compressed_checkpoint_is_refused_unread(trained, tmp_path, capsys):

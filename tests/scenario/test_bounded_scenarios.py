@@ -7,6 +7,8 @@ from __future__ import annotations
 import gzip
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -115,11 +117,24 @@ def test_an_import_option_that_would_overflow_is_one_line(option, tmp_path, caps
     assert option.split()[0] in one_line(capsys, "scenario")
 
 
-def test_an_import_of_1500_zones_is_refused_before_allocating(tmp_path, capsys):
+LIMITED = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (3_000_000_000, 3_000_000_000))
+from savmarl.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_an_import_of_1500_zones_is_refused_before_allocating(tmp_path):
     rows = "".join(f"{i},Z{i},{i},0\n" for i in range(1, 1501))
     args = _import_files(tmp_path, "id,name,x_km,y_km\n" + rows)
-    assert in_process(*args) == 2
-    assert "at most 500" in one_line(capsys, "scenario")
+    # under an address-space limit: allocating first takes 4.7 GB
+    result = subprocess.run(
+        [sys.executable, "-c", LIMITED, *map(str, args)], capture_output=True, text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "at most 500" in result.stderr
 
 
 def test_a_gzip_bomb_zone_table_is_refused_as_it_expands(tmp_path, capsys):
