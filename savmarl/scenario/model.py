@@ -33,9 +33,9 @@ MAX_ZONES = 500
 500 zones), and the simulator keeps more of that size, so a file declaring more zones is
 refused before anything that size is allocated (docs/reliability.md)."""
 MAX_AMOUNT = 1e6
-"""The largest distance (km), time (minutes), price ($) or value of time ($/h) a scenario may
-hold, the importer's caps: with every value below it and demand below `MAX_TRIPS_PER_HOUR`, no
-cost can overflow to infinity."""
+"""The largest distance (km), time (minutes), price ($) or coordinate a scenario may hold, the
+importer's caps. The value of time is not capped here (a run whose costs it makes infinite is
+refused by the simulator and by training, naming the step)."""
 MAX_SIGMA = 10.0
 """The largest log-space spread of a lognormal value of time (as ``--vot-sigma``)."""
 BYTES_PER_VEHICLE = 512
@@ -71,7 +71,7 @@ class ValueOfTime:
             raise ScenarioError(
                 "value_of_time.distribution", self.distribution, "'lognormal' or 'fixed'"
             )
-        _check_scalar("value_of_time.median", self.median, positive=True, high=MAX_AMOUNT)
+        _check_scalar("value_of_time.median", self.median, positive=True)
         _check_scalar("value_of_time.sigma", self.sigma, high=MAX_SIGMA)
         if self.distribution == "fixed" and self.sigma != 0:
             raise ScenarioError("value_of_time.sigma", self.sigma, "0 for a fixed value of time")
