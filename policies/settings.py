@@ -217,7 +217,8 @@ def read_settings(config: str | Path | None = None, sets: Iterable[str] = ()) ->
         items += [(str(config), k, v) for k, v in _file_items(read_toml(config_path(config)))]
     for text in sets:
         key, equals, value = str(text).partition("=")
-        source = f"--set {text}"
+        # a value with a newline or a control character is shown quoted: the error is one line
+        source = f"--set {text if str(text).isprintable() else repr(text)}"
         if not equals or not key.strip():
             raise ConfigError("--set", text, "key=value, such as learner.gamma=0.5")
         items.append((source, key.strip(), parse_value(value.strip())))

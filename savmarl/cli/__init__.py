@@ -55,7 +55,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # a full disk under a redirected stdout is reported here, not at exit
         return status
     except SavmarlError as error:
-        print(f"savmarl {args.command}: error: {error}", file=sys.stderr)
+        # one line, whatever a value quoted in the message held
+        text = " ".join(str(error).split("\n"))
+        print(f"savmarl {args.command}: error: {text}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # the reader went away (e.g. `| head`): stop quietly, as Unix tools do

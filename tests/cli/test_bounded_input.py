@@ -234,8 +234,10 @@ def test_a_fifo_as_the_checkpoint_is_refused_without_blocking(trained, tmp_path,
 
     def unblock() -> None:  # where a reader blocks on the FIFO, end it, so a failure is quick
         time.sleep(3)
-        descriptor = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
-        os.close(descriptor)
+        try:
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        except OSError:  # no reader: nothing blocks
+            pass
 
     threading.Thread(target=unblock, daemon=True).start()
     assert in_process(*simulate_args(trained, fifo)) == 2
