@@ -56,7 +56,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # a full disk under a redirected stdout is reported here, not at exit
         return status
     except SavmarlError as error:
-        print(f"savmarl {args.command}: error: {error}", file=sys.stderr)
+        # one line, whatever a value quoted in the message held
+        text = " ".join(str(error).split("\n"))
+        print(f"savmarl {args.command}: error: {text}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # the reader went away (e.g. `| head`): stop quietly, as Unix tools do
@@ -69,6 +71,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"savmarl {args.command}: error: out of memory (the scenario or the options ask for "
             "more memory than this machine has)",
+            file=sys.stderr,
+        )
+        return 2
+    except RecursionError:  # a value nested past every reader's depth check: still one line
+        print(
+            f"savmarl {args.command}: error: a value is nested too deeply to read "
+            "(docs/reliability.md: at most 64 levels)",
             file=sys.stderr,
         )
         return 2
