@@ -9,7 +9,7 @@ from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
-from savmarl.policies.algorithms import check_supported
+from savmarl.policies.algorithms import algorithm, check_supported
 from savmarl.policies.config import LearnerConfig, check_network_size
 from savmarl.policies.learning import Learner
 from savmarl.policies.settings import LEARNING_ENV
@@ -71,7 +71,7 @@ def check_learner_size(
     copies = n_zones if config.sharing == "independent" else 1
     # an upper bound over the learners: a zone's one-hot beside the state, every zone's actions
     check_network_size(config, state_dim + n_zones, n_zones * n_actions, copies)
-    if config.algorithm in ("dqn", "ddqn", "vdn"):
+    if "buffer_size" in algorithm(config.algorithm).section:  # it keeps a replay buffer
         per_step = 8 * state_dim + 8 * n_zones + 4 + n_zones * n_actions
         check_memory(
             "buffer_size", config.buffer_size, float(config.buffer_size) * per_step,
