@@ -1,4 +1,4 @@
-"""Bad input fails loudly (issue 26): deep values, out-of-range settings, checkpoints whose own
+"""Bad input fails loudly: deep values, out-of-range settings, checkpoints whose own
 config, buffers or weeks do not hold, memory bombs, and files that are not plain files.
 
 Each case runs ``savmarl`` in process and must end with one line on stderr and exit 2; the
@@ -43,7 +43,7 @@ def one_line(capsys, command: str) -> str:
 
 
 def train_args(folder: Path, *extra: object, weeks: int = 1) -> list[object]:
-    """`T` of the issue: one week of DQN on tiny3 with the 2 nearest zones."""
+    """`T`: one week of DQN on tiny3 with the 2 nearest zones."""
     return ["train", "dqn", "--scenario", folder / "tiny3", "--k", "2", "--weeks", weeks,
             "--quiet", "--out", folder / "o", *extra]  # fmt: skip
 

@@ -1,4 +1,4 @@
-"""Fuzzing the settings (issue 26): any ``--set`` value, learner config or scenario value gives
+"""Fuzzing the settings: any ``--set`` value, learner config or scenario value gives
 exit 0 or 2 with at most one line on stderr, never a traceback.
 
 The ``--set`` values go through ``savmarl train``'s settings in process; nothing is trained

@@ -1,4 +1,4 @@
-"""``savmarl tune`` as safe as ``train`` (issue 26): a damaged ``study.db``, a full disk, a
+"""``savmarl tune`` as safe as ``train``: a damaged ``study.db``, a full disk, a
 study of another algorithm in ``--out`` and an edited scenario folder are each one line and
 exit 2, before any trial runs."""
 

@@ -1,4 +1,4 @@
-"""Scenario values read strictly and capped (issue 26): numbers with underscores, values that
+"""Scenario values read strictly and capped: numbers with underscores, values that
 would make a cost infinite, fleets beyond the memory budget, zone tables that are too long or
 gzip bombs, import options that overflow, and a hard link whose content must not be echoed."""
 
