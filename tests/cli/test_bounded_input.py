@@ -20,26 +20,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from savmarl.cli import main
+from tests.commands import in_process, one_line_error
 
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
 DEEP = "[" * 50_000 + "]" * 50_000
-
-
-def in_process(*args: object) -> int:
-    try:
-        return main([str(a) for a in args])
-    except SystemExit as stop:  # argparse's usage errors
-        return stop.code
-
-
-def one_line(capsys, command: str) -> str:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(f"savmarl {command}"), err
-    return lines[0]
 
 
 def train_args(folder: Path, *extra: object, weeks: int = 1) -> list[object]:
@@ -90,12 +74,12 @@ def under_memory_limit(*args: object) -> subprocess.CompletedProcess:
 def test_a_config_file_nested_50000_deep_is_one_line(city, capsys):
     (city / "deep.toml").write_text(f"[learner]\nhidden = {DEEP}\n")
     assert in_process(*train_args(city, "--config", city / "deep.toml")) == 2
-    assert "nested" in one_line(capsys, "train")
+    assert "nested" in one_line_error(capsys, "train")
 
 
 def test_a_set_value_nested_50000_deep_is_one_line(city, capsys):
     assert in_process(*train_args(city, "--set", f"learner.hidden={DEEP}")) == 2
-    assert "nested" in one_line(capsys, "train")
+    assert "nested" in one_line_error(capsys, "train")
 
 
 @pytest.mark.parametrize("command", [("scenario", "validate"), ("bench",)])
@@ -105,7 +89,7 @@ def test_a_scenario_toml_nested_50000_deep_is_one_line(command, city, capsys):
     extra = ("--weeks", "1") if command == ("bench",) else ()
     scenario = ("--scenario",) if command == ("bench",) else ()
     assert in_process(*command, *scenario, city / "tiny3", *extra) == 2
-    assert "scenario.toml" in one_line(capsys, command[0])
+    assert "scenario.toml" in one_line_error(capsys, command[0])
 
 
 # 2. --set values range-checked like the flags
@@ -137,10 +121,10 @@ def test_an_out_of_range_set_value_is_one_line_naming_it(setting, city):
 def test_the_memory_budget_is_settable(city, capsys, monkeypatch):
     monkeypatch.setenv("SAVMARL_MEMORY_BUDGET", "1MB")
     assert in_process(*train_args(city, "--set", "learner.buffer_size=100000")) == 2
-    assert "SAVMARL_MEMORY_BUDGET" in one_line(capsys, "train")
+    assert "SAVMARL_MEMORY_BUDGET" in one_line_error(capsys, "train")
     monkeypatch.setenv("SAVMARL_MEMORY_BUDGET", "lots")
     assert in_process(*train_args(city)) == 2
-    assert "SAVMARL_MEMORY_BUDGET" in one_line(capsys, "train")
+    assert "SAVMARL_MEMORY_BUDGET" in one_line_error(capsys, "train")
 
 
 # 3, 8. a checkpoint's own config is checked before anything is built
@@ -160,7 +144,7 @@ def test_a_checkpoint_declaring_a_huge_network_is_refused_before_building_it(
 ):
     path = _edited(trained, tmp_path, "huge.pt", lambda s: s["config"].update(hidden=[width]))
     assert in_process(*simulate_args(trained, path)) == 2
-    line = one_line(capsys, "simulate")
+    line = one_line_error(capsys, "simulate")
     assert str(path) in line and "config hidden" in line
 
 
@@ -171,7 +155,7 @@ def test_a_compressed_checkpoint_is_refused_unread(trained, tmp_path, capsys):
         for member in old.infolist():
             new.writestr(member.filename, old.read(member))
     assert in_process(*simulate_args(trained, path)) == 2
-    assert "compressed" in one_line(capsys, "simulate")
+    assert "compressed" in one_line_error(capsys, "simulate")
 
 
 def test_a_checkpoint_larger_than_the_budget_is_refused_unread(trained, capsys, monkeypatch):
@@ -179,7 +163,7 @@ def test_a_checkpoint_larger_than_the_budget_is_refused_unread(trained, capsys, 
     big = trained / "o" / "checkpoint.pt"
     assert big.stat().st_size > 10**5
     assert in_process(*simulate_args(trained, big)) == 2
-    assert "memory budget" in one_line(capsys, "simulate")
+    assert "memory budget" in one_line_error(capsys, "simulate")
 
 
 # 4. replay-buffer indices
@@ -198,7 +182,7 @@ def test_a_resumed_buffer_with_an_action_out_of_range_is_one_line(
 
     _edited(trained, folder / "o", "checkpoint.pt", edit)
     assert in_process(*train_args(folder, weeks=2)) == 2
-    assert "actions" in one_line(capsys, "train")
+    assert "actions" in one_line_error(capsys, "train")
 
 
 # 15. a checkpoint with more weeks than the run
@@ -209,7 +193,7 @@ def test_a_checkpoint_with_more_weeks_than_the_run_is_refused(trained, tmp_path,
     shutil.copytree(trained, folder)
     _edited(trained, folder / "o", "checkpoint.pt", lambda s: s["weeks"].extend(s["weeks"] * 2))
     assert in_process(*train_args(folder)) == 2
-    assert "3 finished weeks" in one_line(capsys, "train")
+    assert "3 finished weeks" in one_line_error(capsys, "train")
 
 
 def test_a_checkpoint_with_weeks_out_of_order_is_refused(trained, tmp_path, capsys):
@@ -222,7 +206,7 @@ def test_a_checkpoint_with_weeks_out_of_order_is_refused(trained, tmp_path, caps
 
     _edited(trained, folder / "o", "checkpoint.pt", edit)
     assert in_process(*train_args(folder, weeks=3)) == 2
-    assert "numbered" in one_line(capsys, "train")
+    assert "numbered" in one_line_error(capsys, "train")
 
 
 # also: a FIFO, a planted os.system, config.json before a refused --k
@@ -241,7 +225,7 @@ def test_a_fifo_as_the_checkpoint_is_refused_without_blocking(trained, tmp_path,
 
     threading.Thread(target=unblock, daemon=True).start()
     assert in_process(*simulate_args(trained, fifo)) == 2
-    assert "not a regular file" in one_line(capsys, "simulate")
+    assert "not a regular file" in one_line_error(capsys, "simulate")
 
 
 class _System:
@@ -252,7 +236,7 @@ class _System:
 def test_a_planted_os_system_is_reported_as_refused(trained, tmp_path, capsys):
     path = _edited(trained, tmp_path, "planted.pt", lambda s: s.update(payload=_System()))
     assert in_process(*simulate_args(trained, path)) == 2
-    line = one_line(capsys, "simulate")
+    line = one_line_error(capsys, "simulate")
     assert "refused: it holds the Python object" in line and "system" in line
 
 
@@ -260,7 +244,7 @@ def test_a_k_beyond_the_zones_writes_no_config_json(city, capsys):
     args = train_args(city)
     args[args.index("--k") + 1] = "4"
     assert in_process(*args) == 2
-    one_line(capsys, "train")
+    one_line_error(capsys, "train")
     assert not (city / "o" / "config.json").exists()
 
 

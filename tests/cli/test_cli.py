@@ -10,21 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from savmarl.cli import main
+from tests.commands import in_process
 
 
 def savmarl(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "savmarl.cli", *args], capture_output=True, text=True, timeout=300
     )
-
-
-def in_process(*args: str) -> int:
-    """``main``'s exit status: its return value, or argparse's exit (help, usage errors)."""
-    try:
-        return main(list(args))
-    except SystemExit as stop:
-        return stop.code
 
 
 @pytest.mark.parametrize(

@@ -12,33 +12,16 @@ from pathlib import Path
 import pytest
 import torch
 
-from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.planner import action_table
 from savmarl.policies.checkpoint import run_meta, save_checkpoint
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.factory import make_learner
 from savmarl.scenario import load_scenario
+from tests.commands import in_process, one_line_error
 from tests.payloads import Payload
 
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
-
-
-def in_process(*args: str) -> int:
-    try:
-        return main([str(a) for a in args])
-    except SystemExit as stop:  # argparse's usage errors
-        return stop.code
-
-
-def one_line_error(capsys, command: str) -> str:
-    """The error a command printed: exactly one line on stderr, naming the command."""
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(f"savmarl {command}"), err
-    return lines[0]
 
 
 IMPORT = ("scenario", "import", "--trips", "t.csv", "--zones", "z.csv", "--out", "o")

@@ -10,28 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from savmarl.cli import main
+from tests.commands import in_process, one_line_error
 
 optuna = pytest.importorskip("optuna")
 sqlalchemy = pytest.importorskip("sqlalchemy")
 
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
-
-
-def in_process(*args: object) -> int:
-    try:
-        return main([str(a) for a in args])
-    except SystemExit as stop:
-        return stop.code
-
-
-def one_line(capsys, command: str = "tune") -> str:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(f"savmarl {command}"), err
-    return lines[0]
 
 
 @pytest.fixture()
@@ -65,7 +49,7 @@ def _damage(study: Path, damage: str) -> None:
 def test_a_damaged_study_file_is_one_line_naming_it(damage, folder, capsys):
     _damage(folder / "study", damage)
     assert in_process(*tune_args(folder)) == 2
-    assert "study.db" in one_line(capsys)
+    assert "study.db" in one_line_error(capsys, "tune")
 
 
 def _full_disk(*args, **kwargs):
@@ -83,7 +67,7 @@ def test_a_full_disk_during_tune_is_one_line(when, folder, capsys, monkeypatch):
     else:
         monkeypatch.setattr(tune, "run_trials", _full_disk)
     assert in_process(*tune_args(folder)) == 2
-    line = one_line(capsys)
+    line = one_line_error(capsys, "tune")
     assert "study.db" in line and "disk is full" in line
 
 
@@ -91,7 +75,7 @@ def test_tuning_another_algorithm_into_a_study_folder_is_refused_first(folder, c
     url = f"sqlite:///{folder / 'study' / 'study.db'}"
     optuna.create_study(storage=url, study_name="savmarl-dqn")
     assert in_process(*tune_args(folder, "ppo")) == 2
-    assert "dqn" in one_line(capsys)
+    assert "dqn" in one_line_error(capsys, "tune")
     assert not (folder / "study" / "trials").exists()
 
 
@@ -105,10 +89,10 @@ def test_a_study_on_an_edited_scenario_folder_is_refused(folder, capsys, monkeyp
     zones = folder / "tiny3" / "zones.csv"
     zones.write_text(zones.read_text().replace("1.00,", "1.50,", 1))
     assert in_process(*tune_args(folder)) == 2
-    assert "scenario_sha256" in one_line(capsys)
+    assert "scenario_sha256" in one_line_error(capsys, "tune")
 
 
 def test_a_set_value_nested_50000_deep_is_one_line(folder, capsys):
     deep = "[" * 50_000 + "]" * 50_000
     assert in_process(*tune_args(folder), "--set", f"hidden={deep}") == 2
-    assert "nested" in one_line(capsys)
+    assert "nested" in one_line_error(capsys, "tune")

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 
-from savmarl.cli import main
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
@@ -26,6 +25,7 @@ from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.records import read_weeks_csv
 from savmarl.policies.seeds import week_seed
+from tests.commands import in_process
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -341,14 +341,6 @@ def exp2_quick(tmp_path_factory, run_store) -> Path:
     assert "report:" in result.stdout
     assert "runs" in result.stderr and "100%" in result.stderr  # the progress bars
     return out
-
-
-def in_process(*args: str) -> int:
-    """`savmarl.cli.main` here, for the checks that run nothing (faster than a subprocess)."""
-    try:
-        return main(list(args))
-    except SystemExit as stop:  # argparse's --help and usage errors
-        return stop.code
 
 
 @pytest.mark.parametrize("command", ["exp1", "exp2", "decentral", "fleet-size"])

@@ -13,29 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from savmarl.cli import main
+from tests.commands import in_process, one_line_error
 
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
 TRIPS = (
     "VendorID,tpep_pickup_datetime,tpep_dropoff_datetime,passenger_count,trip_distance,"
     "PULocationID,DOLocationID\n1,2018-01-01 08:10:00,2018-01-01 08:22:00,1,1.5,1,2\n"
 )
-
-
-def in_process(*args: object) -> int:
-    try:
-        return main([str(a) for a in args])
-    except SystemExit as stop:
-        return stop.code
-
-
-def one_line(capsys, command: str) -> str:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(f"savmarl {command}"), err
-    return lines[0]
 
 
 @pytest.fixture()
@@ -62,7 +46,7 @@ def _replace(path: Path, old: str, new: str) -> None:
 def test_a_value_near_1e308_is_refused_not_reported_as_infinity(file, old, new, city, capsys):
     _replace(city / file, old, new)
     assert in_process("simulate", "--scenario", city, "--weeks", "1", "--json") == 2
-    assert "at most" in one_line(capsys, "simulate")
+    assert "at most" in one_line_error(capsys, "simulate")
 
 
 def test_a_demand_cell_with_an_underscore_is_refused(city, capsys):
@@ -73,14 +57,14 @@ def test_a_demand_cell_with_an_underscore_is_refused(city, capsys):
     lines[row] = f"{cells[0]}, 0_5"
     demand.write_text("\n".join(lines) + "\n")
     assert in_process("scenario", "validate", city) == 2
-    assert "0_5" in one_line(capsys, "scenario")
+    assert "0_5" in one_line_error(capsys, "scenario")
 
 
 @pytest.mark.parametrize("cell", ["0x10", "inf", "nan", "1_000"])
 def test_a_distance_cell_that_is_no_decimal_number_is_refused(cell, city, capsys):
     _replace(city / "distance.csv", "1, 1, 1.0", f"1, 1, {cell}")
     assert in_process("scenario", "validate", city) == 2
-    assert "decimal number" in one_line(capsys, "scenario")
+    assert "decimal number" in one_line_error(capsys, "scenario")
 
 
 def test_a_fleet_beyond_the_memory_budget_is_refused(city, capsys):
@@ -88,7 +72,7 @@ def test_a_fleet_beyond_the_memory_budget_is_refused(city, capsys):
     _replace(city / "zones.csv", "4,              1.00,                 2",
              "400000000, 1.00, 99999996")  # fmt: skip
     assert in_process("scenario", "validate", city) == 2
-    assert "memory" in one_line(capsys, "scenario")
+    assert "memory" in one_line_error(capsys, "scenario")
 
 
 def test_a_hard_link_to_a_foreign_file_is_not_echoed(city, tmp_path, capsys):
@@ -97,7 +81,7 @@ def test_a_hard_link_to_a_foreign_file_is_not_echoed(city, tmp_path, capsys):
     (city / "zones.csv").unlink()
     os.link(foreign, city / "zones.csv")
     assert in_process("scenario", "validate", city) == 2
-    assert "root:x" not in one_line(capsys, "scenario")
+    assert "root:x" not in one_line_error(capsys, "scenario")
 
 
 def _import_files(tmp_path: Path, zones: str) -> list[object]:
@@ -114,7 +98,7 @@ def test_an_import_option_that_would_overflow_is_one_line(option, tmp_path, caps
     args = _import_files(tmp_path, "id,name,x_km,y_km\n1,A,0,0\n2,B,0,2\n")
     (tmp_path / "c.toml").write_text(option + "\n")
     assert in_process(*args, "--config", tmp_path / "c.toml") == 2
-    assert option.split()[0] in one_line(capsys, "scenario")
+    assert option.split()[0] in one_line_error(capsys, "scenario")
 
 
 LIMITED = """
@@ -147,7 +131,7 @@ def test_a_gzip_bomb_zone_table_is_refused_as_it_expands(tmp_path, capsys):
             handle.write(block)
     args[args.index(tmp_path / "z.csv")] = bomb
     assert in_process(*args) == 2
-    assert "bytes" in one_line(capsys, "scenario")
+    assert "bytes" in one_line_error(capsys, "scenario")
 
 
 def test_a_trip_file_with_one_huge_line_is_refused_as_it_is_read(tmp_path, capsys):
@@ -161,4 +145,4 @@ def test_a_trip_file_with_one_huge_line_is_refused_as_it_is_read(tmp_path, capsy
         handle.write(b"\n")
     args[args.index(tmp_path / "t.csv")] = trips
     assert in_process(*args) == 2
-    assert "at most" in one_line(capsys, "scenario")
+    assert "at most" in one_line_error(capsys, "scenario")
