@@ -20,6 +20,7 @@ from savmarl.cli.args import (
     scenario_arg,
     weeks_arg,
 )
+from savmarl.errors import ConfigError
 from savmarl.scenario import (
     MAX_COUNT,
     Scenario,
@@ -61,21 +62,34 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
 
     imp = commands.add_parser(
         "import",
-        help="build a scenario from trip records",
+        help="build a scenario from trip records or an RL4AMOD city file",
         description="Build a scenario from trip records (CSV, CSV.gz or Parquet) and a zone "
         "table, and write it as a scenario folder. Records that cannot be used are counted by "
         "reason and reported. Fleet, parking and costs come from the options, a --config TOML "
-        "file, or the defaults in docs/importing.md; options override the file.",
+        "file, or the defaults in docs/importing.md; options override the file. With "
+        "--rl4amod FILE --city NAME, build it from an RL4AMOD city file instead "
+        "(docs/scenarios/rl4amod.md).",
     )
-    imp.add_argument(
+    source = imp.add_mutually_exclusive_group(required=True)
+    source.add_argument(
         "--trips",
-        required=True,
         nargs="+",
         metavar="PATH",
         help="trip-record files, folders (every file in them) or quoted glob patterns such as "
         "'2024/*.parquet'; CSV and Parquet may be mixed",
     )
-    imp.add_argument("--zones", required=True, metavar="FILE", help="zone table (CSV)")
+    source.add_argument(
+        "--rl4amod", metavar="FILE", help="an RL4AMOD city file (scenario_CITY.json[.gz])"
+    )
+    imp.add_argument("--zones", metavar="FILE", help="zone table (CSV), with --trips")
+    imp.add_argument(
+        "--city", help="with --rl4amod: the city whose calibrated parameters apply, e.g. rome"
+    )
+    imp.add_argument(
+        "--params",
+        metavar="FILE",
+        help="with --rl4amod: calibrated parameters JSON (default: the shipped RL4AMOD file)",
+    )
     imp.add_argument("--out", required=True, metavar="DIR", help="scenario folder to write")
     imp.add_argument(
         "--schema", default="tlc", choices=("tlc", "generic"), help="record columns (default tlc)"
@@ -167,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         for name in list_scenarios():
             scenario = get_builtin(name)
             print(
-                f"{name:<12} {scenario.n_zones:>3} zones  {scenario.fleet_size:>5} SAVs  "
+                f"{name:<22} {scenario.n_zones:>3} zones  {scenario.fleet_size:>5} SAVs  "
                 f"{scenario.trips_per_day()[:5].mean():>8,.0f} trips/weekday"
             )
         return 0
@@ -218,7 +232,24 @@ def _one_line(scenario: Scenario) -> str:
     )
 
 
+_TRIP_ONLY = (
+    "zones", "schema", "strict", "config", "fleet_size", "parking_spaces", "parking_fee",
+    "energy_cost_per_km", "max_wait_min", "vot_median", "vot_sigma", "fallback_speed_kmh",
+    "detour_factor",
+)  # fmt: skip
+"""The import options that apply to trip records only (``--schema``'s default aside)."""
+
+
 def _import(args: argparse.Namespace) -> int:
+    if args.rl4amod is not None:
+        return _import_rl4amod(args)
+    for name in ("city", "params"):
+        if getattr(args, name) is not None:
+            raise ConfigError(
+                f"--{name}", getattr(args, name), "no --city or --params without --rl4amod"
+            )
+    if args.zones is None:
+        raise ConfigError("--zones", None, "a zone table (CSV) with --trips")
     from savmarl.scenario.importer import ImportOptions, import_to_folder
 
     overrides = {
@@ -258,6 +289,38 @@ def _import(args: argparse.Namespace) -> int:
         print(json.dumps({"out": str(Path(args.out)), "report": report.to_dict()}, indent=2))
     else:
         print(report.format())
+        print(f"wrote {args.out}: {_one_line(scenario)}")
+    return 0
+
+
+def _import_rl4amod(args: argparse.Namespace) -> int:
+    from savmarl.scenario.rl4amod import import_rl4amod_to_folder
+
+    for name in _TRIP_ONLY:
+        value = getattr(args, name)
+        if value not in (None, False, "tlc"):
+            flag = "--" + name.replace("_", "-")
+            raise ConfigError(flag, value, "no trip-record option with --rl4amod")
+    if args.city is None:
+        raise ConfigError("--city", None, "the city of the --rl4amod file (its parameters' name)")
+    imported = import_rl4amod_to_folder(
+        args.rl4amod, args.city, args.out, params=args.params, name=args.name, arrays=args.arrays
+    )
+    scenario = imported.scenario
+    hours = ", ".join(f"{h:02d}:00" for h in imported.covered_hours) or "none"
+    if args.json:
+        report = {
+            "out": str(Path(args.out)),
+            "name": scenario.name,
+            "zones": scenario.n_zones,
+            "fleet_size": scenario.fleet_size,
+            "covered_hours": list(imported.covered_hours),
+            "neighbours": len(imported.neighbours),
+            "digest": scenario.content_digest(),
+        }
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"RL4AMOD {args.city}: demand in the hours starting {hours}")
         print(f"wrote {args.out}: {_one_line(scenario)}")
     return 0
 

@@ -7,6 +7,7 @@ import pytest
 
 from savmarl.errors import ScenarioError
 from savmarl.scenario import BUILTIN_SCENARIOS, get_builtin, list_scenarios
+from savmarl.scenario.builtins.build_rl4amod import CITIES as RL4AMOD_CITIES
 from savmarl.scenario.builtins.atlanta21 import build_atlanta21
 
 CORE = 0
@@ -145,7 +146,8 @@ def test_building_is_deterministic(scenario):
 
 
 def test_registry():
-    assert list_scenarios() == ["atlanta21", "manhattan61"]
+    # the hand-built city, the TLC city and the ten RL4AMOD cities, sorted
+    assert list_scenarios() == sorted(["atlanta21", "manhattan61", *RL4AMOD_CITIES])
     assert "atlanta21" in BUILTIN_SCENARIOS
     with pytest.raises(TypeError):
         BUILTIN_SCENARIOS["x"] = build_atlanta21  # type: ignore[index]

@@ -8,6 +8,9 @@ A scenario on disk is a folder (documented in ``docs/scenario-format.md``)::
     demand.csv         hour_of_week, origin_id, destination_id, trips_per_hour   (arrays = "csv")
     travel_time.csv    hour_of_day, origin_id, destination_id, minutes
     distance.csv       origin_id, destination_id, km
+    fares.csv          optional: hour_of_day, origin_id, destination_id, dollars   (csv)
+    empty_travel_time.csv  optional: hour_of_day, origin_id, destination_id, minutes (csv)
+    neighbours.csv     optional: origin_id, destination_id, the zones' neighbour graph
     zones.geojson      optional zone polygons, used only for plotting
 
 The modules: `layout` (the files, keys and columns), `read` (`read_scenario`, every check) and
@@ -22,7 +25,7 @@ from savmarl.scenario.folder.layout import (
     POLYGONS,
     UNITS,
 )
-from savmarl.scenario.folder.read import read_scenario
+from savmarl.scenario.folder.read import read_neighbours, read_scenario
 from savmarl.scenario.folder.write import save_scenario
 
 __all__ = [
@@ -32,6 +35,7 @@ __all__ = [
     "MANIFEST",
     "POLYGONS",
     "UNITS",
+    "read_neighbours",
     "read_scenario",
     "save_scenario",
 ]

@@ -37,11 +37,16 @@ from savmarl.scenario.folder.layout import (
     FORMAT_FILES,
     FORMAT_VERSION,
     MANIFEST,
+    NEIGHBOUR_COLUMNS,
+    NEIGHBOURS,
     NPZ,
     NPZ_ARRAYS,
+    OPTIONAL_CSV,
     OPTIONAL_KEYS,
+    OPTIONAL_NPZ_ARRAYS,
     POLYGONS,
     REQUIRED_KEYS,
+    SCALAR_DEFAULTS,
     TRAVEL_TIME_COLUMNS,
     TRAVEL_TIME_CSV,
     UNITS,
@@ -85,6 +90,8 @@ def read_scenario(path: str | os.PathLike[str]) -> Scenario:
     scenario = _build(manifest, manifest_path, zones, arrays, origins)
     if (folder / POLYGONS).exists():
         read_polygons(folder / POLYGONS, scenario.zone_ids)
+    if (folder / NEIGHBOURS).exists():
+        _read_neighbours(folder / NEIGHBOURS, zones.index())
     if "max_pickup_min" not in manifest and str(manifest_path) not in _SAID_DEFAULT:
         _SAID_DEFAULT.add(str(manifest_path))  # once per file, however often it is read
         warnings.warn(
@@ -257,6 +264,34 @@ def _read_zones(path: Path) -> _Zones:
     return _Zones(source, ids, names, table[:, :2], table[:, 2], table[:, 3], table[:, 4], lines)
 
 
+def read_neighbours(path: str | os.PathLike[str]) -> tuple[tuple[int, int], ...]:
+    """The neighbour graph of the scenario folder at ``path`` (or of its ``scenario.toml``), as
+    sorted pairs of zone indices (``0 .. n-1``, the order of ``zones.csv``); empty where the
+    folder has no ``neighbours.csv``. The folder's zones are read and checked too."""
+    folder, _ = _resolve(Path(path))
+    _refuse_symlink(folder / NEIGHBOURS)
+    if not (folder / NEIGHBOURS).exists():
+        return ()
+    return _read_neighbours(folder / NEIGHBOURS, _read_zones(folder / ZONES).index())
+
+
+def _read_neighbours(path: Path, index: dict[int, int]) -> tuple[tuple[int, int], ...]:
+    """``neighbours.csv``: one row per directed edge between known zones, none twice."""
+    source = str(path)
+    seen: dict[tuple[int, int], int] = {}
+    for line, row in tables.csv_rows(path, NEIGHBOUR_COLUMNS, limit=MAX_TEXT_BYTES):
+        o = _known(row["origin_id"], "origin_id", index, source, line)
+        d = _known(row["destination_id"], "destination_id", index, source, line)
+        if (o, d) in seen:
+            raise ScenarioError(
+                "destination_id", row["destination_id"],
+                f"one row per zone pair (this pair is also on line {seen[(o, d)]})",
+                source=source, row=line,
+            )  # fmt: skip
+        seen[(o, d)] = line
+    return tuple(sorted(seen))
+
+
 def _hour(text: str, column: str, limit: int, source: str, line: int) -> int | None:
     """An hour index in 0..limit-1, or None for ``*`` (every hour)."""
     text = text.strip()
@@ -374,6 +409,26 @@ def _read_csv_arrays(
         "travel_time_min": _Origin(str(folder / TRAVEL_TIME_CSV), "minutes", travel_lines),
         "distance_km": _Origin(str(folder / DISTANCE_CSV), "km", _lookup(distance_lines)),
     }
+    for name, (file_name, columns) in OPTIONAL_CSV.items():
+        path = folder / file_name
+        if not path.exists():
+            continue  # the scenario has no such array: the field's default
+        every_pair = name == "empty_travel_time_min"  # fares: an omitted row means no fare
+        values, lines, covered = _read_hourly(
+            path, columns, HOURS_PER_DAY, index, math.nan if every_pair else 0.0
+        )
+        missing = first_true(~covered) if every_pair else None
+        if missing is not None:
+            h, i, j = missing
+            raise ScenarioError(
+                columns[3],
+                f"no row for hour {h} from zone {ids[i]} to zone {ids[j]}",
+                "a time for every hour of day and zone pair, the diagonal included (a '*' row "
+                "covers all 24 hours)",
+                source=str(path),
+            )
+        arrays[name] = values
+        origins[name] = _Origin(str(path), columns[3], lines)
     return arrays, origins
 
 
@@ -416,6 +471,8 @@ def _npz_shapes(n: int) -> dict[str, tuple[int, ...]]:
         "travel_time_min": (HOURS_PER_DAY, n, n),
         "distance_km": (n, n),
         "demand_per_hour": (HOURS_PER_WEEK, n, n),
+        "fare_per_trip": (HOURS_PER_DAY, n, n),
+        "empty_travel_time_min": (HOURS_PER_DAY, n, n),
     }
 
 
@@ -467,14 +524,19 @@ def _read_npz(path: Path, n: int) -> tuple[dict[str, np.ndarray], dict[str, _Ori
         with loaded as archive:
             names = list(archive.files)
             for name in names:
-                if name not in NPZ_ARRAYS:
+                if name not in NPZ_ARRAYS + OPTIONAL_NPZ_ARRAYS:
                     raise ScenarioError(
-                        name, "an unknown array", "only " + ", ".join(NPZ_ARRAYS), source=source
-                    )
+                        name, "an unknown array",
+                        "only " + ", ".join(NPZ_ARRAYS) + " and optionally "
+                        + ", ".join(OPTIONAL_NPZ_ARRAYS), source=source,
+                    )  # fmt: skip
             for name in NPZ_ARRAYS:
                 if name not in names:
                     raise ScenarioError(name, "a missing array", "this array", source=source)
                 arrays[name] = archive[name]
+            for name in OPTIONAL_NPZ_ARRAYS:
+                if name in names:
+                    arrays[name] = archive[name]
     except ScenarioError:
         raise
     except Exception as error:
@@ -492,7 +554,7 @@ def _read_npz(path: Path, n: int) -> tuple[dict[str, np.ndarray], dict[str, _Ori
                 name, f"an array of dtype {array.dtype}", "a real numeric array", source=source
             )
         arrays[name] = array.astype(np.float64)
-    origins = {name: _Origin(source, name, lambda index: index) for name in NPZ_ARRAYS}
+    origins = {name: _Origin(source, name, lambda index: index) for name in arrays}
     return arrays, origins
 
 
@@ -551,6 +613,9 @@ def _build(
             max_pickup_min=manifest.get("max_pickup_min", DEFAULT_MAX_PICKUP_MIN),
             description=manifest.get("description", ""),
             version=manifest.get("version", ""),
+            # the optional fields, only where the folder has them: without, the defaults
+            **{name: arrays[name] for name in OPTIONAL_NPZ_ARRAYS if name in arrays},
+            **{key: manifest[key] for key in SCALAR_DEFAULTS if key in manifest},
         )
     except ScenarioError as error:
         origin = origins.get(error.field)

@@ -29,8 +29,13 @@ from savmarl.scenario.folder.layout import (
     FORMAT_FILES,
     FORMAT_VERSION,
     MANIFEST,
+    NEIGHBOUR_COLUMNS,
+    NEIGHBOURS,
     NPZ,
+    OPTIONAL_CSV,
+    OPTIONAL_NPZ_ARRAYS,
     POLYGONS,
+    SCALAR_DEFAULTS,
     TRAVEL_TIME_COLUMNS,
     TRAVEL_TIME_CSV,
     UNITS,
@@ -52,15 +57,19 @@ def save_scenario(
     extra_files: Mapping[str, str] | None = None,
     keep: Sequence[str | os.PathLike[str]] = (),
     compresslevel: int = 9,
+    neighbours: Sequence[tuple[int, int]] | None = None,
 ) -> Path:
     """Write ``scenario`` as a scenario folder at ``path``; reading it back gives an equal one.
 
     ``arrays`` is ``"npz"`` (compact; float arrays that are exactly float32 are stored so) or
     ``"csv"`` (long CSV files a person can read and edit). ``polygons`` (zone id -> rings in
-    km) are written as ``zones.geojson``; ``extra_files`` (name -> text), such as a SOURCE.md,
-    are written alongside. ``compresslevel`` is the zlib level of ``arrays.npz``: 9, the
-    default, gives the smallest file, 1 the fastest write (a city's demand compresses some 60
-    times faster); the arrays read back the same from either.
+    km) are written as ``zones.geojson``; ``neighbours`` (pairs of zone indices) as
+    ``neighbours.csv``; ``extra_files`` (name -> text), such as a SOURCE.md, are written
+    alongside. The optional arrays (fares, empty-leg times) are written where the scenario has
+    them, and the optional scalars where they differ from their defaults. ``compresslevel`` is
+    the zlib level of ``arrays.npz``: 9, the default, gives the smallest file, 1 the fastest
+    write (a city's demand compresses some 60 times faster); the arrays read back the same
+    from either.
 
     The folder is built beside ``path`` and moved into place, so a failed save leaves nothing
     half-written. An existing folder is replaced only when it holds nothing but scenario files
@@ -78,10 +87,13 @@ def save_scenario(
     for name in extra:
         if name in FORMAT_FILES or Path(name).name != name or name.startswith("."):
             raise ConfigError("extra_files", name, "a plain file name that is not a scenario file")
+    edges = _neighbour_rows(scenario, neighbours) if neighbours is not None else None
     target = Path(path)
     replaceable = FORMAT_FILES | set(extra)
     with atomic_folder(target, replaceable=replaceable, keep=keep, what="scenario") as folder:
         _write_folder(scenario, folder, arrays, polygons, compresslevel)
+        if edges is not None:
+            _write_csv(folder / NEIGHBOURS, NEIGHBOUR_COLUMNS, edges)
         for name, text in extra.items():
             (folder / name).write_text(text, encoding="utf-8", newline="\n")
     return target
@@ -96,6 +108,11 @@ def _write_folder(
 ) -> None:
     (folder / MANIFEST).write_text(_manifest_text(scenario, arrays), encoding="utf-8")
     _write_csv(folder / ZONES, ZONE_COLUMNS, _zone_rows(scenario), quote=True)
+    optional = {
+        name: getattr(scenario, name)
+        for name in OPTIONAL_NPZ_ARRAYS
+        if getattr(scenario, name, None) is not None
+    }
     if arrays == "npz":
         _write_npz(
             folder / NPZ,
@@ -103,6 +120,7 @@ def _write_folder(
                 "travel_time_min": scenario.travel_time_min,
                 "distance_km": scenario.distance_km,
                 "demand_per_hour": scenario.demand_per_hour,
+                **optional,
             },
             compresslevel,
         )
@@ -123,8 +141,32 @@ def _write_folder(
                 for j in range(len(ids))
             ),
         )
+        for name, values in optional.items():
+            file_name, columns = OPTIONAL_CSV[name]
+            # fares: a zero fare is an omitted row; empty-leg times: every pair, every hour
+            keep_zero = name == "empty_travel_time_min"
+            _write_csv(folder / file_name, columns, _hourly_rows(values, ids, keep_zero=keep_zero))
     if polygons:
         (folder / POLYGONS).write_text(_geojson_text(polygons, scenario), encoding="utf-8")
+
+
+def _neighbour_rows(
+    scenario: Scenario, neighbours: Sequence[tuple[int, int]]
+) -> list[tuple[int, int]]:
+    """The neighbour pairs (zone indices) as sorted rows of zone ids; checked before writing."""
+    n = scenario.n_zones
+    rows = set()
+    for k, pair in enumerate(neighbours):
+        try:
+            i, j = (int(v) for v in pair)
+            ok = all(float(v) == int(v) for v in pair) and 0 <= i < n and 0 <= j < n
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ConfigError(f"neighbours[{k}]", pair, f"a pair of zone indices in 0..{n - 1}")
+        rows.add((i, j))
+    ids = scenario.zone_ids
+    return [(ids[i], ids[j]) for i, j in sorted(rows)]
 
 
 def _write_csv(path: Path, columns: tuple[str, ...], rows: Any, *, quote: bool = False) -> None:
@@ -244,6 +286,12 @@ def _manifest_text(scenario: Scenario, arrays: str) -> str:
         "energy_cost_per_km": scenario.energy_cost_per_km,
         "max_wait_min": scenario.max_wait_min,
         "max_pickup_min": scenario.max_pickup_min,
+        # the optional scalars only where they differ from their defaults: as before otherwise
+        **{
+            key: getattr(scenario, key)
+            for key, default in SCALAR_DEFAULTS.items()
+            if getattr(scenario, key, default) != default
+        },
     }
     vot = scenario.value_of_time
     tables = {
