@@ -71,6 +71,10 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
             summary="the movable fleet shared out by need, one destination per zone",
             draws=True,
         ),
+        "equal_distribution": PolicyEntry(
+            "savmarl.policies.equal_distribution:EqualDistributionPolicy",
+            summary="RL4AMOD's equal distribution: the same share of the idle fleet in every zone",
+        ),
         "mpc": PolicyEntry(
             "savmarl.policies.rebalancing:LookaheadPolicy",
             summary="the best of the baselines' plans, simulated 3 hours on the demand model",
