@@ -14,10 +14,20 @@ DECISIONS = ("destination", "distribution", "rebalance")
 destinations, or (for the planner) a desired share of the idle fleet, turned into moves by a
 min-cost flow."""
 
-REWARDS = ("paper", "total_cost", "cost_per_vehicle")
+REWARDS = ("paper", "total_cost", "cost_per_vehicle", "profit")
 """``"paper"``: the study's hourly reward (a sum of three means); ``"total_cost"``: minus the
-hour's dollars (waiting, empty driving and parking); ``"cost_per_vehicle"``: the same dollars
-divided by the fleet size, a scale that suits learning on any city."""
+step's dollars (waiting, empty driving and parking); ``"cost_per_vehicle"``: the same dollars
+divided by the fleet size, a scale that suits learning on any city; ``"profit"``: the fares of
+the clients picked up minus vehicle time, empty driving and parking (scenarios with fares)."""
+
+MATCHINGS = ("radius", "zone")
+"""Which vehicle serves a client: the one that reaches them first within the scenario's
+pick-up radius, from any zone; or only a vehicle of the client's own zone (the AMoD
+rebalancing literature's model, and RL4AMOD's)."""
+
+PATIENCES = ("scenario", "step")
+"""When an unassigned client gives up: after the scenario's ``max_wait_min``, or at the end of
+the decision step they requested in (RL4AMOD's macro model)."""
 
 OBSERVATIONS = ("study", "extended")
 """``"study"``: the study's 3n state (demand, fleet and free-parking shares per zone);

@@ -231,6 +231,20 @@ class Scenario:
     version: str = ""
     """The calibration's version, such as ``"2"``: a built-in scenario whose numbers change
     gets a new version, named in its docs and by ``savmarl scenario show``."""
+    fare_per_trip: np.ndarray | None = None
+    """(24, n, n) fare in $ of a trip by hour of day of its pick-up, origin and destination;
+    None (the default): the scenario has no fares and its runs are judged on cost alone."""
+    empty_travel_time_min: np.ndarray | None = None
+    """(24, n, n) minutes of an empty leg (pick-up, relocation, parking search) by hour of day
+    the leg starts; None (the default): empty legs take ``travel_time_min``."""
+    vehicle_cost_per_min: float = 0.0
+    """$ per minute a vehicle drives, occupied or empty (RL4AMOD's beta); weighed by the profit
+    reward and KPI only."""
+    start_hour: int = 0
+    """Hour of week at which the scenario's episodes start by default (0 is Monday 00:00)."""
+    reference_step_minutes: int = 60
+    """The decision step, in minutes, of the protocol the scenario comes from (RL4AMOD's test
+    step); a whole number of minutes dividing 60."""
 
     def __post_init__(self) -> None:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -343,6 +357,28 @@ class Scenario:
             raise ScenarioError("description", self.description, "a string")
         if not isinstance(self.version, str) or len(self.version) > 40:
             raise ScenarioError("version", self.version, "a string of at most 40 characters")
+        for name in ("fare_per_trip", "empty_travel_time_min"):
+            if getattr(self, name) is not None:
+                positive = name == "empty_travel_time_min"
+                table = _check_array(
+                    name, getattr(self, name), (HOURS_PER_DAY, n, n), positive=positive,
+                    high=MAX_AMOUNT,
+                )  # fmt: skip
+                set_(name, table)
+        set_(
+            "vehicle_cost_per_min",
+            _check_scalar("vehicle_cost_per_min", self.vehicle_cost_per_min, high=MAX_AMOUNT),
+        )
+        hours = f"an integer hour of week in 0..{HOURS_PER_WEEK - 1}"
+        if not is_integer(self.start_hour) or not 0 <= self.start_hour < HOURS_PER_WEEK:
+            raise ScenarioError("start_hour", self.start_hour, hours)
+        set_("start_hour", int(self.start_hour))
+        step = self.reference_step_minutes
+        if not is_integer(step) or not 1 <= step <= 60 or 60 % step:
+            raise ScenarioError(
+                "reference_step_minutes", step, "a whole number of minutes that divides 60"
+            )
+        set_("reference_step_minutes", int(step))
 
     # ------------------------------------------------------------------ derived facts
     @property
@@ -399,6 +435,8 @@ class Scenario:
             if f.name in ("description", "version"):
                 continue
             value = getattr(self, f.name)
+            if f.name in _ADDED_FIELDS and _is_default(value, f.default):
+                continue  # a scenario that does not use a later field keeps its digest
             if isinstance(value, np.ndarray):
                 kind = "<i8" if value.dtype.kind in "iu" else "<f8"
                 canonical = np.ascontiguousarray(value, dtype=kind)
@@ -421,8 +459,13 @@ class Scenario:
             return NotImplemented
         for f in dataclasses.fields(self):
             a, b = getattr(self, f.name), getattr(other, f.name)
-            if isinstance(a, np.ndarray):
-                if not (isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)):
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if not (
+                    isinstance(a, np.ndarray)
+                    and isinstance(b, np.ndarray)
+                    and a.shape == b.shape
+                    and np.array_equal(a, b)
+                ):
                     return False
             elif a != b:
                 return False
@@ -435,6 +478,17 @@ class Scenario:
             f"Scenario(name={self.name!r}, zones={self.n_zones}, fleet={self.fleet_size}, "
             f"trips/day={self.trips_per_day().mean():.0f})"
         )
+
+
+_ADDED_FIELDS = frozenset(
+    {"fare_per_trip", "empty_travel_time_min", "vehicle_cost_per_min", "start_hour",
+     "reference_step_minutes"}
+)  # fmt: skip
+"""Fields added after digests were first recorded: hashed only when not at their default."""
+
+
+def _is_default(value: Any, default: Any) -> bool:
+    return value is None if default is None else value == default
 
 
 def proportional_placement(total: int, weights: np.ndarray, capacity: np.ndarray) -> np.ndarray:

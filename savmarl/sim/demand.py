@@ -58,3 +58,20 @@ def sample_hours(
         Requests(time[a:b], origin[a:b], destination[a:b], vot[a:b])
         for a, b in zip(bounds[:-1], bounds[1:], strict=True)
     ]
+
+
+def split_into_steps(hours: list[Requests], t_start: float, step_minutes: int) -> list[Requests]:
+    """Consecutive hours of requests, from minute ``t_start``, cut into steps of
+    ``step_minutes`` (which divides 60); at 60 the hours themselves."""
+    if step_minutes == 60:
+        return hours
+    per_hour = 60 // step_minutes
+    steps = []
+    for h, requests in enumerate(hours):
+        edges = t_start + 60.0 * h + step_minutes * np.arange(per_hour + 1)
+        bounds = np.searchsorted(requests.time, edges, side="left")
+        steps += [
+            Requests(*(column[a:b] for column in requests))
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+    return steps

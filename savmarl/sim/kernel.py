@@ -1,6 +1,6 @@
-"""The event loop that advances a `SimState` by one hour, compiled with numba.
+"""The event loop that advances a `SimState` by one decision step, compiled with numba.
 
-Events inside an hour are processed in time order. Simultaneous events resolve by a fixed
+Events inside a step are processed in time order. Simultaneous events resolve by a fixed
 priority, then insertion order: a vehicle's leg ending first (so a vehicle freed at time t can
 serve a request of time t), then a client giving up, then a new request. Vehicle leg ends at
 the same time resolve by the order in which the legs were planned.
@@ -9,21 +9,27 @@ Rules (see docs/simulator.md for the full model):
 
 * A new request takes the available vehicle (parked, cruising or relocating) with the
   smallest time to reach its origin, if that time is within the pick-up radius
-  ``max_pickup``. A parked vehicle in zone z needs ``tt[z, o]``; a moving idle vehicle first
-  finishes its leg to zone z, then needs ``tt[z, o]``. Ties go to the zone nearer in the hour's
-  travel times, then to a parked vehicle, then to the vehicle listed first.
+  ``max_pickup``. A parked vehicle in zone z needs ``tte[z, o]`` (the empty travel time); a
+  moving idle vehicle first finishes its leg to zone z, then needs ``tte[z, o]``. Ties go to
+  the zone nearer in the hour's empty travel times, then to a parked vehicle, then to the
+  vehicle listed first. Under zone matching (``zone_only``) only vehicles of the origin zone
+  itself (parked there or on a leg ending there) count.
 * With no vehicle in reach the client joins the queue of their origin zone. A vehicle that
   becomes free in zone z (a drop-off, or an idle leg's end) serves the oldest queued client
   whose origin it reaches within the radius; at each hour's start, after the hour's
   rebalancing, parked vehicles do the same, zone by zone. A queued client gives up after
-  ``max_wait`` minutes unassigned; an assigned client always waits for the vehicle.
+  ``max_wait`` minutes unassigned, or (``lose_at_step_end``) at the end of the step they
+  requested in; an assigned client always waits for the vehicle.
 * A vehicle that drops a client in zone z with nobody in reach queued drives empty to the
   zone the hour's routing gives: ``route_dest[z]``, or, where that is -1, a zone drawn from
   ``route_cdf[z]`` with the hour's next uniform draw. At the start of each hour
   ``rebalance[i, j]`` vehicles parked in zone i leave for zone j. At its destination a vehicle
   parks if a space is free, else it reserves a space in the nearest zone (by travel time) with
   one and cruises there.
-* Travel time of a leg is that of the hour of day in which the leg is planned.
+* Travel time of a leg is that of the hour of day in which the leg is planned: ``tt`` for a
+  trip with a client on board, ``tte`` for an empty leg. A step never crosses an hour.
+* A client picked up pays ``fare[hour of day, origin, destination]``; a driving vehicle costs
+  ``vehicle_cost`` dollars a minute.
 """
 
 from __future__ import annotations
@@ -185,7 +191,7 @@ def _free_spaces(s, spaces, z):
 
 # ---------------------------------------------------------------- cost booking
 @_jit
-def _book_vehicle(s, v, t, fee, hour, out):
+def _book_vehicle(s, v, t, fee, vehicle_cost, hour, out):
     """Book vehicle v's parking or driving from its last booking up to time t."""
     vi, vf = s.vehicle_int, s.vehicle_float
     dt = t - vf[v, ACCOUNTED_UNTIL]
@@ -200,11 +206,13 @@ def _book_vehicle(s, v, t, fee, hour, out):
             out[m.N_PARKED_VEHICLES] += 1
         return
     km = vf[v, LEG_KM] * dt / (vf[v, LEG_END] - vf[v, LEG_START])
+    out[m.VEHICLE_TIME_COST] += vehicle_cost * dt
     if vi[v, LEG] == LEG_SERVICE:
         out[m.OCCUPIED_KM] += km
         out[m.IN_SERVICE_VEHICLE_HOURS] += dt / 60.0
     else:
         out[m.EMPTY_KM] += km
+        out[m.EMPTY_VEHICLE_HOURS] += dt / 60.0
         if vi[v, EMPTY_STAMP] != hour:
             vi[v, EMPTY_STAMP] = hour
             out[m.N_EMPTY_VEHICLES] += 1
@@ -247,7 +255,7 @@ def _park(s, v, z, t):
 
 
 @_jit
-def _settle(s, v, z, t, hd, tt, dist, spaces, order_from, out):
+def _settle(s, v, z, t, hd, tte, dist, spaces, order_from, out):
     """An idle vehicle at zone z parks there, or cruises to the nearest zone with a space."""
     if _free_spaces(s, spaces, z) > 0:
         _park(s, v, z, t)
@@ -256,7 +264,9 @@ def _settle(s, v, z, t, hd, tt, dist, spaces, order_from, out):
         target = order_from[hd, z, k]
         if _free_spaces(s, spaces, target) > 0:
             s.zone_int[target, RESERVED] += 1
-            _start_leg(s, v, LEG_CRUISE, CRUISING, z, target, t, tt[hd, z, target], dist[z, target])
+            _start_leg(
+                s, v, LEG_CRUISE, CRUISING, z, target, t, tte[hd, z, target], dist[z, target]
+            )
             _add_moving(s, v, target)
             out[m.CRUISES] += 1
             return
@@ -264,9 +274,9 @@ def _settle(s, v, z, t, hd, tt, dist, spaces, order_from, out):
 
 
 @_jit
-def _relocate(s, v, z, destination, t, hd, tt, dist, spaces, order_from, out):
+def _relocate(s, v, z, destination, t, hd, tte, dist, spaces, order_from, out, relocations):
     if destination == z:
-        _settle(s, v, z, t, hd, tt, dist, spaces, order_from, out)
+        _settle(s, v, z, t, hd, tte, dist, spaces, order_from, out)
         return
     _start_leg(
         s,
@@ -276,11 +286,12 @@ def _relocate(s, v, z, destination, t, hd, tt, dist, spaces, order_from, out):
         z,
         destination,
         t,
-        tt[hd, z, destination],
+        tte[hd, z, destination],
         dist[z, destination],
     )
     _add_moving(s, v, destination)
     out[m.RELOCATIONS] += 1
+    relocations[z, destination] += 1
 
 
 @_jit
@@ -344,11 +355,13 @@ def _dequeue(s, o):
 
 
 @_jit
-def _oldest_in_reach(s, z, hd, tt, order_from, max_pickup):
+def _oldest_in_reach(s, z, hd, tte, order_from, max_pickup, zone_only):
     """The origin zone of the oldest queued client a vehicle free in zone z reaches, or -1."""
     if s.counters[QUEUE_ALIVE] == 0:
         return -1
     qi, zi = s.queue_int, s.zone_int
+    if zone_only:  # only its own zone's clients
+        return z if zi[z, QZ_LEN] > 0 and tte[hd, z, z] <= max_pickup else -1
     head = s.counters[QUEUE_HEAD]
     if max_pickup == _INF:
         return qi[head, Q_ORIGIN]  # every client is in reach: the oldest of all
@@ -357,7 +370,7 @@ def _oldest_in_reach(s, z, hd, tt, order_from, max_pickup):
     best_age = capacity
     for k in range(len(zi)):
         o = order_from[hd, z, k]
-        if tt[hd, z, o] > max_pickup:
+        if tte[hd, z, o] > max_pickup:
             break  # every later zone is at least this far
         if zi[o, QZ_LEN] > 0:
             age = (zi[o, QZ_HEAD] - head) % capacity  # rows since the ring's head: arrival order
@@ -368,12 +381,12 @@ def _oldest_in_reach(s, z, hd, tt, order_from, max_pickup):
 
 
 @_jit
-def _serve_queued(s, v, z, o, t, hd, hour, tt, dist, out):
+def _serve_queued(s, v, z, o, t, hd, hour, tte, dist, out):
     """Vehicle v, free in zone z, picks up the oldest queued client of zone o."""
     qf, qi = s.queue_float, s.queue_int
     j = _dequeue(s, o)
     stamp = _book_wait(qf[j, Q_ACCOUNTED_UNTIL], t, qf[j, Q_VOT], qi[j, Q_STAMP], hour, out)
-    duration = tt[hd, z, o]
+    duration = tte[hd, z, o]
     _assign(
         s, v, qf[j, Q_REQUEST_TIME], qf[j, Q_VOT], o, qi[j, Q_DESTINATION], t, stamp,
         t + duration,
@@ -400,11 +413,11 @@ def _route(s, z, route_dest, route_cdf, uniforms):
 # ---------------------------------------------------------------- events
 @_jit
 def _on_leg_end(
-    s, v, t, hd, hour, tt, dist, spaces, fee, order_from, route_dest, route_cdf, uniforms,
-    max_pickup, out, wait_buf,
+    s, v, t, hd, hour, tt, tte, dist, spaces, fee, vehicle_cost, fare, order_from, route_dest,
+    route_cdf, uniforms, max_pickup, zone_only, out, wait_buf, relocations,
 ):  # fmt: skip
     vi, vf = s.vehicle_int, s.vehicle_float
-    _book_vehicle(s, v, t, fee, hour, out)
+    _book_vehicle(s, v, t, fee, vehicle_cost, hour, out)
     kind = vi[v, LEG]
     z = vi[v, ZONE]
     if kind == LEG_RELOCATE or kind == LEG_CRUISE:
@@ -417,13 +430,13 @@ def _on_leg_end(
         _remove_moving(s, v, z)
         if kind == LEG_CRUISE:
             s.zone_int[z, RESERVED] -= 1
-        o = _oldest_in_reach(s, z, hd, tt, order_from, max_pickup)
+        o = _oldest_in_reach(s, z, hd, tte, order_from, max_pickup, zone_only)
         if o >= 0:  # free again where a queued client is in reach
-            _serve_queued(s, v, z, o, t, hd, hour, tt, dist, out)
+            _serve_queued(s, v, z, o, t, hd, hour, tte, dist, out)
         elif kind == LEG_CRUISE:
             _park(s, v, z, t)
         else:
-            _settle(s, v, z, t, hd, tt, dist, spaces, order_from, out)
+            _settle(s, v, z, t, hd, tte, dist, spaces, order_from, out)
     elif kind == LEG_PICKUP:
         wait = t - vf[v, CLIENT_REQUEST_TIME]
         wait_buf[int(out[m.SERVED])] = wait
@@ -433,24 +446,32 @@ def _on_leg_end(
             vf[v, CLIENT_ACCOUNTED_UNTIL], t, vf[v, CLIENT_VOT], vi[v, CLIENT_STAMP], hour, out
         )
         d = vi[v, CLIENT_DESTINATION]
+        out[m.REVENUE] += fare[hd, z, d]
         _start_leg(s, v, LEG_SERVICE, IN_SERVICE, z, d, t, tt[hd, z, d], dist[z, d])
     else:  # dropped off, free in zone z
-        o = _oldest_in_reach(s, z, hd, tt, order_from, max_pickup)
+        o = _oldest_in_reach(s, z, hd, tte, order_from, max_pickup, zone_only)
         if o >= 0:
-            _serve_queued(s, v, z, o, t, hd, hour, tt, dist, out)
+            _serve_queued(s, v, z, o, t, hd, hour, tte, dist, out)
         else:
             destination = _route(s, z, route_dest, route_cdf, uniforms)
-            _relocate(s, v, z, destination, t, hd, tt, dist, spaces, order_from, out)
+            _relocate(
+                s, v, z, destination, t, hd, tte, dist, spaces, order_from, out, relocations
+            )
 
 
 @_jit
-def _on_request(s, t, o, d, vot, hd, hour, tt, dist, fee, order_to, max_pickup, out):
+def _on_request(
+    s, t, o, d, vot, hd, hour, tte, dist, fee, vehicle_cost, order_to, max_pickup, zone_only,
+    out,
+):  # fmt: skip
     best_eta = _INF
     best_vehicle = -1
     best_zone = -1
     for k in range(len(fee)):
         z = order_to[hd, o, k]
-        base = tt[hd, z, o]
+        if zone_only and z != o:
+            continue  # zone matching: only the origin zone's own vehicles
+        base = tte[hd, z, o]
         if base >= best_eta or base > max_pickup:
             break  # every later zone is at least this far
         if s.zone_int[z, N_PARKED] > 0:
@@ -470,7 +491,7 @@ def _on_request(s, t, o, d, vot, hd, hour, tt, dist, fee, order_to, max_pickup, 
         return
     if best_vehicle < 0:
         v = _pop_parked(s, best_zone)
-        _book_vehicle(s, v, t, fee, hour, out)
+        _book_vehicle(s, v, t, fee, vehicle_cost, hour, out)
         _assign(s, v, t, vot, o, d, t, -1, t + best_eta)
         _start_leg(s, v, LEG_PICKUP, TO_PICKUP, best_zone, o, t, best_eta, dist[best_zone, o])
         return
@@ -493,12 +514,15 @@ def _abandon_queue_head(s, t, hour, out):
 
 
 @_jit
-def _close_hour(s, t_end, hour, fee, out):
-    """Book every vehicle and waiting client up to the hour's end and finish the metrics."""
+def _close_step(s, t_end, hour, fee, vehicle_cost, lose_at_step_end, out):
+    """Book every vehicle and waiting client up to the step's end and finish the metrics."""
     vi, vf = s.vehicle_int, s.vehicle_float
+    if lose_at_step_end:  # every client still queued requested in this step: they are lost
+        while s.counters[QUEUE_ALIVE] > 0:
+            _abandon_queue_head(s, t_end, hour, out)
     waiting = 0
     for v in range(len(vi)):
-        _book_vehicle(s, v, t_end, fee, hour, out)
+        _book_vehicle(s, v, t_end, fee, vehicle_cost, hour, out)
         if vi[v, STATE] == TO_PICKUP:
             waiting += 1
             vi[v, CLIENT_STAMP] = _book_wait(
@@ -540,12 +564,13 @@ def _close_hour(s, t_end, hour, fee, out):
     out[m.WAITING_AT_END] = waiting + queued
 
 
-# ---------------------------------------------------------------- one hour
+# ---------------------------------------------------------------- one step
 @njit(cache=True, _nrt=False)
-def advance_hour(
+def advance_step(
     s,
     t_start,
-    hour,
+    t_end,
+    step,
     hour_of_day,
     route_dest,
     route_cdf,
@@ -556,29 +581,39 @@ def advance_hour(
     request_destination,
     request_vot,
     tt,
+    tte,
     dist,
     spaces,
     fee,
+    vehicle_cost,
+    fare,
     order_to,
     order_from,
     max_wait,
     max_pickup,
+    zone_only,
+    lose_at_step_end,
     out,
     wait_buf,
+    relocations,
 ):
-    """Advance the state from ``t_start`` to ``t_start + 60`` under one hour's decisions.
+    """Advance the state from ``t_start`` to ``t_end`` under one step's decisions.
 
-    ``route_dest``, ``route_cdf`` and ``uniforms`` route the vehicles freed during the hour
+    ``step`` is the step's index (it stamps the clients and vehicles counted in the step) and
+    ``hour_of_day`` the hour the step lies in (it picks the travel times and fares).
+    ``route_dest``, ``route_cdf`` and ``uniforms`` route the vehicles freed during the step
     (see the rules above; ``uniforms`` must hold one draw per possible drop-off), and
     ``rebalance[i, j]`` parked vehicles move from zone i to zone j at its start (the caller
-    checks that zone i holds them). ``request_*`` are the hour's new requests sorted by time.
-    ``out`` receives the hour's metrics (slots in `savmarl.sim.metrics`) and
-    ``wait_buf[:served]`` the full waits of the clients picked up, so it must hold one slot per
-    possible pick-up. The caller guarantees the queue can take every new request.
+    checks that zone i holds them). ``request_*`` are the step's new requests sorted by time.
+    ``out`` receives the step's metrics (slots in `savmarl.sim.metrics`), ``wait_buf[:served]``
+    the full waits of the clients picked up, so it must hold one slot per possible pick-up, and
+    ``relocations[i, j]`` the relocation legs started from zone i to zone j. The caller
+    guarantees the queue can take every new request.
     """
     out[:] = 0.0
+    relocations[:, :] = 0
     hd = hour_of_day
-    t_end = t_start + 60.0
+    hour = step
     n = len(fee)
     out[m.REQUESTS] = len(request_time)
     s.counters[DRAWS] = 0
@@ -586,18 +621,20 @@ def advance_hour(
         for j in range(n):
             for _ in range(rebalance[i, j] if j != i else 0):
                 v = _pop_parked(s, i)
-                _book_vehicle(s, v, t_start, fee, hour, out)
-                _relocate(s, v, i, j, t_start, hd, tt, dist, spaces, order_from, out)
+                _book_vehicle(s, v, t_start, fee, vehicle_cost, hour, out)
+                _relocate(
+                    s, v, i, j, t_start, hd, tte, dist, spaces, order_from, out, relocations
+                )
     if s.counters[QUEUE_ALIVE] > 0:
         # the hour's travel times may bring queued clients into a parked vehicle's reach
         for z in range(n):
             while s.zone_int[z, N_PARKED] > 0:
-                o = _oldest_in_reach(s, z, hd, tt, order_from, max_pickup)
+                o = _oldest_in_reach(s, z, hd, tte, order_from, max_pickup, zone_only)
                 if o < 0:
                     break
                 v = _pop_parked(s, z)
-                _book_vehicle(s, v, t_start, fee, hour, out)
-                _serve_queued(s, v, z, o, t_start, hd, hour, tt, dist, out)
+                _book_vehicle(s, v, t_start, fee, vehicle_cost, hour, out)
+                _serve_queued(s, v, z, o, t_start, hd, hour, tte, dist, out)
     next_request = 0
     n_requests = len(request_time)
     while True:
@@ -617,16 +654,21 @@ def advance_hour(
                 hd,
                 hour,
                 tt,
+                tte,
                 dist,
                 spaces,
                 fee,
+                vehicle_cost,
+                fare,
                 order_from,
                 route_dest,
                 route_cdf,
                 uniforms,
                 max_pickup,
+                zone_only,
                 out,
                 wait_buf,
+                relocations,
             )
         elif t_abandon <= t_request:
             if t_abandon >= t_end:
@@ -643,12 +685,14 @@ def advance_hour(
                 request_vot[next_request],
                 hd,
                 hour,
-                tt,
+                tte,
                 dist,
                 fee,
+                vehicle_cost,
                 order_to,
                 max_pickup,
+                zone_only,
                 out,
             )
             next_request += 1
-    _close_hour(s, t_end, hour, fee, out)
+    _close_step(s, t_end, hour, fee, vehicle_cost, lose_at_step_end, out)

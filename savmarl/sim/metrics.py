@@ -63,7 +63,10 @@ N_EMPTY_VEHICLES = 14
 N_PARKED_VEHICLES = 15
 RELOCATIONS = 16
 CRUISES = 17
-N_SLOTS = 18
+REVENUE = 18
+VEHICLE_TIME_COST = 19
+EMPTY_VEHICLE_HOURS = 20
+N_SLOTS = 21
 
 # How a run aggregates the hourly values of a KPI (`Kpi.run`).
 SUM = "sum"
@@ -202,8 +205,17 @@ def _total_cost(hour: Any) -> float:
     return hour.wait_cost + hour.empty_cost + hour.parking_cost
 
 
+def _profit(hour: Any) -> float:
+    return hour.revenue - hour.vehicle_time_cost - hour.empty_cost - hour.parking_cost
+
+
+_STEP_MINUTES = "step_minutes"
+"""The run's step length, handed to the run formulas by `summarize` (not a KPI)."""
+
+
 def _trips_per_vehicle_per_day(hours: Sequence[Any], run: Mapping[str, Any], fleet: int) -> float:
-    return run["served"] / fleet / (len(hours) / 24)
+    days = len(hours) * run[_STEP_MINUTES] / (60 * 24)
+    return run["served"] / fleet / days
 
 
 _ALL = frozenset({WEEK, EVAL, REPORT})
@@ -276,6 +288,16 @@ KPIS: tuple[Kpi, ...] = (
     Kpi("relocations", int, "legs", "Relocation legs started.", slot=RELOCATIONS,
         records=frozenset({EVAL}), shown=("relocations", "{relocations:,}")),
     Kpi("cruises", int, "legs", "Legs started to look for parking.", slot=CRUISES, run=None),
+    Kpi("empty_vehicle_hours", float, "vehicle-hours",
+        "Time vehicles spent driving without a client.", slot=EMPTY_VEHICLE_HOURS),
+    Kpi("revenue", float, "$",
+        "Fares of the clients picked up (0 in a scenario without fares).", slot=REVENUE),
+    Kpi("vehicle_time_cost", float, "$",
+        "Minutes driven, occupied or empty, times the scenario's vehicle cost per minute.",
+        slot=VEHICLE_TIME_COST),
+    Kpi("profit", float, "$",
+        "revenue minus vehicle_time_cost, empty_cost and parking_cost (the profit reward).",
+        of_hour=_profit),
 )  # fmt: skip
 """Every KPI, in the order of `HourMetrics`'s and `EpisodeSummary`'s fields."""
 
@@ -324,8 +346,8 @@ def _type_name(kind: type) -> str:
 
 # ------------------------------------------------------------------------------ the hour
 _HOUR_OWN = (
-    ("hour", "Hour index since the episode started."),
-    ("hour_of_week", "0 is Monday 00:00-01:00."),
+    ("hour", "Step index since the episode started (the hour, at the default 60-minute steps)."),
+    ("hour_of_week", "The hour of week the step lies in; 0 is Monday 00:00-01:00."),
 )
 _HOUR_PROPERTIES_STORED = ("paper_reward", "total_cost")
 """The derived entries of `HourMetrics.as_dict` in the order env infos have had them."""
@@ -409,10 +431,11 @@ def hour_metrics(
 
 
 def hour_reward(metrics: HourMetrics, kind: str, fleet_size: int | None = None) -> float:
-    """An hour's reward of ``kind``, one of `savmarl.vocabulary.REWARDS`.
+    """A step's reward of ``kind``, one of `savmarl.vocabulary.REWARDS`.
 
-    ``"paper"``: the study's (`HourMetrics.paper_reward`); ``"total_cost"``: minus the hour's
-    dollars; ``"cost_per_vehicle"``: those dollars per vehicle of a fleet of ``fleet_size``.
+    ``"paper"``: the study's (`HourMetrics.paper_reward`); ``"total_cost"``: minus the step's
+    dollars; ``"cost_per_vehicle"``: those dollars per vehicle of a fleet of ``fleet_size``;
+    ``"profit"``: `HourMetrics.profit` (fares minus vehicle time, empty driving and parking).
     """
     if kind == "paper":
         return metrics.paper_reward
@@ -422,6 +445,8 @@ def hour_reward(metrics: HourMetrics, kind: str, fleet_size: int | None = None) 
         if fleet_size is None:
             raise ValueError("reward: 'cost_per_vehicle' needs the fleet size")
         return -metrics.total_cost / fleet_size
+    if kind == "profit":
+        return metrics.profit
     raise ValueError(f"reward: got {kind!r}, expected one of {REWARDS}")
 
 
@@ -436,7 +461,7 @@ def episode_summary_class(kpis: Sequence[Kpi]) -> type:
          dataclasses.field(metadata={"unit": k.unit, "doc": k.doc}))
         for k in declared
     ]  # fmt: skip
-    rows = [("hours", "", "Hours simulated.")]
+    rows = [("hours", "", "Decision steps simulated (hours at the default 60-minute steps).")]
     rows += [(k.summary_name, k.unit, k.doc) for k in declared]
     doc = _describe("KPIs of a whole run aggregated from its hours, one per `Kpi` of `KPIS`.", rows)
     return _made_here(
@@ -467,13 +492,17 @@ def _aggregate(declared: Kpi, hours: Sequence[Any], run: Mapping[str, Any], flee
     return weighted / served if served else 0.0
 
 
-def summarize(hours: list[HourMetrics], fleet_size: int) -> EpisodeSummary:
-    """Aggregate a run's hourly metrics into its `EpisodeSummary`, each KPI as it declares."""
+def summarize(
+    hours: list[HourMetrics], fleet_size: int, step_minutes: int = 60
+) -> EpisodeSummary:
+    """Aggregate a run's per-step metrics into its `EpisodeSummary`, each KPI as it declares;
+    ``step_minutes`` is the length of the run's steps."""
     if not hours:
         raise ValueError("summarize: no hours to summarize")
-    run: dict[str, Any] = {}
+    run: dict[str, Any] = {_STEP_MINUTES: step_minutes}
     for declared in _RUN_KPIS:
         run[declared.summary_name] = _aggregate(declared, hours, run, fleet_size)
+    del run[_STEP_MINUTES]
     # a cost that overflowed is no result: refuse it rather than report "Infinity" as one
     if not math.isfinite(run["total_cost"]):
         raise SavmarlError(

@@ -1,4 +1,5 @@
-"""`Simulator`: one scenario's fleet, advanced an hour at a time under per-zone decisions."""
+"""`Simulator`: one scenario's fleet, advanced a decision step at a time (an hour by default)
+under per-zone decisions."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ import numpy as np
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario
 from savmarl.sim import metrics as m
-from savmarl.sim.demand import Requests, sample_hours
-from savmarl.sim.kernel import advance_hour
+from savmarl.sim.demand import Requests, sample_hours, split_into_steps
+from savmarl.sim.kernel import advance_step
 from savmarl.sim.state import (
     CLIENT_ORIGIN,
     IN_SERVICE,
@@ -29,7 +30,8 @@ from savmarl.sim.state import (
     initial_state,
     with_queue_capacity,
 )
-from savmarl.validation import check_integer
+from savmarl.validation import check_choice, check_integer
+from savmarl.vocabulary import MATCHINGS, PATIENCES
 
 _NO_DRAWS = np.zeros(0)
 
@@ -49,13 +51,20 @@ def _p95(values: np.ndarray) -> float:
 
 
 class Simulator:
-    """Event-driven SAV fleet simulator in continuous time (minutes), decided hourly.
+    """Event-driven SAV fleet simulator in continuous time (minutes), decided every step.
 
-    Call `reset` to start an episode, then `step` once per hour with the hour's routing (where
-    the vehicles freed in each zone drive) and, optionally, its rebalancing (how many parked
-    vehicles move from zone to zone at the hour's start). Randomness comes only from the
-    generator made in `reset`: one child stream of it draws the clients, another the routing
-    draws, so the same seed gives the same clients whatever the decisions.
+    Call `reset` to start an episode, then `step` once per decision step (``step_minutes``,
+    an hour by default) with the step's routing (where the vehicles freed in each zone drive)
+    and, optionally, its rebalancing (how many parked vehicles move from zone to zone at the
+    step's start). Randomness comes only from the generator made in `reset`: one child stream
+    of it draws the clients, another the routing draws, so the same seed gives the same
+    clients whatever the decisions, and whatever the step length.
+
+    ``matching`` (`savmarl.vocabulary.MATCHINGS`): ``"radius"``, the nearest vehicle within the
+    scenario's pick-up radius from any zone; ``"zone"``, only vehicles of the client's own
+    zone. ``patience`` (`savmarl.vocabulary.PATIENCES`): ``"scenario"``, a client gives up
+    after the scenario's ``max_wait_min`` unassigned; ``"step"``, a client still unassigned at
+    the end of the step they requested in is lost.
 
     Example::
 
@@ -64,32 +73,64 @@ class Simulator:
         metrics = sim.step(np.arange(sim.n_zones))  # freed vehicles stay where they are
     """
 
-    def __init__(self, scenario: Scenario, *, start_hour: int = 0) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        start_hour: int = 0,
+        step_minutes: int = 60,
+        matching: str = "radius",
+        patience: str = "scenario",
+    ) -> None:
         hours = f"an integer hour of week in 0..{HOURS_PER_WEEK - 1}"
         check_integer("start_hour", start_hour, 0, HOURS_PER_WEEK - 1, expected=hours)
+        check_integer(
+            "step_minutes", step_minutes, 1, 60, expected="a whole number of minutes dividing 60"
+        )
+        if 60 % step_minutes:
+            raise ConfigError("step_minutes", step_minutes, "a whole number of minutes dividing 60")
+        check_choice("matching", matching, MATCHINGS)
+        check_choice("patience", patience, PATIENCES)
         self.scenario = scenario
         self.start_hour = int(start_hour)
+        self.step_minutes = int(step_minutes)
+        """Minutes simulated by each `step`; a whole number dividing 60."""
+        self.matching = matching
+        self.patience = patience
+        self._zone_only = matching == "zone"
+        self._lose_at_step_end = patience == "step"
+        self._steps_per_hour = 60 // self.step_minutes
         tt = np.ascontiguousarray(scenario.travel_time_min)
+        empty = scenario.empty_travel_time_min
+        tte = tt if empty is None else np.ascontiguousarray(empty)
         self._tt = tt
+        self._tte = tte
         self._dist = np.ascontiguousarray(scenario.distance_km)
         self._spaces = np.ascontiguousarray(scenario.parking_spaces)
         self._fee = np.ascontiguousarray(scenario.parking_fee_per_hour)
-        # zones by travel time to each origin (matching) and from each zone (parking search)
-        self._order_to = np.ascontiguousarray(
-            np.argsort(tt.transpose(0, 2, 1), axis=2, kind="stable")
-        )
-        self._order_from = np.ascontiguousarray(np.argsort(tt, axis=2, kind="stable"))
-        self._out = np.zeros(m.N_SLOTS)
         n = scenario.n_zones
+        fares = scenario.fare_per_trip
+        self._fare = np.zeros((HOURS_PER_DAY, n, n)) if fares is None else np.ascontiguousarray(fares)
+        self._vehicle_cost = float(scenario.vehicle_cost_per_min)
+        # zones by empty travel time to each origin (matching) and from each zone (parking)
+        self._order_to = np.ascontiguousarray(
+            np.argsort(tte.transpose(0, 2, 1), axis=2, kind="stable")
+        )
+        self._order_from = np.ascontiguousarray(np.argsort(tte, axis=2, kind="stable"))
+        self._out = np.zeros(m.N_SLOTS)
         self._no_cdf = np.zeros((n, n))  # the routing CDF of a fixed destination per zone
         self._no_moves = np.zeros((n, n), np.int64)
         self.state: SimState | None = None
         self.demand_rng: np.random.Generator | None = None
         self.decision_rng: np.random.Generator | None = None
-        self.hour = 0
+        self.step_index = 0
+        """Steps simulated since the episode started: the index of the coming step."""
         self.last_requests: Requests | None = None
+        self.last_relocations = np.zeros((n, n), np.int64)
+        """(n, n) relocation legs the last step started from zone i to zone j: its decided
+        rebalancing and the freed vehicles routed elsewhere (parking searches excluded)."""
         self.totals = dict.fromkeys(("requests", "served", "abandoned"), 0)
-        self._days: dict[int, list[Requests]] = {}  # drawn day blocks, by episode day
+        self._days: dict[int, list[Requests]] = {}  # drawn day blocks' steps, by episode day
 
     @property
     def n_zones(self) -> int:
@@ -97,14 +138,30 @@ class Simulator:
         return self.scenario.n_zones
 
     @property
+    def hour(self) -> int:
+        """Steps simulated since the episode started (`step_index`; hours at 60-minute
+        steps)."""
+        return self.step_index
+
+    @property
+    def steps_per_hour(self) -> int:
+        """Decision steps in an hour."""
+        return self._steps_per_hour
+
+    @property
     def hour_of_week(self) -> int:
-        """Hour of week of the next hour to simulate."""
-        return (self.start_hour + self.hour) % HOURS_PER_WEEK
+        """Hour of week in which the coming step lies."""
+        return (self.start_hour + self.step_index // self._steps_per_hour) % HOURS_PER_WEEK
+
+    @property
+    def hour_of_day(self) -> int:
+        """Hour of day in which the coming step lies."""
+        return self.hour_of_week % HOURS_PER_DAY
 
     @property
     def time_min(self) -> float:
         """Simulated minutes since the episode started."""
-        return 60.0 * self.hour
+        return float(self.step_minutes * self.step_index)
 
     def reset(self, seed: int | None = None, *, rng: np.random.Generator | None = None) -> None:
         """Start a new episode: every vehicle parked at its initial zone, no clients.
@@ -117,21 +174,23 @@ class Simulator:
             rng = np.random.default_rng(seed)
         self.demand_rng, self.decision_rng = rng.spawn(2)
         self.state = initial_state(np.asarray(self.scenario.initial_vehicles))
-        self.hour = 0
+        self.step_index = 0
         self.last_requests = None
+        self.last_relocations = np.zeros_like(self.last_relocations)
         self.totals = dict.fromkeys(("requests", "served", "abandoned"), 0)
         self._days = {}
 
     def sample_requests(self) -> Requests:
-        """The next hour's clients from the demand stream.
+        """The next step's clients from the demand stream.
 
         Clients are drawn a day at a time, in blocks starting at episode hours 0, 24, 48, ...,
-        so which clients arrive depends only on the seed.
+        then split into steps by their times, so which clients arrive depends only on the seed,
+        whatever the step length.
         """
         return self.upcoming_requests(1)[0]
 
-    def upcoming_requests(self, hours: int) -> list[Requests]:
-        """The clients of the next ``hours`` hours, the coming one first.
+    def upcoming_requests(self, steps: int) -> list[Requests]:
+        """The clients of the next ``steps`` steps, the coming one first.
 
         These are exactly the clients `step` will then simulate: day blocks are drawn in order,
         whatever is asked when, so looking ahead never changes which clients arrive. This is
@@ -139,23 +198,25 @@ class Simulator:
         """
         if self.demand_rng is None:
             raise RuntimeError("call reset() before sampling requests")
-        check_integer("hours", hours, 1)
-        first, last = self.hour // HOURS_PER_DAY, (self.hour + hours - 1) // HOURS_PER_DAY
+        check_integer("steps", steps, 1)
+        per_day = HOURS_PER_DAY * self._steps_per_hour
+        first, last = self.step_index // per_day, (self.step_index + steps - 1) // per_day
         for day in list(self._days):
             if day < first:
                 del self._days[day]  # the past is never asked for again
         for day in range(max(self._days, default=first - 1) + 1, last + 1):
             start = day * HOURS_PER_DAY
             of_week = (self.start_hour + start + np.arange(HOURS_PER_DAY)) % HOURS_PER_WEEK
-            self._days[day] = sample_hours(
+            hours = sample_hours(
                 self.demand_rng,
                 self.scenario.demand_per_hour[of_week],
                 60.0 * start,
                 self.scenario.value_of_time,
             )
+            self._days[day] = split_into_steps(hours, 60.0 * start, self.step_minutes)
         return [
-            self._days[h // HOURS_PER_DAY][h % HOURS_PER_DAY]
-            for h in range(self.hour, self.hour + hours)
+            self._days[k // per_day][k % per_day]
+            for k in range(self.step_index, self.step_index + steps)
         ]
 
     def step(
@@ -165,9 +226,9 @@ class Simulator:
         *,
         rebalance: np.ndarray | None = None,
     ) -> m.HourMetrics:
-        """Simulate one hour under its routing and rebalancing; returns the hour's metrics.
+        """Simulate one step under its routing and rebalancing; returns the step's metrics.
 
-        ``route`` says where each vehicle freed in zone i during the hour (a drop-off with no
+        ``route`` says where each vehicle freed in zone i during the step (a drop-off with no
         queued client in reach) drives: an (n,) array of destination zones, or an (n, n)
         routing matrix whose row i gives the probability of each destination; each freed
         vehicle draws its destination independently from the simulator's decision stream.
@@ -177,21 +238,18 @@ class Simulator:
         (`parked_moves` gives the study's "every parked vehicle follows its zone's decision").
 
         ``requests`` replaces the sampled clients (for replaying traces and for tests); they
-        must fall inside the hour.
+        must fall inside the step.
         """
         if self.state is None:
             raise RuntimeError("call reset() before step()")
         route_dest, route_cdf = self._routing(route)
         moves = self._rebalancing(rebalance)
         t_start = self.time_min
+        t_end = t_start + self.step_minutes
         if requests is None:
             requests = self.sample_requests()
-        elif len(requests.time) and (
-            requests.time[0] < t_start or requests.time[-1] >= t_start + 60.0
-        ):
-            raise ConfigError(
-                "requests.time", requests.time, f"times in [{t_start}, {t_start + 60})"
-            )
+        elif len(requests.time) and (requests.time[0] < t_start or requests.time[-1] >= t_end):
+            raise ConfigError("requests.time", requests.time, f"times in [{t_start}, {t_end})")
         self._ensure_queue_capacity(len(requests.time))
         state = self.state
         fleet = self.scenario.fleet_size
@@ -202,11 +260,12 @@ class Simulator:
         if stochastic and self.decision_rng is None:
             raise ConfigError("route", "a routing matrix", "fixed destinations in a fork")
         uniforms = self.decision_rng.random(pickups + fleet) if stochastic else _NO_DRAWS
-        advance_hour(
+        advance_step(
             state,
             t_start,
-            self.hour,
-            self.hour_of_week % HOURS_PER_DAY,
+            t_end,
+            self.step_index,
+            self.hour_of_day,
             route_dest,
             route_cdf,
             uniforms,
@@ -216,21 +275,27 @@ class Simulator:
             requests.destination,
             requests.value_of_time,
             self._tt,
+            self._tte,
             self._dist,
             self._spaces,
             self._fee,
+            self._vehicle_cost,
+            self._fare,
             self._order_to,
             self._order_from,
             float(self.scenario.max_wait_min),
             float(self.scenario.max_pickup_min),
+            self._zone_only,
+            self._lose_at_step_end,
             self._out,
             wait_buf,
+            self.last_relocations,
         )
         self._out[m.WAIT_P95_MIN] = _p95(wait_buf[: int(self._out[m.SERVED])])
         metrics = m.hour_metrics(
-            self._out, self.hour, self.hour_of_week, fleet, self.scenario.energy_cost_per_km
+            self._out, self.step_index, self.hour_of_week, fleet, self.scenario.energy_cost_per_km
         )
-        self.hour += 1
+        self.step_index += 1
         self.last_requests = requests
         self.totals["requests"] += metrics.requests
         self.totals["served"] += metrics.served
@@ -248,6 +313,7 @@ class Simulator:
         twin = copy.copy(self)
         twin.state = SimState(*(array.copy() for array in self.state))
         twin._out = np.zeros_like(self._out)
+        twin.last_relocations = self.last_relocations.copy()
         twin.demand_rng = twin.decision_rng = None
         twin.totals = dict(self.totals)
         twin._days = {}
@@ -285,7 +351,7 @@ class Simulator:
         return route_dest, np.ascontiguousarray(cdf)
 
     def _rebalancing(self, rebalance: np.ndarray | None) -> np.ndarray:
-        """The hour-start moves as an (n, n) int64 matrix, checked against the parked vehicles."""
+        """The step-start moves as an (n, n) int64 matrix, checked against the parked vehicles."""
         n = self.n_zones
         if rebalance is None:
             return self._no_moves
@@ -347,13 +413,14 @@ class Simulator:
         return self.scenario.parking_spaces - zone_int[:, N_PARKED] - zone_int[:, RESERVED]
 
     def movable_vehicles(self, parked: bool = True) -> np.ndarray:
-        """Per zone, the vehicles the next hour's decision could move (n,).
+        """Per zone, the vehicles the next step's decision could move (n,).
 
-        Those due to drop a client there within the next hour, plus (``parked``) those parked
+        Those due to drop a client there within the next step, plus (``parked``) those parked
         there now.
         """
         s = self.state
-        due = (s.vehicle_state == IN_SERVICE) & (s.vehicle_float[:, LEG_END] < self.time_min + 60)
+        step_end = self.time_min + self.step_minutes
+        due = (s.vehicle_state == IN_SERVICE) & (s.vehicle_float[:, LEG_END] < step_end)
         dropping = np.bincount(s.vehicle_zone[due], minlength=self.n_zones)
         return self.parked_per_zone() + dropping if parked else dropping
 

@@ -67,7 +67,7 @@ def small_run() -> dict:
 
     sim = Simulator(small_scenario(), start_hour=5)
     return {
-        "jit": hasattr(kernel.advance_hour, "signatures"),  # a numba dispatcher, not a function
+        "jit": hasattr(kernel.advance_step, "signatures"),  # a numba dispatcher, not a function
         "hours": run(sim, seed=3, hours=24, decision_seed=4),
     }
 

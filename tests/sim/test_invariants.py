@@ -95,9 +95,12 @@ def assert_hour_is_sane(hour: HourMetrics, scenario: Scenario, waiting_at_start:
     values = hour.as_dict()
     for name, value in values.items():
         assert math.isfinite(value), name
-        if name != "paper_reward":
+        if name not in ("paper_reward", "profit"):  # rewards: the others are amounts
             assert value >= 0, name
     assert hour.paper_reward <= 0
+    assert hour.profit == pytest.approx(
+        hour.revenue - hour.vehicle_time_cost - hour.empty_cost - hour.parking_cost
+    )
     # Clients are conserved over the hour.
     assert waiting_at_start + hour.requests == hour.served + hour.abandoned + hour.waiting
     assert hour.served <= hour.requests + waiting_at_start

@@ -35,6 +35,8 @@ def _explicit_hour(out, hour, hour_of_week, fleet_size, energy_cost_per_km) -> d
         n_empty_vehicles=int(out[m.N_EMPTY_VEHICLES]),
         n_parked_vehicles=int(out[m.N_PARKED_VEHICLES]), relocations=int(out[m.RELOCATIONS]),
         cruises=int(out[m.CRUISES]),
+        empty_vehicle_hours=float(out[m.EMPTY_VEHICLE_HOURS]), revenue=float(out[m.REVENUE]),
+        vehicle_time_cost=float(out[m.VEHICLE_TIME_COST]),
     )  # fmt: skip
 
 
@@ -60,6 +62,8 @@ def _explicit_summary(hours, fleet_size: int) -> dict:
         utilisation=total("utilisation") / len(hours),
         trips_per_vehicle_per_day=served / fleet_size / (len(hours) / 24),
         relocations=total("relocations"),
+        empty_vehicle_hours=total("empty_vehicle_hours"), revenue=total("revenue"),
+        vehicle_time_cost=total("vehicle_time_cost"), profit=total("profit"),
     )  # fmt: skip
 
 
@@ -100,15 +104,18 @@ def test_the_hour_and_its_derived_entries(hours):
     hour = hours[3]
     values = hour.as_dict()
     assert list(values) == [*(f.name for f in dataclasses.fields(HourMetrics)), "paper_reward",
-                            "total_cost"]  # fmt: skip
+                            "total_cost", "profit"]  # fmt: skip
     assert tuple(values) == m.HOUR_ENTRIES
     assert values["total_cost"] == hour.wait_cost + hour.empty_cost + hour.parking_cost
+    assert values["profit"] == (
+        hour.revenue - hour.vehicle_time_cost - hour.empty_cost - hour.parking_cost
+    )
     assert HourMetrics.from_dict(values) == hour
     with pytest.raises(dataclasses.FrozenInstanceError):
         hour.served = 0
 
 
-def test_the_three_rewards_are_defined_once(hours):
+def test_the_four_rewards_are_defined_once(hours):
     hour = hours[4]
     assert hour.reward("paper") == hour_reward(hour, "paper") == hour.paper_reward
     assert hour.reward("total_cost") == -hour.total_cost
@@ -116,8 +123,9 @@ def test_the_three_rewards_are_defined_once(hours):
     assert hour_reward(hour, "cost_per_vehicle", 7) == -hour.total_cost / 7
     with pytest.raises(ValueError, match="needs the fleet size"):
         hour.reward("cost_per_vehicle")
+    assert hour.reward("profit") == hour_reward(hour, "profit") == hour.profit
     with pytest.raises(ValueError, match="expected one of"):
-        hour.reward("profit")
+        hour.reward("revenue")
 
 
 def test_every_declaration_builds_its_fields():
