@@ -454,9 +454,7 @@ def _on_leg_end(
             _serve_queued(s, v, z, o, t, hd, hour, tte, dist, out)
         else:
             destination = _route(s, z, route_dest, route_cdf, uniforms)
-            _relocate(
-                s, v, z, destination, t, hd, tte, dist, spaces, order_from, out, relocations
-            )
+            _relocate(s, v, z, destination, t, hd, tte, dist, spaces, order_from, out, relocations)
 
 
 @_jit
@@ -622,9 +620,7 @@ def advance_step(
             for _ in range(rebalance[i, j] if j != i else 0):
                 v = _pop_parked(s, i)
                 _book_vehicle(s, v, t_start, fee, vehicle_cost, hour, out)
-                _relocate(
-                    s, v, i, j, t_start, hd, tte, dist, spaces, order_from, out, relocations
-                )
+                _relocate(s, v, i, j, t_start, hd, tte, dist, spaces, order_from, out, relocations)
     if s.counters[QUEUE_ALIVE] > 0:
         # the hour's travel times may bring queued clients into a parked vehicle's reach
         for z in range(n):

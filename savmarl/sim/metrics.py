@@ -492,9 +492,7 @@ def _aggregate(declared: Kpi, hours: Sequence[Any], run: Mapping[str, Any], flee
     return weighted / served if served else 0.0
 
 
-def summarize(
-    hours: list[HourMetrics], fleet_size: int, step_minutes: int = 60
-) -> EpisodeSummary:
+def summarize(hours: list[HourMetrics], fleet_size: int, step_minutes: int = 60) -> EpisodeSummary:
     """Aggregate a run's per-step metrics into its `EpisodeSummary`, each KPI as it declares;
     ``step_minutes`` is the length of the run's steps."""
     if not hours:

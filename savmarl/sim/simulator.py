@@ -110,7 +110,8 @@ class Simulator:
         self._fee = np.ascontiguousarray(scenario.parking_fee_per_hour)
         n = scenario.n_zones
         fares = scenario.fare_per_trip
-        self._fare = np.zeros((HOURS_PER_DAY, n, n)) if fares is None else np.ascontiguousarray(fares)
+        no_fares = fares is None
+        self._fare = np.zeros((HOURS_PER_DAY, n, n)) if no_fares else np.ascontiguousarray(fares)
         self._vehicle_cost = float(scenario.vehicle_cost_per_min)
         # zones by empty travel time to each origin (matching) and from each zone (parking)
         self._order_to = np.ascontiguousarray(
