@@ -7,8 +7,8 @@ import pytest
 
 from savmarl.errors import ScenarioError
 from savmarl.scenario import BUILTIN_SCENARIOS, get_builtin, list_scenarios
-from savmarl.scenario.builtins.build_rl4amod import CITIES as RL4AMOD_CITIES
 from savmarl.scenario.builtins.atlanta21 import build_atlanta21
+from savmarl.scenario.builtins.build_rl4amod import CITIES as RL4AMOD_CITIES
 
 CORE = 0
 INNER = slice(1, 7)
