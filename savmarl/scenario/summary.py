@@ -64,8 +64,41 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
         "energy_cost_per_km": scenario.energy_cost_per_km,
         "max_wait_min": scenario.max_wait_min,
         "max_pickup_min": scenario.max_pickup_min,
+        "fare_per_trip": _range(scenario.fare_per_trip, demand),
+        "empty_travel_time_min": _range(scenario.empty_travel_time_min),
+        "vehicle_cost_per_min": scenario.vehicle_cost_per_min,
+        "start_hour": scenario.start_hour,
+        "reference_step_minutes": scenario.reference_step_minutes,
         "zone_table": zones,
     }
+
+
+def _range(table: np.ndarray | None, demand: np.ndarray | None = None) -> dict | None:
+    """The smallest and largest entry of an optional (24, n, n) table; for fares, of the zone
+    pairs and hours with demand. None where the scenario has no such table."""
+    if table is None:
+        return None
+    if demand is not None:
+        used = demand.reshape(7, HOURS_PER_DAY, *demand.shape[1:]).sum(axis=0) > 0
+        table = table[used] if used.any() else table
+    return {"min": float(table.min()), "max": float(table.max())}
+
+
+def _protocol_lines(summary: dict[str, Any]) -> list[str]:
+    """A line on fares, empty-leg times, driving cost and the source protocol, for a scenario
+    that has any of them (none otherwise: such a scenario's report reads as before)."""
+    fares, empty = summary.get("fare_per_trip"), summary.get("empty_travel_time_min")
+    cost, start = summary.get("vehicle_cost_per_min", 0.0), summary.get("start_hour", 0)
+    step = summary.get("reference_step_minutes", 60)
+    if fares is None and empty is None and cost == 0 and start == 0 and step == 60:
+        return []
+    parts = [f"fares ${fares['min']:.2f}-${fares['max']:.2f}" if fares else "no fares"]
+    if empty:
+        parts.append(f"empty legs {empty['min']:.1f}-{empty['max']:.1f} min")
+    parts.append(f"driving ${cost:g}/vehicle-min")
+    day, hour = divmod(start, HOURS_PER_DAY)
+    parts.append(f"episodes from {DAY_NAMES[day]} {hour:02d}:00 in {step}-minute steps")
+    return ["; ".join(parts)]
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -85,6 +118,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"(mean ${vot['mean']:.2f}/h); energy ${summary['energy_cost_per_km']:.3f}/km; "
         f"patience {summary['max_wait_min']:.0f} min; pick-up radius "
         f"{summary['max_pickup_min']:.0f} min",
+    ]
+    lines += _protocol_lines(summary)
+    lines += [
         "",
         f"{'idx':>3} {'id':>5}  {'name':<22} {'x km':>7} {'y km':>7} {'spaces':>6} "
         f"{'$/h':>6} {'SAVs':>5} {'trips/day':>9}",
