@@ -7,6 +7,7 @@
   and the importer use;
 - `savmarl.scenario.importer`: scenarios from a city's trip records, read by
   `savmarl.scenario.trips`;
+- `savmarl.scenario.rl4amod`: scenarios from RL4AMOD's city files;
 - `savmarl.scenario.builtins`: ``atlanta21``, and every scenario folder shipped in its
   ``data/``;
 - `savmarl.scenario.catalog`: a scenario by built-in name or by path.

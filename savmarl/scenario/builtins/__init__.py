@@ -3,7 +3,9 @@
 ``get_builtin("atlanta21")`` builds a scenario once and then returns the cached object;
 scenarios are frozen with read-only arrays, so sharing one is safe. ``atlanta21`` is built in
 closed form. Every scenario folder under ``data/`` registers itself under its folder's name
-(``manhattan61`` is one), so a new real-data city needs its folder and nothing else.
+(``manhattan61`` and RL4AMOD's ten cities, built by `build_rl4amod`, are such folders), so a
+new real-data city needs its folder and nothing else. ``data/rl4amod/`` holds no scenario:
+it is RL4AMOD's calibrated parameters and licence, which its importer reads.
 """
 
 from __future__ import annotations
