@@ -397,3 +397,20 @@ def test_the_builder_writes_the_shipped_folders(tmp_path):
                  "LICENSE"):  # fmt: skip
         assert (tmp_path / "rome" / name).read_bytes() == (shipped / name).read_bytes(), name
     assert load_scenario(str(tmp_path / "rome")) == get_builtin("rome")
+
+
+def test_the_command_reports_as_json_and_never_writes_over_its_input(tmp_path, files, capsys):
+    path, params = files
+    out = tmp_path / "town"
+    code = in_process("scenario", "import", "--rl4amod", path, "--city", "town", "--params",
+                      params, "--out", out, "--json")  # fmt: skip
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["covered_hours"] == [19, 20] and report["fleet_size"] == 41
+    assert report["digest"] == read_scenario(out).content_digest()
+    # the folder holding the input file is no place to write the scenario
+    code = in_process("scenario", "import", "--rl4amod", path, "--city", "town", "--params",
+                      params, "--out", tmp_path)  # fmt: skip
+    assert code == 2
+    one_line_error(capsys, "scenario")
+    assert path.is_file()
