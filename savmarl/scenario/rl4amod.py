@@ -80,7 +80,7 @@ default median, the same for every client. The profit reward does not use it."""
 MINUTES_PER_DAY = 24 * 60
 PARAMETER_KEYS = ("demand_ratio", "json_hr", "beta", "test_tstep")
 OPTIONAL_PARAMETER_KEYS = ("test_tstep",)
-PARAMETERS_FILE = Path(__file__).parent / "builtins" / "data" / "rl4amod"
+PARAMETERS_FOLDER = Path(__file__).parent / "builtins" / "data" / "rl4amod"
 """The folder of the shipped ``calibrated_parameters.json`` and its licence."""
 LICENCE_NOTICE = (
     "Derived from the RL4AMOD benchmark's city data (github.com/StanfordASL/RL4AMOD), "
@@ -120,7 +120,7 @@ class Rl4amodCity:
 
 def shipped_parameters() -> Path:
     """The path of the shipped ``calibrated_parameters.json``."""
-    return PARAMETERS_FILE / "calibrated_parameters.json"
+    return PARAMETERS_FOLDER / "calibrated_parameters.json"
 
 
 # ------------------------------------------------------------------------------ reading
@@ -174,13 +174,19 @@ class _Fields:
             self.fail(field, None, "this field (it is missing)", row)
         return table[key]
 
-    def integer(self, table, key, field, low, high, row=None) -> int:
+    def integer(
+        self, table: Mapping[str, Any], key: str, field: str, low: int, high: int,
+        row: int | None = None,
+    ) -> int:  # fmt: skip
         value = self.get(table, key, field, row)
         if not _is_int(value) or not low <= value <= high:
             self.fail(field, value, f"an integer in {low}..{high}", row)
         return int(value)
 
-    def number(self, table, key, field, *, low=0.0, above=False, high=MAX_AMOUNT, row=None):
+    def number(
+        self, table: Mapping[str, Any], key: str, field: str, *, low: float = 0.0,
+        above: bool = False, high: float = MAX_AMOUNT, row: int | None = None,
+    ) -> float:  # fmt: skip
         value = self.get(table, key, field, row)
         bad = not _is_number(value) or not math.isfinite(value)
         if not bad:
@@ -359,7 +365,7 @@ def _hourly_means(raw: _Raw, ratio: float) -> tuple[np.ndarray, np.ndarray, np.n
     return rate, fare, trip, covered
 
 
-def convert(raw: _Raw, params: CityParameters, name: str, source: str) -> Rl4amodCity:
+def _convert(raw: _Raw, params: CityParameters, name: str, source: str) -> Rl4amodCity:
     """The scenario of a checked city file under ``params``."""
     n = raw.n
     start = params.json_hr
@@ -442,7 +448,7 @@ def import_rl4amod(
     parameters = city_parameters(city, params)
     path = Path(path)
     raw = _read_city(path)
-    return convert(raw, parameters, name or city, str(path))
+    return _convert(raw, parameters, name or city, str(path))
 
 
 def import_rl4amod_to_folder(
