@@ -414,3 +414,20 @@ def test_the_command_reports_as_json_and_never_writes_over_its_input(tmp_path, f
     assert code == 2
     one_line_error(capsys, "scenario")
     assert path.is_file()
+
+
+def test_a_built_in_runs_under_its_source_protocol():
+    # upstream's dynamics: the reference step, each zone serving its own clients, a client
+    # lost at the end of the step; 20 steps from the start hour, as RL4AMOD's episodes
+    scenario = get_builtin("nyc_brooklyn")
+    sim = Simulator(
+        scenario, start_hour=scenario.start_hour, step_minutes=scenario.reference_step_minutes,
+        matching="zone", patience="step",
+    )  # fmt: skip
+    sim.reset(seed=0)
+    steps = [sim.step(np.arange(scenario.n_zones)) for _ in range(20)]
+    assert sim.time_min == 80 and sim.hour_of_day == 20
+    revenue = sum(s.revenue for s in steps)
+    assert revenue > 0
+    assert sum(s.vehicle_time_cost for s in steps) > 0
+    assert sum(s.profit for s in steps) < revenue
