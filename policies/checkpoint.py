@@ -335,7 +335,7 @@ def check_compatible(
             raise ConfigError(
                 f"{key} (resuming {path})", new.get(key), f"{old.get(key)!r}, as when it was made"
             )
-    defaults = EnvConfig().as_dict()
+    defaults = EnvConfig.defaults()
     digest = meta.get("scenario_sha256")
     before = saved.get("scenario_sha256")
     # a checkpoint from before digests were recorded is checked by the scenario's name only

@@ -24,7 +24,7 @@ from savmarl.envs.planner import (
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
 from savmarl.sim import HourMetrics, Simulator, sample_hours
-from savmarl.validation import check_choice, check_flag, check_integer
+from savmarl.validation import check_choice, check_flag, check_integer, is_integer
 from savmarl.vocabulary import (
     ACTION_KINDS,
     DECISIONS,
@@ -87,6 +87,19 @@ other field, those added later included, is one a checkpoint records and a resum
 (`EnvConfig.learnt`)."""
 
 
+STEP_MINUTES = tuple(m for m in range(1, 61) if 60 % m == 0)
+"""The step lengths an env takes, in minutes: the whole numbers that divide 60."""
+MATCHING_MODES = ("radius", "zone")
+"""How clients meet vehicles: the nearest within the pick-up radius, or their own zone's."""
+PATIENCE_MODES = ("scenario", "step")
+"""When an unserved client gives up: after the scenario's wait, or at the end of their step."""
+PROFIT_REWARD = "profit"
+"""The reward that weighs fares: only a scenario with fares gives it."""
+LISTED_WHERE_SET = ("step_minutes", "episode_steps", "matching", "patience")
+"""Options that `EnvConfig.as_dict` lists only where they differ from their defaults: those
+added after the first release, so that what a default config hashes to never changes."""
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """The options of every savmarl env, validated on construction.
@@ -117,11 +130,28 @@ class EnvConfig:
     mask_mode: str = field(default="dict", metadata=NOT_LEARNT)
     """``"dict"``: Dict observations with an ``action_mask``; ``"info"``: mask in the info."""
     episode_hours: int = field(default=HOURS_PER_WEEK, metadata=NOT_LEARNT)
-    """Hourly steps per episode, ended by truncation."""
+    """Hours per episode, ended by truncation: ``episode_hours * 60 / step_minutes`` steps.
+    Left at its default where ``episode_steps`` sets the length."""
     start_hour: int = 0
-    """Hour of week of the first step (0 = Monday 00:00)."""
+    """Hours after the scenario's own start hour (`Scenario.start_hour`) at which the first
+    step lies. 0: the scenario's start (Monday 00:00 for a city whose data covers the whole
+    week, so that there it is the hour of week; 19:00 for a city whose data starts then)."""
     render_mode: str | None = field(default=None, metadata=NOT_LEARNT)
     """``None``, ``"rgb_array"`` or ``"human"``."""
+    step_minutes: int = 60
+    """Minutes simulated by one step, a whole number that divides 60 (`STEP_MINUTES`). Each
+    step is one decision; rewards, metrics, observations and masks are the step's. The demand
+    stays the scenario's hour-of-week rates: the clients of a seed are the same whatever the
+    step."""
+    episode_steps: int | None = field(default=None, metadata=NOT_LEARNT)
+    """Steps per episode, ended by truncation; None: ``episode_hours`` of steps."""
+    matching: str = "radius"
+    """How clients meet vehicles (`MATCHING_MODES`): ``"radius"``, the nearest free vehicle
+    within the scenario's ``max_pickup_min``; ``"zone"``, only a vehicle of the client's own
+    zone."""
+    patience: str = "scenario"
+    """When an unserved client gives up (`PATIENCE_MODES`): ``"scenario"``, after the
+    scenario's ``max_wait_min``; ``"step"``, at the end of the step they asked in."""
 
     def __post_init__(self) -> None:
         check_choice("actions", self.actions, ACTION_KINDS)
@@ -139,6 +169,23 @@ class EnvConfig:
             raise ConfigError("render_mode", self.render_mode, f"None or one of {RENDER_MODES}")
         check_integer("episode_hours", self.episode_hours, 1)
         check_integer("start_hour", self.start_hour, 0, HOURS_PER_WEEK - 1)
+        if not (is_integer(self.step_minutes) and self.step_minutes in STEP_MINUTES):
+            raise ConfigError(
+                "step_minutes", self.step_minutes,
+                f"a whole number of minutes that divides 60, one of {STEP_MINUTES}",
+            )  # fmt: skip
+        check_choice("matching", self.matching, MATCHING_MODES)
+        check_choice("patience", self.patience, PATIENCE_MODES)
+        if self.episode_steps is not None:
+            check_integer("episode_steps", self.episode_steps, 1)
+            hours = self.episode_steps * self.step_minutes / 60
+            # one option sets the length: episode_hours stays at its default or agrees
+            if self.episode_hours not in (HOURS_PER_WEEK, hours):
+                raise ConfigError(
+                    "episode_hours", self.episode_hours,
+                    f"its default ({HOURS_PER_WEEK}) when episode_steps={self.episode_steps} "
+                    f"sets the length, or {hours:g} (the same length)",
+                )  # fmt: skip
 
     @classmethod
     def build(cls, config: EnvConfig | None = None, **options: Any) -> EnvConfig:
@@ -158,35 +205,90 @@ class EnvConfig:
         """A copy with some options changed, validated again."""
         return self.build(self, **changes)
 
+    @property
+    def steps_per_hour(self) -> int:
+        """Steps in one hour: 60 / ``step_minutes``."""
+        return 60 // self.step_minutes
+
+    @property
+    def steps_per_episode(self) -> int:
+        """The episode's length in steps: ``episode_steps``, or ``episode_hours`` of steps."""
+        if self.episode_steps is not None:
+            return self.episode_steps
+        return self.episode_hours * self.steps_per_hour
+
+    def first_hour(self, scenario: Scenario) -> int:
+        """The hour of week of the episode's first step on ``scenario``: ``start_hour`` hours
+        after the scenario's own start hour."""
+        return (scenario.start_hour + self.start_hour) % HOURS_PER_WEEK
+
     def as_dict(self) -> dict[str, Any]:
-        """The options as a JSON-ready dict."""
-        return dataclasses.asdict(self)
+        """The options as a JSON-ready dict.
+
+        The options of `LISTED_WHERE_SET` appear only where they differ from their defaults,
+        so that a config of the options savmarl had before them gives the dict it gave then,
+        and the run ids, spec files and checkpoints made from it stay what they were.
+        `build` reads such a dict back: a missing option takes its default.
+        """
+        values = dataclasses.asdict(self)
+        for name in LISTED_WHERE_SET:
+            if values[name] == _DEFAULTS[name]:
+                del values[name]
+        return values
 
     def learnt(self) -> dict[str, Any]:
-        """The options that change what a learner learns: every field but the `NOT_LEARNT`."""
+        """The options that change what a learner learns: every field but the `NOT_LEARNT`,
+        each always there (a checkpoint records them all, and a resume compares them)."""
         return {
             f.name: getattr(self, f.name)
             for f in dataclasses.fields(self)
             if f.metadata.get("learnt", True)
         }
 
+    @classmethod
+    def defaults(cls) -> dict[str, Any]:
+        """Every option's default, those `as_dict` leaves out included: what a record
+        written before an option existed had."""
+        return dict(_DEFAULTS)
+
     def changed(self) -> dict[str, Any]:
         """The options that differ from their defaults."""
-        default = EnvConfig()
-        return {k: v for k, v in self.as_dict().items() if getattr(default, k) != v}
+        return {k: v for k, v in self.as_dict().items() if _DEFAULTS[k] != v}
+
+
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(EnvConfig)}
+"""Every option's default (every field's default is a plain value)."""
+
+
+def check_reward_scenario(reward: str, scenario: Scenario) -> None:
+    """Refuse a reward the scenario cannot give: ``"profit"`` needs fares."""
+    if reward == PROFIT_REWARD and scenario.fare_per_trip is None:
+        raise ConfigError(
+            "reward", reward, f"a reward without fares: scenario {scenario.name!r} has no "
+            "fares (fare_per_trip), so it has no profit",
+        )  # fmt: skip
 
 
 class FleetCore:
-    """One simulation seen as the study's hourly decision problem."""
+    """One simulation seen as a decision problem, one decision per step of
+    ``config.step_minutes`` (the study's hourly problem at 60)."""
 
     def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
         if not isinstance(config, EnvConfig):
             raise ConfigError("config", config, "an EnvConfig")
+        check_reward_scenario(config.reward, scenario)
         self.config = config
         self.scenario = scenario
         self.table = action_table(scenario, config.actions, config.k)
-        self.sim = Simulator(scenario, start_hour=config.start_hour)
-        self.episode_hours = config.episode_hours
+        self.sim = Simulator(
+            scenario,
+            start_hour=config.first_hour(scenario),
+            step_minutes=config.step_minutes,
+            matching=config.matching,
+            patience=config.patience,
+        )
+        self.episode_steps = config.steps_per_episode
+        """Steps of the current episode (`reset` sets it)."""
         self.last_metrics: HourMetrics | None = None
         self.last_plan: HourPlan | None = None
         """The last step's routing and moves (what `savmarl render` draws); None at reset."""
@@ -230,10 +332,11 @@ class FleetCore:
         """One zone's action as the joint action holds it; malformed: the missing value."""
         return self.decision.zone_action(value, self.n_actions)
 
-    def reset(self, rng: np.random.Generator, episode_hours: int) -> None:
-        """Start an episode drawing from ``rng`` (the env's ``np_random``)."""
+    def reset(self, rng: np.random.Generator, episode_steps: int) -> None:
+        """Start an episode of ``episode_steps`` steps drawing from ``rng`` (the env's
+        ``np_random``)."""
         self.sim.reset(rng=rng)
-        self.episode_hours = episode_hours
+        self.episode_steps = episode_steps
         self.last_metrics = None
         self.last_plan = None
         self._mask = action_mask(self.sim, self.table, self._parked_move)
@@ -291,13 +394,16 @@ class FleetCore:
         self.last_plan = plan
         self._mask = action_mask(sim, self.table, self._parked_move)
         info = self.info(plan.illegal)
-        return self.hour_reward(metrics), info, self.sim.hour >= self.episode_hours
+        return self.hour_reward(metrics), info, sim.step_index >= self.episode_steps
 
     def info(self, illegal_actions: int = 0) -> dict[str, Any]:
         """The flat, numeric info of the coming decision: the same keys at reset and every step.
 
-        * ``hour_of_week``: the hour the coming decision is for (0 = Monday 00:00);
-        * ``elapsed_hours``: hours simulated in the episode (0 at reset);
+        * ``hour_of_week``: the hour the coming decision's step lies in (0 = Monday 00:00);
+        * ``minute_of_hour``: the minute of that hour at which the step starts (always 0 at
+          hourly steps);
+        * ``elapsed_hours``: whole hours simulated in the episode (0 at reset);
+        * ``elapsed_steps``: steps simulated in the episode (0 at reset);
         * ``illegal_actions``: actions of the last step applied as "stay" (0 at reset);
         * ``zone_parked``, ``zone_movable`` (what the coming decision could move: vehicles due
           to drop off, and parked ones where the decision moves them), ``zone_queued`` (clients
@@ -320,7 +426,9 @@ class FleetCore:
         }
         return {
             "hour_of_week": int(sim.hour_of_week),
-            "elapsed_hours": int(sim.hour),
+            "minute_of_hour": int(sim.time_min % 60),
+            "elapsed_hours": int(sim.time_min // 60),
+            "elapsed_steps": int(sim.step_index),
             "illegal_actions": int(illegal_actions),
             **{ZONE_PREFIX + name: np.array(counts[name], np.int64) for name in ZONE_COUNTS},
             **metric_entries(self.last_metrics),

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from savmarl.envs.core import EnvConfig, FleetCore, resolve_scenario
+from savmarl.envs.protocols import apply_protocol
 from savmarl.errors import ConfigError
 from savmarl.scenario import Scenario
 
@@ -25,7 +26,9 @@ class FleetPlannerEnv(gym.Env):
     `action_masks` returns it flattened to (n * A,) bool for sb3-contrib's ``MaskablePPO``.
     The rest of the info is flat and numeric, with the same keys at reset and every step
     (`savmarl.envs.core.FleetCore.info`; the hour's metrics are ``info["metric_<name>"]``).
-    Episodes end by truncation after ``episode_hours`` steps.
+    Each step simulates ``step_minutes``; episodes end by truncation after
+    ``config.steps_per_episode`` steps. ``protocol`` names a preset of options
+    (`savmarl.envs.protocols`), as for `savmarl.fleet_v0.parallel_env`.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
@@ -34,14 +37,16 @@ class FleetPlannerEnv(gym.Env):
         self,
         scenario: str | Scenario = "atlanta21",
         config: EnvConfig | None = None,
+        protocol: str | None = None,
         **options: Any,
     ) -> None:
         # the observation is a Box, so the mask can only travel in the info
         if options.get("mask_mode", "info") != "info":
             raise ConfigError("mask_mode", options["mask_mode"], "'info' (the mask is in the info)")
-        config = EnvConfig.build(config, **{**options, "mask_mode": "info"})
+        city = resolve_scenario(scenario)
+        config = apply_protocol(protocol, city, config, {**options, "mask_mode": "info"})
         self.config = config
-        self.core = FleetCore(resolve_scenario(scenario), config)
+        self.core = FleetCore(city, config)
         self.render_mode = config.render_mode
         self.observation_space = self.core.state_space()
         self.action_space = self.core.planner_action_space()
@@ -50,7 +55,7 @@ class FleetPlannerEnv(gym.Env):
         self, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        self.core.reset(self.np_random, self.config.episode_hours)
+        self.core.reset(self.np_random, self.config.steps_per_episode)
         return self.core.global_observation(), self._with_mask(self.core.reset_info())
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

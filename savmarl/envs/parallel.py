@@ -27,7 +27,7 @@ class _FleetEnvBase(ParallelEnv):
         self.config = config
         self.core = FleetCore(scenario, config)
         self.render_mode = config.render_mode
-        self.max_cycles = config.episode_hours
+        self.max_cycles = config.steps_per_episode
         self.agents: list[str] = []
         self._np_random: np.random.Generator | None = None
 

@@ -194,6 +194,9 @@ CHANGED_OPTION = {
     "reward": "total_cost",
     "observation": "extended",
     "start_hour": 5,
+    "step_minutes": 30,
+    "matching": "zone",
+    "patience": "step",
 }
 """One other valid value for every env option that changes what is learnt."""
 
