@@ -35,7 +35,7 @@ from savmarl.vocabulary import (
 )
 
 METRIC_PREFIX = "metric_"
-"""``info[METRIC_PREFIX + name]`` is the last simulated hour's `HourMetrics` entry ``name``."""
+"""``info[METRIC_PREFIX + name]`` is the last simulated step's `HourMetrics` entry ``name``."""
 METRIC_NAMES: tuple[str, ...] = (
     *(f.name for f in dataclasses.fields(HourMetrics)),
     "paper_reward",
@@ -122,8 +122,9 @@ class EnvConfig:
     """With ``decision="destination"``: parked vehicles also leave for their zone's choice at
     the hour's start, as the study's text reads. Off, parked vehicles stay."""
     reward: str = "paper"
-    """``"paper"`` (the study's hourly reward), ``"total_cost"`` (minus the hour's dollars) or
-    ``"cost_per_vehicle"`` (minus the hour's dollars per vehicle of the fleet)."""
+    """``"paper"`` (the study's reward), ``"total_cost"`` (minus the step's dollars),
+    ``"cost_per_vehicle"`` (minus the step's dollars per vehicle of the fleet) or ``"profit"``
+    (the step's fares minus its costs; only on a scenario with fares)."""
     observation: str = "study"
     """``"study"`` (the study's 3n state, which the baselines read) or ``"extended"`` (counts,
     queues, expected requests and the clock; what the learners see by default)."""
@@ -354,16 +355,18 @@ class FleetCore:
 
     def state_space(self) -> spaces.Box:
         """The exact bounds of `global_observation`."""
-        low, high = observation_bounds(self.scenario, self.config.observation)
+        low, high = observation_bounds(
+            self.scenario, self.config.observation, self.config.step_minutes
+        )
         return spaces.Box(low, high, dtype=np.float32)
 
     def hour_reward(self, metrics: HourMetrics) -> float:
-        """The reward of ``config.reward`` for an hour's metrics (all three are defined in
+        """The reward of ``config.reward`` for a step's metrics (every reward is defined in
         `savmarl.sim.metrics.hour_reward`)."""
         return metrics.reward(self.config.reward, self.scenario.fleet_size)
 
     def mask(self) -> np.ndarray:
-        """(n, A) int8 action mask of the coming hour."""
+        """(n, A) int8 action mask of the coming step."""
         self.require_reset("the action mask")
         return self._mask
 
@@ -373,7 +376,7 @@ class FleetCore:
         return self.mask().astype(bool).reshape(-1)
 
     def step(self, actions: np.ndarray) -> tuple[float, dict[str, Any], bool]:
-        """Simulate one hour under the zones' joint action (see `savmarl.envs.decisions`).
+        """Simulate one step under the zones' joint action (see `savmarl.envs.decisions`).
 
         ``"destination"``: (n,) action indices (-1 or any invalid value: stay);
         ``"distribution"``: (n, A) weights; ``"rebalance"``: (n,) desired shares.
@@ -409,7 +412,7 @@ class FleetCore:
           to drop off, and parked ones where the decision moves them), ``zone_queued`` (clients
           waiting unassigned, by origin), ``zone_waiting`` (clients by origin),
           ``zone_vehicles`` (busy or not), ``zone_free_parking``: (n,) int64 arrays;
-        * ``metric_<name>`` for every entry of the last hour's `HourMetrics.as_dict`
+        * ``metric_<name>`` for every entry of the last step's `HourMetrics.as_dict`
           (`METRIC_NAMES`), all 0 at reset.
 
         Every call returns new arrays; the envs copy them again for each agent.

@@ -3,7 +3,7 @@
 Everything an env or a policy needs to turn a `Simulator` into the study's decision problem,
 kept free of gymnasium, pettingzoo and torch so every adapter shares one definition.
 
-* **Observation** ``"study"`` (3n, float32): for each zone its share of the coming hour's
+* **Observation** ``"study"`` (3n, float32): for each zone its share of the coming step's
   expected demand, its share of the fleet (vehicles parked there or on a leg ending there, busy
   or not), and its free parking as a share of its spaces (0 for a zone without spaces).
   ``"extended"`` (6n + 5, float32): the channels of `EXTENDED_CHANNELS`, n entries each, then
@@ -12,8 +12,10 @@ kept free of gymnasium, pettingzoo and torch so every adapter shares one definit
   ``"all"``: action j is zone j. ``"nearest"``: the zone's k nearest zones by travel time
   (averaged over the day), the zone itself first.
 * **Mask**: a zone with no vehicle the decision could move (none due to drop a client there
-  within the hour and, where the decision moves parked vehicles, none parked there) may only
+  within the step and, where the decision moves parked vehicles, none parked there) may only
   stay.
+
+Everything is the coming step's (`Simulator.step_minutes`; an hour at the default).
 """
 
 from __future__ import annotations
@@ -66,10 +68,10 @@ def stay_actions(table: np.ndarray) -> np.ndarray:
 
 
 def action_mask(sim: Simulator, table: np.ndarray, parked: bool = True) -> np.ndarray:
-    """(n, A) int8: 1 where the action is allowed this hour.
+    """(n, A) int8: 1 where the action is allowed this step.
 
     A zone may name another zone only if the decision could move one of its vehicles: one due
-    to drop a client there within the hour or, where the decision moves parked vehicles
+    to drop a client there within the step or, where the decision moves parked vehicles
     (``parked``), one parked there.
     """
     n, width = table.shape
@@ -99,7 +101,8 @@ def to_destinations(
 
 
 def expected_demand_share(sim: Simulator) -> np.ndarray:
-    """(n,) each zone's share of the coming hour's expected requests by origin."""
+    """(n,) each zone's share of the coming step's expected requests by origin (the step lies
+    in one hour, so it is the share of that hour's)."""
     origins = sim.scenario.demand_per_hour[sim.hour_of_week].sum(axis=1)
     total = origins.sum()
     return origins / total if total > 0 else np.zeros_like(origins)
@@ -133,16 +136,18 @@ def extended_observation(sim: Simulator) -> np.ndarray:
     Per zone, in units of `vehicle_unit` except free parking:
 
     * ``idle``: vehicles parked there now;
-    * ``incoming``: vehicles that will be free there within the coming hour: idle ones driving
+    * ``incoming``: vehicles that will be free there within the coming step: idle ones driving
       there (cruising to a space or relocating) and those due to drop a client there;
     * ``busy``: the other vehicles, with a client or driving to one, by where their current
       leg ends. idle + incoming + busy over all zones is the fleet, n units;
     * ``queued``: clients waiting unassigned, by origin;
     * ``free_parking``: free spaces as a share of the zone's spaces, in [0, 1] (0 without any);
-    * ``expected_requests``: the scenario's expected requests of the coming hour, by origin.
+    * ``expected_requests``: the scenario's expected requests of the coming step, by origin:
+      the rate of the hour it lies in times ``step_minutes / 60``.
 
-    The clock is the coming hour's: hour of day and hour of week as sin and cos of their angle
-    on the 24-hour and 168-hour circle, and 1.0 on Saturday and Sunday (else 0.0).
+    The clock is the coming step's start: the time of day and of week in hours (minutes
+    counted as fractions of an hour) as sin and cos of their angle on the 24-hour and 168-hour
+    circle, and 1.0 on Saturday and Sunday (else 0.0).
     """
     scenario = sim.scenario
     n = scenario.n_zones
@@ -150,14 +155,17 @@ def extended_observation(sim: Simulator) -> np.ndarray:
     s = sim.state
     state, zone = s.vehicle_state, s.vehicle_zone
     idle_moving = (state == CRUISING) | (state == RELOCATING)
-    dropping = (state == IN_SERVICE) & (s.vehicle_float[:, LEG_END] < sim.time_min + 60)
+    step = sim.step_minutes
+    dropping = (state == IN_SERVICE) & (s.vehicle_float[:, LEG_END] < sim.time_min + step)
     incoming_vehicle = idle_moving | dropping
     busy_vehicle = ~incoming_vehicle & (state != PARKED)
     spaces = scenario.parking_spaces
     free_share = np.divide(sim.free_parking(), spaces, out=np.zeros(n), where=spaces > 0)
     hour = sim.hour_of_week
-    day_angle = 2 * np.pi * (hour % 24) / 24
-    week_angle = 2 * np.pi * hour / HOURS_PER_WEEK
+    # the step's start in hours of week: a step starts at a whole hour plus whole minutes
+    clock_hours = hour + (sim.time_min % 60) / 60
+    day_angle = 2 * np.pi * (clock_hours % 24) / 24
+    week_angle = 2 * np.pi * clock_hours / HOURS_PER_WEEK
     clock = [
         np.sin(day_angle), np.cos(day_angle), np.sin(week_angle), np.cos(week_angle),
         float(hour >= WEEKEND_START),
@@ -168,21 +176,22 @@ def extended_observation(sim: Simulator) -> np.ndarray:
         np.bincount(zone[busy_vehicle], minlength=n) / unit,
         sim.queued_per_zone() / unit,
         np.clip(free_share, 0.0, 1.0),  # a share; the clip only absorbs float rounding
-        scenario.demand_per_hour[hour].sum(axis=1) / unit,
+        scenario.demand_per_hour[hour].sum(axis=1) * (step / 60) / unit,
         np.asarray(clock),
     ]
     return np.concatenate(parts).astype(np.float32)
 
 
-def extended_bounds(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) of `extended_observation` on ``scenario``, entry by entry.
+def extended_bounds(scenario: Scenario, step_minutes: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of `extended_observation` on ``scenario`` at steps of ``step_minutes``,
+    entry by entry.
 
     Vehicle counts are at most the whole fleet, n units; queued clients have no bound; the
-    expected requests are at most the scenario's busiest origin-hour.
+    expected requests are at most the scenario's busiest origin-hour's share of one step.
     """
     n = scenario.n_zones
     unit = vehicle_unit(scenario)
-    busiest = float(scenario.demand_per_hour.sum(axis=2).max()) / unit
+    busiest = float(scenario.demand_per_hour.sum(axis=2).max()) * (step_minutes / 60) / unit
     low = np.concatenate([np.zeros(6 * n), [-1.0, -1.0, -1.0, -1.0, 0.0]])
     high = np.concatenate(
         [np.full(3 * n, float(n)), np.full(n, np.inf), np.ones(n), np.full(n, busiest),
@@ -197,13 +206,16 @@ def observation_size(n_zones: int, observation: str) -> int:
     return 3 * n_zones if observation == "study" else 6 * n_zones + len(CLOCK_FEATURES)
 
 
-def observation_bounds(scenario: Scenario, observation: str) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) float32 of the global observation of kind ``observation``."""
+def observation_bounds(
+    scenario: Scenario, observation: str, step_minutes: int = 60
+) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 of the global observation of kind ``observation`` at steps of
+    ``step_minutes``."""
     check_choice("observation", observation, OBSERVATIONS)
     if observation == "study":
         size = 3 * scenario.n_zones
         return np.zeros(size, np.float32), np.ones(size, np.float32)
-    return extended_bounds(scenario)
+    return extended_bounds(scenario, step_minutes)
 
 
 def global_observation(sim: Simulator, observation: str) -> np.ndarray:

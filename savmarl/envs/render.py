@@ -22,6 +22,13 @@ WAITING_COLOUR = "#d62728"
 MOVE_COLOUR = "#333333"
 
 
+def clock_label(sim: Simulator) -> str:
+    """The day and clock time (``"Mon 19:06"``) at which the simulator's coming step starts."""
+    day, hour = divmod(int(sim.hour_of_week), HOURS_PER_DAY)
+    minute = int(sim.time_min % 60)  # steps divide the hour, so every step starts in it
+    return f"{DAY_NAMES[day]} {hour:02d}:{minute:02d}"
+
+
 class Renderer:
     """Draws a `Simulator`'s state; ``mode`` is ``"rgb_array"`` (returns pixels) or ``"human"``."""
 
@@ -62,7 +69,7 @@ class Renderer:
     ) -> np.ndarray | None:
         """Draw the current state; pixels (H, W, 3) uint8 in ``rgb_array`` mode.
 
-        ``moves``: (n, n) vehicles sent from zone i to zone j in the last hour, drawn as arrows
+        ``moves``: (n, n) vehicles sent from zone i to zone j in the last step, drawn as arrows
         between the centroids, their width by count. ``caption``: a line under the map (the
         run's KPIs so far)."""
         ax = self.axes
@@ -88,8 +95,7 @@ class Renderer:
         ax.set_xticks([])
         ax.set_yticks([])
         ax.legend(handles=self._legend, loc="lower left", fontsize=7, framealpha=0.8)
-        day, hour = divmod(sim.hour_of_week, HOURS_PER_DAY)
-        title = f"{scenario.name}  {DAY_NAMES[day]} {hour:02d}:00  waiting {int(waiting.sum())}"
+        title = f"{scenario.name}  {clock_label(sim)}  waiting {int(waiting.sum())}"
         if metrics is not None:
             title += f"  served {metrics.served}  reward {metrics.paper_reward:.2f}"
         ax.set_title(title, fontsize=9)
@@ -139,7 +145,7 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: int = 4
 
 
 def moves_of(plan: Any, n: int) -> np.ndarray:
-    """(n, n) the vehicles an hour's plan (`savmarl.envs.decisions.HourPlan`) sends between
+    """(n, n) the vehicles a step's plan (`savmarl.envs.decisions.HourPlan`) sends between
     zones: its moves of parked vehicles, or, where it routes freed vehicles to one
     destination per zone, one for each zone that sends them elsewhere (the kernel does not
     count them by pair)."""

@@ -28,12 +28,13 @@ class PlannerPolicy(Protocol):
 
 @dataclass(frozen=True)
 class RunResult:
-    """Hourly metrics of one run and their summary."""
+    """The metrics of one run's steps (hours at the default step) and their summary."""
 
     hours: list[HourMetrics]
     summary: EpisodeSummary
     weekly_rewards: list[float]
-    """Sum of the study's hourly rewards over each simulated week."""
+    """Sum of the study's per-step rewards over each simulated week (the last one shorter
+    where the run is not a whole number of weeks)."""
     illegal_actions: int
     """Actions the policy chose outside its mask (applied as "stay")."""
 
@@ -43,8 +44,9 @@ class Episode:
     """What one episode of a policy on the planner env gave."""
 
     hours: list[HourMetrics]
+    """One entry per step."""
     reward: float
-    """Sum of the env's hourly rewards."""
+    """Sum of the env's rewards."""
     illegal_actions: int
 
 
@@ -78,22 +80,24 @@ def run_seeds(seed: int | None) -> tuple[int, int]:
 
 
 def policy_env_config(
-    policy: PlannerPolicy | type, config: EnvConfig | None, episode_hours: int, **options: Any
+    policy: PlannerPolicy | type,
+    config: EnvConfig | None,
+    episode_hours: int | None,
+    **options: Any,
 ) -> EnvConfig:
     """The planner env a policy (or its class) runs on: ``config`` with ``options``, the
     policy's decision and observation (where it names them), the mask in the info and
-    ``episode_hours`` steps."""
+    episodes of ``episode_hours`` hours (None: the config's own length, e.g. a protocol's
+    ``episode_steps``; an hour count that a set ``episode_steps`` contradicts is an error)."""
     default = EnvConfig().decision  # a config that names no decision takes the policy's
     decision = getattr(policy, "decision", default)
     env_config = EnvConfig.build(config, **options)
     if env_config.decision not in (default, decision):
         raise ConfigError("decision", env_config.decision, f"{decision!r}, the policy's own")
     observation = getattr(policy, "observation", env_config.observation)
+    length = {} if episode_hours is None else {"episode_hours": episode_hours}
     return env_config.replace(
-        decision=decision,
-        observation=observation,
-        mask_mode="info",
-        episode_hours=episode_hours,
+        decision=decision, observation=observation, mask_mode="info", **length
     )
 
 
@@ -101,7 +105,7 @@ def run_policy(
     scenario: Scenario,
     policy: PlannerPolicy,
     *,
-    weeks: int = 1,
+    weeks: int | None = 1,
     seed: int | None = 0,
     config: EnvConfig | None = None,
     **options: Any,
@@ -109,16 +113,22 @@ def run_policy(
     """Simulate ``weeks`` weeks continuously under ``policy`` and summarise them.
 
     The env is the planner view of ``config`` with ``options`` (fields of `EnvConfig`) set;
-    the run decides its own ``episode_hours`` (``weeks`` weeks) and ``mask_mode`` (the info).
+    the run decides its own ``mask_mode`` (the info) and, unless ``weeks`` is None (one
+    episode of the config's own length, e.g. a protocol's 20 steps), its length.
+    ``RunResult.hours`` holds one entry per step.
     """
-    check_integer("weeks", weeks, 1)
-    env_config = policy_env_config(policy, config, weeks * HOURS_PER_WEEK, **options)
+    if weeks is not None:
+        check_integer("weeks", weeks, 1)
+    hours = None if weeks is None else weeks * HOURS_PER_WEEK
+    env_config = policy_env_config(policy, config, hours, **options)
     env_seed, policy_seed = run_seeds(seed)
     env = FleetPlannerParallelEnv(scenario, env_config)
     episode = play_episode(env, policy, env_seed, policy_seed)
-    hours = episode.hours
+    steps = episode.hours
+    per_week = HOURS_PER_WEEK * env_config.steps_per_hour
+    # a week's steps each; a run that is not a whole number of weeks ends on a shorter one
     weekly = [
-        sum(h.paper_reward for h in hours[w * HOURS_PER_WEEK : (w + 1) * HOURS_PER_WEEK])
-        for w in range(weeks)
+        sum(h.paper_reward for h in steps[start : start + per_week])
+        for start in range(0, len(steps), per_week)
     ]
-    return RunResult(hours, summarize(hours, scenario.fleet_size), weekly, episode.illegal_actions)
+    return RunResult(steps, summarize(steps, scenario.fleet_size), weekly, episode.illegal_actions)
