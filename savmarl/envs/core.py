@@ -23,7 +23,7 @@ from savmarl.envs.planner import (
 )
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
-from savmarl.sim import HourMetrics, Simulator, sample_hours
+from savmarl.sim import HourMetrics, Requests, Simulator, sample_hours
 from savmarl.validation import check_choice, check_flag, check_integer, is_integer
 from savmarl.vocabulary import (
     ACTION_KINDS,
@@ -442,30 +442,45 @@ class FleetCore:
         return self.info()
 
     def what_if(
-        self, plans: list[np.ndarray], hours: int, rng: np.random.Generator | None = None
+        self, plans: list[np.ndarray], steps: int, rng: np.random.Generator | None = None
     ) -> list[float]:
-        """The total cost of the coming ``hours`` under each plan of hour-start moves.
+        """The total cost of the coming ``steps`` steps under each plan of step-start moves.
 
-        Each plan is an (n, n) rebalancing for the coming hour; after it no vehicle is moved
+        Each plan is an (n, n) rebalancing for the coming step; after it no vehicle is moved
         and freed vehicles stay. Every plan meets the same clients: the episode's actual ones
         (``rng=None``: perfect information), or clients drawn from the scenario's rates with
         ``rng``, a caller's own generator (what a model of the demand predicts).
         """
         sim = self.sim
-        if rng is None:
-            clients = sim.upcoming_requests(hours)
-        else:
-            of_week = (sim.hour_of_week + np.arange(hours)) % HOURS_PER_WEEK
-            rates = self.scenario.demand_per_hour[of_week]
-            clients = sample_hours(rng, rates, sim.time_min, self.scenario.value_of_time)
+        clients = sim.upcoming_requests(steps) if rng is None else self.drawn_requests(rng, steps)
         stay = np.arange(self.n_zones)
         costs = []
         for plan in plans:
             twin = sim.fork()
             total = twin.step(stay, clients[0], rebalance=plan).total_cost
-            total += sum(twin.step(stay, hour).total_cost for hour in clients[1:])
+            total += sum(twin.step(stay, step).total_cost for step in clients[1:])
             costs.append(float(total))
         return costs
+
+    def drawn_requests(self, rng: np.random.Generator, steps: int) -> list[Requests]:
+        """Clients of the coming ``steps`` steps drawn from the scenario's rates with ``rng``,
+        one `Requests` a step: the hours the steps lie in are drawn whole (as the simulator
+        draws them), then cut at the steps' bounds."""
+        sim = self.sim
+        step = sim.step_minutes
+        into_hour = sim.time_min % 60
+        hours = -(-(into_hour + steps * step) // 60)  # the hours the steps reach into
+        of_week = (sim.hour_of_week + np.arange(hours)) % HOURS_PER_WEEK
+        rates = self.scenario.demand_per_hour[of_week]
+        drawn = sample_hours(rng, rates, sim.time_min - into_hour, self.scenario.value_of_time)
+        if step == 60:  # hourly steps are the hours themselves
+            return drawn
+        every = Requests(*(np.concatenate(parts) for parts in zip(*drawn, strict=True)))
+        bounds = np.searchsorted(every.time, sim.time_min + step * np.arange(steps + 1))
+        return [
+            Requests(*(field[a:b] for field in every))
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
 
     def planner_actions(self, action: Any) -> np.ndarray:
         """A planner's joint action as the core takes it; malformed: `no_action` (illegal)."""
