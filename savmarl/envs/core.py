@@ -24,12 +24,15 @@ from savmarl.envs.planner import (
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario, get_builtin
 from savmarl.sim import HourMetrics, Requests, Simulator, sample_hours
+from savmarl.sim.demand import split_into_steps
 from savmarl.validation import check_choice, check_flag, check_integer, is_integer
 from savmarl.vocabulary import (
     ACTION_KINDS,
     DECISIONS,
     MASK_MODES,
+    MATCHINGS,
     OBSERVATIONS,
+    PATIENCES,
     RENDER_MODES,
     REWARDS,
 )
@@ -89,10 +92,6 @@ other field, those added later included, is one a checkpoint records and a resum
 
 STEP_MINUTES = tuple(m for m in range(1, 61) if 60 % m == 0)
 """The step lengths an env takes, in minutes: the whole numbers that divide 60."""
-MATCHING_MODES = ("radius", "zone")
-"""How clients meet vehicles: the nearest within the pick-up radius, or their own zone's."""
-PATIENCE_MODES = ("scenario", "step")
-"""When an unserved client gives up: after the scenario's wait, or at the end of their step."""
 PROFIT_REWARD = "profit"
 """The reward that weighs fares: only a scenario with fares gives it."""
 LISTED_WHERE_SET = ("step_minutes", "episode_steps", "matching", "patience")
@@ -147,11 +146,11 @@ class EnvConfig:
     episode_steps: int | None = field(default=None, metadata=NOT_LEARNT)
     """Steps per episode, ended by truncation; None: ``episode_hours`` of steps."""
     matching: str = "radius"
-    """How clients meet vehicles (`MATCHING_MODES`): ``"radius"``, the nearest free vehicle
-    within the scenario's ``max_pickup_min``; ``"zone"``, only a vehicle of the client's own
-    zone."""
+    """How clients meet vehicles (`savmarl.vocabulary.MATCHINGS`): ``"radius"``, the nearest
+    free vehicle within the scenario's ``max_pickup_min``; ``"zone"``, only a vehicle of the
+    client's own zone."""
     patience: str = "scenario"
-    """When an unserved client gives up (`PATIENCE_MODES`): ``"scenario"``, after the
+    """When an unserved client gives up (`savmarl.vocabulary.PATIENCES`): ``"scenario"``, after the
     scenario's ``max_wait_min``; ``"step"``, at the end of the step they asked in."""
 
     def __post_init__(self) -> None:
@@ -175,8 +174,8 @@ class EnvConfig:
                 "step_minutes", self.step_minutes,
                 f"a whole number of minutes that divides 60, one of {STEP_MINUTES}",
             )  # fmt: skip
-        check_choice("matching", self.matching, MATCHING_MODES)
-        check_choice("patience", self.patience, PATIENCE_MODES)
+        check_choice("matching", self.matching, MATCHINGS)
+        check_choice("patience", self.patience, PATIENCES)
         if self.episode_steps is not None:
             check_integer("episode_steps", self.episode_steps, 1)
             hours = self.episode_steps * self.step_minutes / 60
@@ -464,23 +463,18 @@ class FleetCore:
 
     def drawn_requests(self, rng: np.random.Generator, steps: int) -> list[Requests]:
         """Clients of the coming ``steps`` steps drawn from the scenario's rates with ``rng``,
-        one `Requests` a step: the hours the steps lie in are drawn whole (as the simulator
-        draws them), then cut at the steps' bounds."""
+        one `Requests` a step: the hours the steps lie in are drawn whole, then cut into steps,
+        as the simulator draws its own (at hourly steps: the coming hours)."""
         sim = self.sim
         step = sim.step_minutes
-        into_hour = sim.time_min % 60
+        into_hour = int(sim.time_min % 60)
         hours = -(-(into_hour + steps * step) // 60)  # the hours the steps reach into
         of_week = (sim.hour_of_week + np.arange(hours)) % HOURS_PER_WEEK
         rates = self.scenario.demand_per_hour[of_week]
-        drawn = sample_hours(rng, rates, sim.time_min - into_hour, self.scenario.value_of_time)
-        if step == 60:  # hourly steps are the hours themselves
-            return drawn
-        every = Requests(*(np.concatenate(parts) for parts in zip(*drawn, strict=True)))
-        bounds = np.searchsorted(every.time, sim.time_min + step * np.arange(steps + 1))
-        return [
-            Requests(*(field[a:b] for field in every))
-            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
-        ]
+        hour_start = sim.time_min - into_hour
+        drawn = sample_hours(rng, rates, hour_start, self.scenario.value_of_time)
+        first = into_hour // step  # the coming step's index within its hour
+        return split_into_steps(drawn, hour_start, step)[first : first + steps]
 
     def planner_actions(self, action: Any) -> np.ndarray:
         """A planner's joint action as the core takes it; malformed: `no_action` (illegal)."""

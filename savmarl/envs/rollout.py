@@ -95,7 +95,15 @@ def policy_env_config(
     if env_config.decision not in (default, decision):
         raise ConfigError("decision", env_config.decision, f"{decision!r}, the policy's own")
     observation = getattr(policy, "observation", env_config.observation)
-    length = {} if episode_hours is None else {"episode_hours": episode_hours}
+    length = {}
+    if episode_hours is not None:
+        steps = episode_hours * env_config.steps_per_hour
+        if env_config.episode_steps not in (None, steps):
+            raise ConfigError(
+                "episode_steps", env_config.episode_steps,
+                f"left out, or {steps}: the run plays {episode_hours} hours",
+            )  # fmt: skip
+        length = {"episode_hours": episode_hours}
     return env_config.replace(
         decision=decision, observation=observation, mask_mode="info", **length
     )

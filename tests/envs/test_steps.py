@@ -145,8 +145,8 @@ def test_the_defaults_hold_every_option():
 
 # ------------------------------------------------------------------ the envs at any step
 def fare_city(reference_step_minutes: int = 3, start_hour: int = 0) -> Scenario:
-    """The three-zone line city with a flat $10 fare, a vehicle-time cost and a busy week."""
-    city = line_city(spaces=(4, 4, 4), initial=(2, 1, 1), max_wait=20.0)
+    """A five-zone line city with a flat $10 fare, a vehicle-time cost and a busy week."""
+    city = line_city(spaces=(4,) * 5, initial=(2, 1, 1, 1, 1), fees=(1.0,) * 5, max_wait=20.0)
     n = city.n_zones
     demand = np.full((168, n, n), 1.5)
     return dataclasses.replace(
@@ -296,19 +296,21 @@ def test_matching_and_patience_reach_the_simulator():
     )  # fmt: skip
 
 
-def test_zone_matching_with_one_step_patience_loses_the_clients_of_zones_without_vehicles():
-    """The line city's vehicles are in zone 0 only: under zone matching nobody serves zone 1
-    and 2's clients, who are lost at the end of their step; radius matching serves some."""
-    city = dataclasses.replace(fare_city(), initial_vehicles=(4, 0, 0))
+def test_one_step_patience_leaves_no_client_queued_past_their_step():
+    """Under one-step patience a client still unassigned when their step ends is lost: no
+    step ends with a queue, and the lost are counted; the scenario's patience lets clients
+    queue on. The vehicles start in zone 0 only, so zone matching loses the other zones'."""
+    city = dataclasses.replace(fare_city(), initial_vehicles=(4, 0, 0, 0, 0), fleet_size=4)
     options = dict(centralised=True, mask_mode="info", step_minutes=5, episode_steps=24)
     zoned = _play(fleet_v0.parallel_env(city, matching="zone", patience="step", **options))
     radius = _play(fleet_v0.parallel_env(city, **options))
-    served = [sum(s["metric_served"] for s in run) for run in (zoned, radius)]
-    lost = sum(s["metric_abandoned"] for s in zoned)
     requests = sum(s["metric_requests"] for s in zoned)
     assert requests == sum(s["metric_requests"] for s in radius) > 0
-    assert served[0] + lost == requests - zoned[-1]["metric_queued"] - zoned[-1]["metric_waiting"]
-    assert lost > 0 and served[1] > served[0]
+    assert all(s["zone_queued"].sum() == 0 for s in zoned)
+    assert any(s["zone_queued"].sum() > 0 for s in radius)
+    lost = sum(s["metric_abandoned"] for s in zoned)
+    served = sum(s["metric_served"] for s in zoned)
+    assert lost > 0 and served + lost + zoned[-1]["zone_waiting"].sum() == requests
 
 
 # ------------------------------------------------------------------------ the protocols
@@ -417,5 +419,5 @@ def test_run_policy_plays_a_protocol_s_own_episode_or_whole_weeks():
     assert result.weekly_rewards[0] == pytest.approx(sum(h.paper_reward for h in result.hours))
     week = run_policy(city, _Stay(), weeks=1, step_minutes=30)
     assert len(week.hours) == 336 and len(week.weekly_rewards) == 1
-    with pytest.raises(ConfigError, match="episode_hours"):
+    with pytest.raises(ConfigError, match="episode_steps: got 20.*168 hours"):
         run_policy(city, _Stay(), weeks=1, config=config)  # 20 steps are not a week
