@@ -21,6 +21,7 @@ from savmarl.envs.planner import stay_actions
 from savmarl.envs.protocols import PROTOCOLS, apply_protocol
 from savmarl.envs.render import clock_label
 from savmarl.envs.rollout import run_policy
+from savmarl.sim import sample_hours
 from savmarl.sim.metrics import hour_reward
 from savmarl.sim.state import CRUISING, IN_SERVICE, LEG_END, RELOCATING
 from tests.cities import line_city
@@ -421,3 +422,42 @@ def test_run_policy_plays_a_protocol_s_own_episode_or_whole_weeks():
     assert len(week.hours) == 336 and len(week.weekly_rewards) == 1
     with pytest.raises(ConfigError, match="episode_steps: got 20.*168 hours"):
         run_policy(city, _Stay(), weeks=1, config=config)  # 20 steps are not a week
+
+
+# -------------------------------------------------------------------------------- what-if
+def test_what_if_with_perfect_information_foresees_the_coming_steps():
+    """Under no moves and freed vehicles staying, the what-if cost of the coming 4 steps of 15
+    minutes is what the env then meets under the stay decision."""
+    env = fleet_v0.parallel_env(fare_city(), centralised=True, mask_mode="info", step_minutes=15)
+    env.reset(seed=3)
+    env.step(_stay(env))
+    n = env.core.n_zones
+    foreseen = env.core.what_if([np.zeros((n, n), np.int64)], 4)
+    costs = []
+    for _ in range(4):
+        *_, infos = env.step(_stay(env))
+        costs.append(infos["planner"]["metric_total_cost"])
+    assert foreseen == [pytest.approx(sum(costs))] and sum(costs) > 0
+
+
+def test_drawn_what_if_clients_are_the_hours_drawn_whole_then_cut_into_steps():
+    env = fleet_v0.parallel_env(fare_city(), centralised=True, mask_mode="info", step_minutes=15)
+    env.reset(seed=0)
+    env.step(_stay(env))  # the coming step is 00:15-00:30
+    city = env.core.scenario
+    steps = env.core.drawn_requests(np.random.default_rng(7), 6)  # 00:15 to 01:45
+    hours = sample_hours(np.random.default_rng(7), city.demand_per_hour[:2], 0.0,
+                         city.value_of_time)  # fmt: skip
+    assert len(steps) == 6
+    for i, step in enumerate(steps):
+        assert ((step.time >= 15 + 15 * i) & (step.time < 30 + 15 * i)).all()
+    every = np.concatenate([hour.time for hour in hours])
+    expected = every[(every >= 15) & (every < 105)]
+    np.testing.assert_array_equal(np.concatenate([s.time for s in steps]), expected)
+    assert len(expected) > 0
+    # at hourly steps, the coming hours themselves
+    hourly = fleet_v0.parallel_env(fare_city(), centralised=True, mask_mode="info")
+    hourly.reset(seed=0)
+    drawn = hourly.core.drawn_requests(np.random.default_rng(7), 2)
+    for got, hour in zip(drawn, hours, strict=True):
+        np.testing.assert_array_equal(got.time, hour.time)
