@@ -14,7 +14,7 @@ from savmarl.scenario import Scenario
 
 
 class FleetPlannerEnv(gym.Env):
-    """One planner decides every zone's relocation destination each hour.
+    """One planner decides every zone's relocation destination each step.
 
     The Gymnasium form of `savmarl.envs.parallel.FleetPlannerParallelEnv`: same core, same
     dynamics, reward and info. Takes a scenario, and an `EnvConfig` or its fields as keyword
@@ -25,7 +25,7 @@ class FleetPlannerEnv(gym.Env):
     ``info["action_mask_array"]`` is the same as one (n, A) int8 array, which vector envs batch;
     `action_masks` returns it flattened to (n * A,) bool for sb3-contrib's ``MaskablePPO``.
     The rest of the info is flat and numeric, with the same keys at reset and every step
-    (`savmarl.envs.core.FleetCore.info`; the hour's metrics are ``info["metric_<name>"]``).
+    (`savmarl.envs.core.FleetCore.info`; the step's metrics are ``info["metric_<name>"]``).
     Each step simulates ``step_minutes``; episodes end by truncation after
     ``config.steps_per_episode`` steps. ``protocol`` names a preset of options
     (`savmarl.envs.protocols`), as for `savmarl.fleet_v0.parallel_env`.
@@ -64,7 +64,7 @@ class FleetPlannerEnv(gym.Env):
         return observation, float(reward), False, bool(done), self._with_mask(info)
 
     def action_masks(self) -> np.ndarray:
-        """(n * A,) bool mask of the coming hour, zone by zone: what ``MaskablePPO`` reads."""
+        """(n * A,) bool mask of the coming step, zone by zone: what ``MaskablePPO`` reads."""
         return self.core.flat_mask()
 
     def _with_mask(self, info: dict[str, Any]) -> dict[str, Any]:

@@ -114,19 +114,20 @@ class _FleetEnvBase(ParallelEnv):
 
 
 class FleetParallelEnv(_FleetEnvBase):
-    """Zones as agents: each zone's free vehicles choose where to go each hour.
+    """Zones as agents: each zone's free vehicles choose where to go each step.
 
     ## Description
-    A city cut into zones runs a fleet of shared autonomous vehicles for a week. Every hour each
-    zone (agent ``zone_i``) picks the destination of its vehicles that are free: those parked
-    there at the start of the hour and those that drop a client there during it. Clients wait,
+    A city cut into zones runs a fleet of shared autonomous vehicles for a week. Every step
+    (``step_minutes``, an hour by default) each zone (agent ``zone_i``) picks the destination
+    of its vehicles that are free: those parked there at the start of the step and those that
+    drop a client there during it. Clients wait,
     vehicles drive empty to pick-ups, relocations and parking, and parked vehicles pay the
     zone's fee (see docs/simulator.md). All agents share one global reward.
 
     ## Observation Space
     For each agent, the global state followed by the agent's one-hot zone identity (n more
     entries): with ``observation="study"``, ``Box(0, 1, (4n,), float32)`` (each zone's share of
-    the coming hour's expected demand, its share of the fleet, its free-parking share); with
+    the coming step's expected demand, its share of the fleet, its free-parking share); with
     ``observation="extended"``, a (7n + 5,) Box of per-zone counts, queues, expected requests
     and the clock (docs/envs.md). With ``mask_mode="dict"`` the observation is
     ``Dict(observation=..., action_mask=Box(0, 1, (A,), int8))``; with ``mask_mode="info"`` the
@@ -138,32 +139,38 @@ class FleetParallelEnv(_FleetEnvBase):
     over the zone's choices from which each freed vehicle draws; ``"rebalance"``:
     ``Box(0, 1, (1,))``, the zone's desired share of the idle fleet. ``actions="all"``: A = n
     and choice j is zone j. ``actions="nearest"``: A = k and choice j is the zone's j-th
-    nearest zone by travel time, the zone itself first. A zone with no vehicle the hour's
+    nearest zone by travel time, the zone itself first. A zone with no vehicle the step's
     decision could move may only stay. An illegal or missing action is applied as "stay" (no
     change, for a share) and counted in ``info["illegal_actions"]``; an action keyed by a
     non-agent raises ``ValueError``.
 
     ## Rewards
-    The same for every agent: ``reward="paper"`` gives the study's hourly reward,
+    The same for every agent, the step's: ``reward="paper"`` gives the study's reward,
     ``-(mean waiting cost + mean empty-driving cost + mean parking fee)``;
-    ``reward="total_cost"`` gives minus the hour's total cost in dollars.
+    ``reward="total_cost"`` gives minus the step's total cost in dollars; ``reward="profit"``
+    the step's fares minus its costs (a scenario with fares only).
 
     ## Starting State
-    Every vehicle parked in its scenario's initial zone, no clients, at ``start_hour``.
+    Every vehicle parked in its scenario's initial zone, no clients, ``start_hour`` hours
+    after the scenario's own start hour.
 
     ## Episode End
-    Truncation after ``episode_hours`` hourly steps (168: one week); never termination.
+    Truncation after ``episode_steps`` steps, by default ``episode_hours`` of them (168
+    hourly steps: one week); never termination.
 
     ## Arguments
     ``scenario``, ``actions``, ``k``, ``reward``, ``observation``, ``mask_mode``,
-    ``episode_hours``, ``start_hour``, ``render_mode`` (see `savmarl.envs.core.EnvConfig`).
+    ``step_minutes``, ``episode_hours``, ``episode_steps``, ``start_hour``, ``matching``,
+    ``patience``, ``render_mode`` (see `savmarl.envs.core.EnvConfig`), and through
+    `savmarl.fleet_v0.parallel_env` a ``protocol`` preset (`savmarl.envs.protocols`).
 
     ## Info
     Flat and numeric, with the same keys at reset and at every step (`FleetCore.info`):
-    ``hour_of_week``, ``elapsed_hours``, ``illegal_actions`` (actions applied as "stay" this
-    hour), the (n,) per-zone counts ``zone_parked`` ... ``zone_free_parking`` and the hour's
-    metrics ``metric_<name>`` (`HourMetrics.as_dict()`: waits, km, costs, counts; 0 at reset).
-    Each agent gets its own dict and arrays.
+    ``hour_of_week``, ``minute_of_hour``, ``elapsed_hours``, ``elapsed_steps``,
+    ``illegal_actions`` (actions applied as "stay" this step), the (n,) per-zone counts
+    ``zone_parked`` ... ``zone_free_parking`` and the step's metrics ``metric_<name>``
+    (`HourMetrics.as_dict()`: waits, km, costs, counts; 0 at reset). Each agent gets its own
+    dict and arrays.
 
     ## Version History
     * v0: initial release.
@@ -218,7 +225,7 @@ class FleetParallelEnv(_FleetEnvBase):
 
 
 class FleetPlannerParallelEnv(_FleetEnvBase):
-    """The study's single planner: one agent decides every zone's destination each hour.
+    """The study's single planner: one agent decides every zone's destination each step.
 
     Same dynamics, reward and info as `FleetParallelEnv`, from the same core.
 
