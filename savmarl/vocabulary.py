@@ -29,6 +29,10 @@ PATIENCES = ("scenario", "step")
 """When an unassigned client gives up: after the scenario's ``max_wait_min``, or at the end of
 the decision step they requested in (RL4AMOD's macro model)."""
 
+PROTOCOL_NAMES = ("rl4amod",)
+"""The env's protocol presets (`savmarl.envs.protocols.PROTOCOLS`, which holds what each sets):
+``"rl4amod"``, RL4AMOD's macro protocol."""
+
 OBSERVATIONS = ("study", "extended")
 """``"study"``: the study's 3n state (demand, fleet and free-parking shares per zone);
 ``"extended"``: per zone idle, incoming and busy vehicles, queued clients, free parking and the

@@ -20,6 +20,7 @@ from typing import Any
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.scenario import Scenario
+from savmarl.vocabulary import PROTOCOL_NAMES
 
 RL4AMOD_EPISODE_STEPS = 20
 """RL4AMOD's episodes: 20 decision steps."""
@@ -58,13 +59,14 @@ PROTOCOLS: dict[str, Protocol] = {
         _rl4amod_options,
     ),
 }
-"""Every preset by name."""
+"""Every preset by name (`savmarl.vocabulary.PROTOCOL_NAMES` lists the names, for choices
+that must not load the envs)."""
 
 
 def protocol_options(name: str, scenario: Scenario) -> dict[str, Any]:
     """The env options preset ``name`` sets on ``scenario``."""
     if name not in PROTOCOLS:
-        raise ConfigError("protocol", name, f"None or one of {tuple(PROTOCOLS)}")
+        raise ConfigError("protocol", name, f"None or one of {PROTOCOL_NAMES}")
     return PROTOCOLS[name].options(scenario)
 
 

@@ -24,6 +24,7 @@ from savmarl.envs.rollout import run_policy
 from savmarl.sim import sample_hours
 from savmarl.sim.metrics import hour_reward
 from savmarl.sim.state import CRUISING, IN_SERVICE, LEG_END, RELOCATING
+from savmarl.vocabulary import PROTOCOL_NAMES
 from tests.cities import line_city
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")  # upstream style advice
@@ -323,7 +324,7 @@ def test_the_rl4amod_protocol_sets_its_options():
         "reward": "profit",
     }  # fmt: skip
     assert config.first_hour(city) == 19 and config.steps_per_episode == 20
-    assert set(PROTOCOLS) == {"rl4amod"}
+    assert tuple(PROTOCOLS) == PROTOCOL_NAMES == ("rl4amod",)  # choices that load no env
     env = fleet_v0.parallel_env(city, centralised=True, protocol="rl4amod", mask_mode="info")
     assert env.config == config.replace(mask_mode="info")
     steps = _play(env)
