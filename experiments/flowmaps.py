@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.figures import _figure_bytes, _pyplot
 from savmarl.io import write_bytes_atomic
@@ -68,6 +69,37 @@ class FlowTally:
         """(bands, n) clients waiting in each zone at a step's end, on average over the band's
         steps (0 for a band without steps)."""
         return self.waiting / np.maximum(self.steps, 1)[:, None]
+
+
+def tally_flows(
+    scenario: Scenario,
+    policy_name: str,
+    *,
+    hours: int | None = 168,
+    seed: int = 0,
+    config: EnvConfig | None = None,
+    checkpoint: str | None = None,
+) -> FlowTally:
+    """Play ``policy_name`` (a baseline, or a learner with its ``checkpoint``) for ``hours``
+    hours (None: the config's own episode) of seed ``seed`` and tally its flows; the run is
+    the one `savmarl simulate` makes with the same arguments."""
+    from savmarl.envs.parallel import FleetPlannerParallelEnv
+    from savmarl.envs.planner import action_table
+    from savmarl.envs.rollout import play_episode, policy_env_config, run_seeds
+    from savmarl.policies import PolicyContext, make_policy
+
+    base = config or EnvConfig()
+    table = action_table(scenario, base.actions, base.k)
+    policy = make_policy(policy_name, PolicyContext(scenario, table, checkpoint))
+    env = FleetPlannerParallelEnv(scenario, policy_env_config(policy, base, hours))
+    tally = FlowTally(scenario.n_zones)
+
+    def observe(core: Any) -> None:
+        tally.observe(core.sim, core.last_metrics.hour_of_week)
+
+    env_seed, policy_seed = run_seeds(seed)
+    play_episode(env, policy, env_seed, policy_seed, on_step=observe)
+    return tally
 
 
 def zone_layout(scenario: Scenario) -> np.ndarray:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
-from savmarl.envs.core import EnvConfig, metrics_from_info
+from savmarl.envs.core import EnvConfig, FleetCore, metrics_from_info
 from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_WEEK, Scenario
@@ -51,9 +51,16 @@ class Episode:
 
 
 def play_episode(
-    env: FleetPlannerParallelEnv, policy: PlannerPolicy, env_seed: int, policy_seed: int
+    env: FleetPlannerParallelEnv,
+    policy: PlannerPolicy,
+    env_seed: int,
+    policy_seed: int,
+    on_step: Callable[[FleetCore], None] | None = None,
 ) -> Episode:
-    """Reset ``env`` and ``policy`` with their seeds and play one whole episode."""
+    """Reset ``env`` and ``policy`` with their seeds and play one whole episode.
+
+    ``on_step``, where given, sees the env's core after each step (a flow map's tally reads
+    the step's relocations and waits from its simulator)."""
     observations, infos = env.reset(seed=env_seed)
     policy.reset(policy_seed)
     if getattr(policy, "needs_what_if", False):
@@ -70,6 +77,8 @@ def play_episode(
         reward += rewards["planner"]
         illegal += infos["planner"]["illegal_actions"]
         hours.append(metrics_from_info(infos["planner"]))
+        if on_step is not None:
+            on_step(env.core)
     return Episode(hours, reward, illegal)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.flowmaps import BANDS, FlowTally, plot_flow_maps, zone_layout
 from savmarl.scenario import get_builtin
@@ -67,3 +68,20 @@ def test_a_tally_of_another_city_is_refused(tmp_path):
         plot_flow_maps(get_builtin("atlanta21"), [("stay", FlowTally(3))], tmp_path / "x.png")
     with pytest.raises(ConfigError, match="panels"):
         plot_flow_maps(get_builtin("atlanta21"), [], tmp_path / "x.png")
+
+
+def test_a_played_policy_tallies_the_relocations_its_run_reports():
+    from savmarl.envs.planner import action_table
+    from savmarl.envs.rollout import run_policy
+    from savmarl.experiments.flowmaps import tally_flows
+    from savmarl.policies import PolicyContext, make_policy
+
+    scenario = get_builtin("atlanta21")
+    stay = tally_flows(scenario, "stay", hours=24, seed=3)
+    assert stay.relocations.sum() == 0 and stay.steps.sum() == 24
+    moved = tally_flows(scenario, "imbalance", hours=24, seed=3)
+    table = action_table(scenario, "nearest", 4)
+    policy = make_policy("imbalance", PolicyContext(scenario, table))
+    run = run_policy(scenario, policy, weeks=None, seed=3, config=EnvConfig(episode_hours=24))
+    assert moved.relocations.sum() == run.summary.relocations > 0
+    assert moved.waiting.sum() == sum(h.waiting for h in run.hours)
