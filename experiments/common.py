@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from savmarl import vocabulary
 from savmarl.errors import ConfigError
 from savmarl.io import make_folder, remove_stale_temporaries
 from savmarl.policies import fixed_policies
@@ -29,6 +30,8 @@ NAMES = {**{name: entry.label for name, entry in ALGORITHMS.items()}, "lp": "LP"
 """Display names: every learner's label (`savmarl.policies.algorithms`), and the LP's; a
 policy not listed is shown by its registered name."""
 ACTION_NAMES = {"all": "all zones", "nearest": "{k} nearest"}
+STEP_FIELDS = ("step_minutes", "episode_steps", "matching", "patience")
+"""The env options an experiment takes as its own options, by their `EnvConfig` names."""
 QUICK_BUDGET = {"weeks": 2, "seeds": 2}
 """``--quick``: the smallest budgets that still give every table (best of 2 needs 2 seeds)."""
 EXPERIMENT_OWNED = {
@@ -80,6 +83,25 @@ class ExperimentArgs:
     tuned: bool = False
     """Each learner starts from the tuned settings shipped for its algorithm on this scenario
     (SCENARIO-ALGORITHM, docs/learners.md), under --config and --set."""
+    step_minutes: int | None = field(default=None, metadata={"metavar": "MIN"})
+    """Minutes per decision step of every run, a divisor of 60 (none: 60, the study's hours)."""
+    episode_steps: int | None = None
+    """Decision steps per episode; a run's "week" is then one episode of this many steps."""
+    matching: str | None = field(
+        default=None, metadata={"choices": getattr(vocabulary, "MATCHINGS", ("radius", "zone"))}
+    )
+    """Who serves a client: the nearest vehicle within the pick-up radius (radius), or only
+    a vehicle of the client's zone (zone)."""
+    patience: str | None = field(
+        default=None, metadata={"choices": getattr(vocabulary, "PATIENCES", ("scenario", "step"))}
+    )
+    """How long a client waits: up to the scenario's limit (scenario), or one step (step)."""
+    protocol: str | None = field(
+        default=None, metadata={"choices": getattr(vocabulary, "PROTOCOLS", ("rl4amod",))}
+    )
+    """A benchmark's protocol preset for every run (rl4amod: the city's start hour and step,
+    20-step episodes, zone matching, one-step patience, the profit reward), under --config,
+    --set and the options above."""
 
     def __post_init__(self) -> None:
         from savmarl.experiments.runs import SPEC_OWNED
@@ -105,6 +127,13 @@ class ExperimentArgs:
             if name in settings.env_values():
                 value = settings.env_values()[name]
                 raise ConfigError(f"env.{name}", value, EXPERIMENT_OWNED[name])
+        if self.protocol is not None or self.step_options():
+            self.learning_env()  # the env's own checks, before any run
+
+    def step_options(self) -> dict[str, Any]:
+        """The env options of `STEP_FIELDS` given (none: every run's env is the study's)."""
+        values = {name: getattr(self, name) for name in STEP_FIELDS}
+        return {name: value for name, value in values.items() if value is not None}
 
     @functools.cached_property
     def settings(self) -> Settings:
@@ -123,9 +152,15 @@ class ExperimentArgs:
     def learning_env(self, algorithm: str | None = None, **options: Any) -> EnvConfig:
         """The env of ``algorithm``'s training runs: `LEARNING_ENV`, the settings, then the
         experiment's own ``options`` (its action space)."""
-        from savmarl.policies.settings import LEARNING_ENV
+        from savmarl.policies.settings import LEARNING_ENV, protocol_env
 
-        return self.settings_for(algorithm).env_config(LEARNING_ENV).replace(**options)
+        explicit = {**self.settings_for(algorithm).env_values(), **self.step_options(), **options}
+        scenario = None
+        if self.protocol is not None:
+            from savmarl.scenario import load_scenario
+
+            scenario = load_scenario(self.scenario)
+        return protocol_env(self.protocol, scenario, LEARNING_ENV, explicit)
 
     def baseline_env(self, **options: Any) -> EnvConfig:
         """The env of the baseline runs: the training runs' (the baselines read the study's

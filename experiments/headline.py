@@ -41,6 +41,10 @@ def against_columns(
     return columns
 
 
+FARE_HEADLINE = {"revenue": "revenue ($/week)", "profit": "profit ($/week)"}
+"""The headline's columns beside the cost where the runs had fares: KPI -> title."""
+
+
 def evaluation_table(
     evaluations: Evaluations, arms: Sequence[str], against: Sequence[str] = (BEST_BASELINE,)
 ) -> tuple[str, list[dict[str, Any]]]:
@@ -77,7 +81,10 @@ def evaluation_table(
         # a baseline's seeds may be fewer: pair what both have
         return estimate([improvement(-a, -b) for a, b in zip(cost[arm], theirs, strict=False)])
 
-    header = ["method", "cost ($/week)", *[title for title, _ in comparisons]]
+    # a city with fares: its revenue and profit beside the cost
+    fare_columns = FARE_HEADLINE if evaluations.fares else {}
+    header = ["method", "cost ($/week)", *fare_columns.values()]
+    header += [title for title, _ in comparisons]
     if gap > 0:
         header.append("gap closed, stay to oracle (%)")
     header += ["study reward", "mean wait (min)", "empty km/week", "relocations/week"]
@@ -88,7 +95,9 @@ def evaluation_table(
             name: estimate(evaluations.reported(arm, name))
             for name in ("paper_reward", "mean_wait_min", "empty_km", "relocations")
         }
+        fare_stats = {name: estimate(evaluations.reported(arm, name)) for name in fare_columns}
         row = [arm, interval(estimate(cost[arm]), 0)]
+        row += [interval(value, 0) for value in fare_stats.values()]
         row += [
             "" if value is None else interval(value, 2, sign=True) for value in savings.values()
         ]
@@ -108,6 +117,7 @@ def evaluation_table(
                 "method": arm,
                 "kind": kind[arm][0],
                 "cost": estimate(cost[arm]).as_dict(),
+                **{name: value.as_dict() for name, value in fare_stats.items()},
                 **{
                     f"cost_saving_vs_{other}_pct": None if value is None else value.as_dict()
                     for other, value in savings.items()
@@ -128,6 +138,12 @@ def evaluation_section(
     if not evaluations.rows:
         return "No evaluation was recorded for these runs.\n", []
     table, data = evaluation_table(evaluations, arms, against)
+    fares = (
+        " Revenue is the week's fares of the clients picked up; profit is the revenue less\n"
+        "vehicle time, empty driving and parking (higher is better)."
+        if evaluations.fares
+        else ""
+    )
     text = f"""Every run's final policy, or the one its validation weeks chose where it had some
 (greedy for the DQNs, the most probable action or the mean for REINFORCE and PPO, the
 baselines as they are), on the same {evaluations.weeks()} evaluation weeks, whose clients no
@@ -135,7 +151,7 @@ training or validation week ever sees. Mean ± 95% interval over seeds of each
 run's mean over those weeks. Cost is the week's dollars (waiting, empty driving, parking;
 lower is better). Savings are paired by seed and positive where the method is cheaper; the
 best baseline is the cheapest fixed policy without perfect information, `stay` included.
-The study's reward is shown beside the dollars (higher is better) but does not track them.
+The study's reward is shown beside the dollars (higher is better) but does not track them.{fares}
 
 {table}
 """

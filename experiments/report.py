@@ -46,10 +46,10 @@ from savmarl.experiments.headline import BEST_BASELINE, evaluation_section
 from savmarl.experiments.results import Evaluations, Results
 from savmarl.experiments.stats import estimate, improvement
 from savmarl.experiments.tables import (
-    KPI_HEADER,
     arm_summary,
     best_of_first,
     interval,
+    kpi_header,
     kpi_rows,
     markdown_table,
     number,
@@ -265,7 +265,7 @@ def write_report(spec: ReportSpec, results: Results, out: Path) -> Path:
 
 {"".join(sections)}### Every KPI, mean of the last {spec.tail} training weeks and the seeds
 
-{markdown_table(KPI_HEADER, kpi_rows(results, results.arms, spec.tail))}
+{markdown_table(kpi_header(results.fares), kpi_rows(results, results.arms, spec.tail))}
 
 ![training curves](learning_curves.png)
 

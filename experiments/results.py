@@ -9,6 +9,7 @@ at any time without rerunning anything.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import os
 from collections.abc import Sequence
@@ -22,7 +23,13 @@ from savmarl.csv_records import read_records
 from savmarl.experiments.runs import EVALUATION, WEEKS, Arm, read_done
 from savmarl.io import write_csv_atomic
 from savmarl.policies.records import EVAL_COLUMNS as RECORD_EVAL_COLUMNS
-from savmarl.policies.records import WEEK_COLUMNS, EvalRecord, WeekRecord, read_weeks_csv
+from savmarl.policies.records import (
+    FARE_KPIS,
+    WEEK_COLUMNS,
+    EvalRecord,
+    WeekRecord,
+    read_weeks_csv,
+)
 from savmarl.scenario import HOURS_PER_WEEK
 
 
@@ -90,16 +97,47 @@ KPIS = COLUMNS[len(IDENTITY) :]
 """The columns of the week's figures."""
 
 
+def with_fares(arms: Sequence[Arm], run_dir: str | os.PathLike) -> bool:
+    """Whether any of the arms' runs was on a scenario with fares (its ``done.json`` says so):
+    the experiment's files then carry revenue and profit (`FARE_KPIS`)."""
+    return any(read_done(arm.spec, run_dir).get("fares", False) for arm in arms)
+
+
+def written(columns: Sequence[str], fares: bool) -> list[str]:
+    """``columns`` less `FARE_KPIS` unless ``fares``."""
+    return [name for name in columns if fares or name not in FARE_KPIS]
+
+
+def has_fare_columns(path: str | os.PathLike) -> bool:
+    """Whether the CSV at ``path`` holds the revenue and profit columns (`FARE_KPIS`)."""
+    with open(path, newline="", encoding="utf-8") as handle:
+        header = next(csv.reader(handle), [])
+    return any(name in FARE_KPIS for name in header)
+
+
+def episode_days(env: Any) -> float:
+    """Days an episode (a run's "week") of the env ``env`` spans: 7 for a week of hourly
+    steps, ``episode_steps`` steps of ``step_minutes`` where set."""
+    from savmarl.policies.base import episode_length
+
+    minutes = getattr(env, "step_minutes", 60)
+    if getattr(env, "episode_steps", None) is None and minutes == 60:
+        return HOURS_PER_WEEK / 24  # the study's week, as it always was computed
+    return episode_length(env) * minutes / (60 * 24)
+
+
 def collect(
     arms: Sequence[Arm], run_dir: str | os.PathLike, path: str | os.PathLike, experiment: str
 ) -> Path:
-    """Write ``results.csv`` at ``path`` from the complete runs of ``arms``, in their order."""
+    """Write ``results.csv`` at ``path`` from the complete runs of ``arms``, in their order
+    (revenue and profit only where a run had fares: `with_fares`)."""
     rows = []
-    days = HOURS_PER_WEEK / 24
+    columns = written(COLUMNS, with_fares(arms, run_dir))
     for arm in arms:
         spec = arm.spec
         done = read_done(spec, run_dir)
         fleet = int(done["fleet_size"])
+        days = episode_days(spec.env)
         for record in read_weeks_csv(Path(run_dir) / spec.run_id / WEEKS):
             values = {
                 "experiment": experiment,
@@ -118,8 +156,8 @@ def collect(
                 "served_share": record.served / record.requests if record.requests else 0.0,
                 "trips_per_sav_per_day": record.served / fleet / days,
             }
-            rows.append([values[name] for name in COLUMNS])
-    return write_csv_atomic(path, COLUMNS, rows)
+            rows.append([values[name] for name in columns])
+    return write_csv_atomic(path, columns, rows)
 
 
 @dataclass(frozen=True)
@@ -168,8 +206,10 @@ EVAL_KPIS = [
 def collect_evaluations(
     arms: Sequence[Arm], run_dir: str | os.PathLike, path: str | os.PathLike, experiment: str
 ) -> Path:
-    """Write an experiment's ``evaluation.csv`` at ``path`` from its runs' evaluations."""
+    """Write an experiment's ``evaluation.csv`` at ``path`` from its runs' evaluations
+    (revenue and profit only where a run had fares: `with_fares`)."""
     rows = []
+    columns = written(EVAL_COLUMNS, with_fares(arms, run_dir))
     for arm in arms:
         spec = arm.spec
         done = read_done(spec, run_dir)
@@ -188,23 +228,25 @@ def collect_evaluations(
                 **{name: getattr(record, name) for name in EVAL_KPIS},
                 "reported": int(record.after_week == reported),
             }  # fmt: skip
-            rows.append([values[name] for name in EVAL_COLUMNS])
-    return write_csv_atomic(path, EVAL_COLUMNS, rows)
+            rows.append([values[name] for name in columns])
+    return write_csv_atomic(path, columns, rows)
 
 
 class Evaluations:
     """The rows of an experiment's ``evaluation.csv``: the headline numbers."""
 
-    def __init__(self, rows: list[EvaluationRow]) -> None:
+    def __init__(self, rows: list[EvaluationRow], fares: bool = False) -> None:
         self.rows = rows
         self.arms = list(dict.fromkeys(row.arm for row in rows))
+        self.fares = fares
+        """Whether the file holds revenue and profit (its runs had fares)."""
 
     @classmethod
     def read(cls, path: str | os.PathLike) -> Evaluations:
         """Read an ``evaluation.csv`` written by `collect_evaluations` (none: no rows)."""
         if not Path(path).exists():
             return cls([])
-        return cls(read_records(path, EvaluationRow))
+        return cls(read_records(path, EvaluationRow), has_fare_columns(path))
 
     def reported(self, arm: str, column: str = "total_cost") -> np.ndarray:
         """Per seed (ascending), the column's mean over the weeks of the evaluation each run
@@ -229,15 +271,18 @@ class Evaluations:
 class Results:
     """The rows of a ``results.csv``, with the selections the reports need."""
 
-    def __init__(self, rows: list[ResultRow]) -> None:
+    def __init__(self, rows: list[ResultRow], fares: bool = False) -> None:
         self.rows = rows
         self.arms = list(dict.fromkeys(row.arm for row in rows))
         """Arm labels in the order the experiment listed them."""
+        self.fares = fares
+        """Whether the file holds revenue and profit (its runs had fares): the reports then
+        show them."""
 
     @classmethod
     def read(cls, path: str | os.PathLike) -> Results:
         """Read a ``results.csv`` written by `collect`."""
-        return cls(read_records(path, ResultRow))
+        return cls(read_records(path, ResultRow), has_fare_columns(path))
 
     def of(self, arm: str) -> list[ResultRow]:
         """The rows of one arm."""

@@ -321,7 +321,7 @@ def _execute(
     on_week: Callable[[Any], None] | None,
     tensorboard: bool = True,
 ) -> None:
-    from savmarl.policies.records import write_evaluations_csv, write_weeks_csv
+    from savmarl.policies.records import has_fares, write_evaluations_csv, write_weeks_csv
 
     scenario = load_scenario(spec.scenario)
     if spec.scenario_sha256 is not None and scenario.content_digest() != spec.scenario_sha256:
@@ -342,10 +342,11 @@ def _execute(
     else:
         records, evaluations = _evaluate(spec, scenario, folder, on_week)
         reported_week = spec.weeks
-    write_weeks_csv(folder / WEEKS, records)
-    write_evaluations_csv(folder / EVALUATION, evaluations)
+    fares = has_fares(scenario)
+    write_weeks_csv(folder / WEEKS, records, fares=fares)
+    write_evaluations_csv(folder / EVALUATION, evaluations, fares=fares)
     if validations:
-        write_evaluations_csv(folder / VALIDATION, validations)
+        write_evaluations_csv(folder / VALIDATION, validations, fares=fares)
     done = {
         "run_id": spec.run_id,
         "weeks": len(records),
@@ -354,6 +355,8 @@ def _execute(
         "fleet_size": scenario.fleet_size,
         "spec": spec.as_dict(),
     }
+    if fares:  # the experiment's files then carry revenue and profit (`collect`)
+        done["fares"] = True
     write_json_atomic(folder / DONE, done)
 
 
@@ -362,7 +365,7 @@ def _train(
 ) -> Any:  # a TrainResult
     from savmarl.policies.checkpoint import load_checkpoint
     from savmarl.policies.eventlog import TrainingLog
-    from savmarl.policies.records import WeekRecord, write_weeks_csv
+    from savmarl.policies.records import WeekRecord, has_fares, write_weeks_csv
     from savmarl.policies.training import train
 
     config = spec.learner_config()
@@ -375,7 +378,7 @@ def _train(
             records[:] = [WeekRecord(**r) for r in saved[: record.week]]
         records.append(record)
         # the checkpoint is what resumes; weeks.csv is for people watching the run
-        write_weeks_csv(folder / WEEKS, records)
+        write_weeks_csv(folder / WEEKS, records, fares=has_fares(scenario))
         if on_week is not None:
             on_week(record)
 
@@ -401,13 +404,20 @@ def _train(
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:
     """Simulate the policy for each week on the training weeks' env seeds, then on the
     evaluation weeks every learner is evaluated on."""
-    from savmarl.policies.records import EvalRecord, WeekRecord, read_weeks_csv, write_weeks_csv
+    from savmarl.policies.records import (
+        EvalRecord,
+        WeekRecord,
+        has_fares,
+        read_weeks_csv,
+        write_weeks_csv,
+    )
     from savmarl.policies.seeds import evaluation_seed, week_seed
 
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
     table = action_table(scenario, spec.env.actions, spec.env.k)
-    context = PolicyContext(scenario, table, spec.checkpoint)
+    step = spec.env.step_minutes
+    context = PolicyContext(scenario, table, spec.checkpoint, step_minutes=step)
     # an instance, not the class: a learned policy's observation is its checkpoint's
     config = policy_env_config(make_policy(spec.method, context), spec.env, HOURS_PER_WEEK)
     env = FleetPlannerParallelEnv(scenario, config)
@@ -417,10 +427,10 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
         episode = play_episode(
             env, policy, week_seed(spec.seed, week), policy_seed(spec.seed, week)
         )
-        summary = summarize(episode.hours, scenario.fleet_size)
+        summary = summarize(episode.hours, scenario.fleet_size, step)
         record = WeekRecord.from_summary(week, episode.reward, summary)
         records.append(record)
-        write_weeks_csv(folder / WEEKS, records)
+        write_weeks_csv(folder / WEEKS, records, fares=has_fares(scenario))
         if on_week is not None:
             on_week(record)
     evaluations = []
@@ -429,7 +439,7 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
         episode = play_episode(
             env, policy, evaluation_seed(index), evaluation_policy_seed(spec.seed, index)
         )
-        summary = summarize(episode.hours, scenario.fleet_size)
+        summary = summarize(episode.hours, scenario.fleet_size, step)
         evaluations.append(EvalRecord.from_summary(spec.weeks, index, episode.reward, summary))
     return records, evaluations
 

@@ -10,7 +10,8 @@ import numpy as np
 
 from savmarl.experiments.results import KPIS, Results
 from savmarl.experiments.stats import Estimate, best_of, estimate
-from savmarl.sim.metrics import REPORT, kpis_of
+from savmarl.policies.records import FARE_KPIS
+from savmarl.sim.metrics import REPORT, Kpi, kpis_of
 
 
 def best_of_first(values: np.ndarray, seeds: int = 2) -> np.ndarray | float:
@@ -46,7 +47,9 @@ def interval(value: Estimate, digits: int = 1, *, sign: bool = False) -> str:
 
 
 def kpi_rows(results: Results, arms: Sequence[str], tail: int) -> list[list[str]]:
-    """Per arm: the KPIs averaged over the last ``tail`` weeks, then over seeds."""
+    """Per arm: the KPIs averaged over the last ``tail`` weeks, then over seeds (revenue and
+    profit where the results have them, `Results.fares`)."""
+    later = later_kpis(results.fares)
     rows = []
     for arm in arms:
         mean = {name: float(results.tail(arm, name, tail).mean()) for name in KPIS}
@@ -63,7 +66,7 @@ def kpi_rows(results: Results, arms: Sequence[str], tail: int) -> list[list[str]
                 number(mean["empty_cost"], 0),
                 number(mean["parking_cost"], 0),
                 number(mean["total_cost"], 0),
-                *(number(mean[kpi.name]) for kpi in LATER_KPIS),
+                *(number(mean[kpi.name]) for kpi in later),
             ]
         )
     return rows
@@ -90,7 +93,26 @@ TABLED = (
 LATER_KPIS = tuple(kpi for kpi in kpis_of(REPORT) if kpi.name in KPIS and kpi.name not in TABLED)
 """The KPIs declared for reports (`savmarl.sim.metrics.KPIS`) after the table's columns were
 fixed, which ``results.csv`` carries: each is one more column, after them."""
-KPI_HEADER += [kpi.shown[0] if kpi.shown else kpi.name for kpi in LATER_KPIS]
+
+
+def later_kpis(fares: bool) -> tuple[Kpi, ...]:
+    """`LATER_KPIS`, the revenue and profit KPIs (`FARE_KPIS`) only with ``fares``."""
+    return tuple(kpi for kpi in LATER_KPIS if fares or kpi.name not in FARE_KPIS)
+
+
+def kpi_label(kpi: Kpi) -> str:
+    """A later KPI's column title: its shown label, else its name (with its unit for the
+    revenue and profit KPIs, as the table's dollars have theirs)."""
+    if kpi.shown:
+        return kpi.shown[0]
+    if kpi.name in FARE_KPIS:
+        return f"{kpi.name.replace('_', ' ')} ({kpi.unit})"
+    return kpi.name
+
+
+def kpi_header(fares: bool = False) -> list[str]:
+    """The KPI table's header: `KPI_HEADER`'s columns, then the later KPIs' (`later_kpis`)."""
+    return [*KPI_HEADER, *(kpi_label(kpi) for kpi in later_kpis(fares))]
 
 
 def arm_summary(results: Results, arm: str, tail: int, best_seeds: int = 2) -> dict[str, Any]:
@@ -104,7 +126,7 @@ def arm_summary(results: Results, arm: str, tail: int, best_seeds: int = 2) -> d
         "kpis_last_weeks": {
             name: float(results.tail(arm, name, tail).mean())
             for name in KPIS
-            if name not in ("epsilon", "loss")
+            if name not in ("epsilon", "loss") and (results.fares or name not in FARE_KPIS)
         },
     }
     if len(final) >= best_seeds:

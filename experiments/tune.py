@@ -200,12 +200,14 @@ def evaluation_cost(
     from savmarl.policies import PolicyContext, make_policy
 
     table = action_table(scenario, env.actions, env.k)
-    policy = make_policy(algorithm, PolicyContext(scenario, table, str(checkpoint)))
+    context = PolicyContext(scenario, table, str(checkpoint), step_minutes=env.step_minutes)
+    policy = make_policy(algorithm, context)
     planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, env, HOURS_PER_WEEK))
     costs = []
     for seed in seeds:
         episode = play_episode(planner, policy, seed, 0)  # greedy: its own seed is unused
-        costs.append(summarize(episode.hours, scenario.fleet_size).total_cost)
+        summary = summarize(episode.hours, scenario.fleet_size, env.step_minutes)
+        costs.append(summary.total_cost)
     return float(np.mean(costs))
 
 
@@ -249,7 +251,7 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
     optuna = _optuna()
     from savmarl.policies.eventlog import TrainingLog
     from savmarl.policies.learning import TrainingError
-    from savmarl.policies.records import write_weeks_csv
+    from savmarl.policies.records import has_fares, write_weeks_csv
     from savmarl.policies.seeds import training_seeds, validation_seeds
     from savmarl.policies.training import train
 
@@ -274,7 +276,7 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
 
         def on_week(record) -> None:
             records.append(record)
-            write_weeks_csv(folder / "weeks.csv", records)
+            write_weeks_csv(folder / "weeks.csv", records, fares=has_fares(scenario))
             week = record.week + 1
             if week % args.eval_every == 0 or week == args.weeks:
                 cost = evaluation_cost(scenario, args.algorithm, checkpoint, args.env, seeds)

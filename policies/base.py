@@ -9,18 +9,93 @@ from typing import Any
 
 import numpy as np
 
-from savmarl.scenario import Scenario
+from savmarl.errors import ConfigError
+from savmarl.scenario import HOURS_PER_WEEK, Scenario
+from savmarl.validation import check_integer
+
+MINUTES_PER_HOUR = 60
+
+
+def check_step_minutes(step_minutes: Any, name: str = "step_minutes") -> int:
+    """``step_minutes`` if it is a whole number of minutes that divides 60 (a step then never
+    crosses an hour), else a `ConfigError`."""
+    check_integer(name, step_minutes, 1, MINUTES_PER_HOUR)
+    if MINUTES_PER_HOUR % step_minutes:
+        raise ConfigError(name, step_minutes, "a whole number of minutes that divides 60")
+    return int(step_minutes)
+
+
+def steps_in_hours(hours: int, step_minutes: int) -> int:
+    """The decision steps of ``step_minutes`` in ``hours`` hours (a window given in hours
+    stays hours: 3 hours are 3 steps at 60 minutes, 36 at 5)."""
+    return hours * MINUTES_PER_HOUR // step_minutes
+
+
+def expected_requests(
+    rates: np.ndarray, hour_of_week: int, minute: int, minutes: int
+) -> np.ndarray:
+    """(n, n) expected requests over the ``minutes`` from ``minute`` of hour ``hour_of_week``.
+
+    ``rates`` are the scenario's (168, n, n) requests per hour of week; the clients of an hour
+    arrive spread over it, so a part of an hour brings that part of its rate. Over whole hours
+    from an hour's start the hours' rates are added as they are (at 60-minute steps, the
+    study's numbers to the bit).
+    """
+    total = None
+    start = minute
+    hour = hour_of_week
+    left = minutes
+    while left > 0:
+        span = min(left, MINUTES_PER_HOUR - start)
+        part = rates[hour % HOURS_PER_WEEK]
+        if span != MINUTES_PER_HOUR:
+            part = part * (span / MINUTES_PER_HOUR)
+        total = part if total is None else total + part
+        left -= span
+        hour, start = hour + 1, 0
+    return total
+
+
+def episode_length(config: Any) -> int:
+    """Decision steps per episode of an env config: its ``episode_steps`` where set, else its
+    ``episode_hours`` in steps of its ``step_minutes`` (the hours themselves at 60)."""
+    return int(config.steps_per_episode)
 
 
 @dataclass(frozen=True, eq=False)
 class PolicyContext:
-    """What a policy may know before the first step: the scenario and the action table."""
+    """What a policy may know before the first step: the scenario, the action table and the
+    decision step."""
 
     scenario: Scenario
     action_table: np.ndarray
     """(n, A) destination zone of each zone's action index (see `savmarl.envs.planner`)."""
     checkpoint: str | None = None
     """Where a trained policy's weights are; unused by the others."""
+    step_minutes: int = MINUTES_PER_HOUR
+    """Minutes per decision step, the env's ``step_minutes``: the baselines expect a step's
+    share of the hourly demand rates and count their windows (given in hours) in steps."""
+
+    def __post_init__(self) -> None:
+        check_step_minutes(self.step_minutes)
+
+
+def step_clock(info: Mapping[str, Any], step_minutes: int) -> tuple[int, int]:
+    """(hour of week, minute within it) at which the coming step starts, from an env's info.
+
+    The info's ``hour_of_week`` is the hour the coming step lies in and ``minute_of_hour``
+    the minute of it at which the step starts (0 where the info has none: hourly steps).
+    A minute that is not a multiple of ``step_minutes`` is a `ConfigError`: the policy was
+    built for another step than the env's.
+    """
+    hour = int(info["hour_of_week"])
+    minute = int(info.get("minute_of_hour", 0))
+    if minute % step_minutes:
+        raise ConfigError(
+            "step_minutes", step_minutes,
+            f"the env's step: its step starts at minute {minute} of the hour",
+        )  # fmt: skip
+    return hour, minute
 
 
 class Policy(ABC):

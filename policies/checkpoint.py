@@ -76,9 +76,9 @@ def save_checkpoint(
 
 
 CHECKPOINT_KEYS = ("format", "config", "scenario", "n_zones", "n_actions", "learner", "weeks")
-"""The keys every checkpoint holds (it may hold the env options of `env_meta`, the
-scenario's ``scenario_sha256``, the ``evaluations``, the ``validations`` and the ``selected``
-network too)."""
+"""The keys every checkpoint holds (it may hold the env options of `env_meta` and
+`EPISODE_OPTIONS`, the scenario's ``scenario_sha256``, the ``evaluations``, the ``validations``
+and the ``selected`` network too)."""
 
 CHECKPOINT_GLOBALS = (
     np._core.multiarray._reconstruct,
@@ -305,13 +305,21 @@ def network_copy(learner) -> dict[str, torch.Tensor]:
             for name, tensor in learner.network.state_dict().items()}  # fmt: skip
 
 
+EPISODE_OPTIONS = ("episode_steps",)
+"""Env options that set a training episode's length beside the learner's ``episode_hours``:
+not learnt, yet a resume with another length would mix episodes of two lengths, so a
+checkpoint records them and a resume compares them (their default: a checkpoint written
+before them)."""
+
+
 def run_meta(scenario: Scenario, env: EnvConfig) -> dict[str, Any]:
     """What a checkpoint records about the run besides its config: the scenario's name and
-    content digest, and the env options that change what is learnt."""
+    content digest, the env options that change what is learnt and the episode's length."""
     return {
         "scenario": scenario.name,
         "scenario_sha256": scenario.content_digest(),
         **env_meta(env),
+        **{name: getattr(env, name) for name in EPISODE_OPTIONS},
     }
 
 

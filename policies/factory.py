@@ -10,6 +10,7 @@ from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
 from savmarl.policies.algorithms import algorithm, check_supported
+from savmarl.policies.base import episode_length
 from savmarl.policies.config import LearnerConfig, check_network_size
 from savmarl.policies.learning import Learner
 from savmarl.policies.settings import LEARNING_ENV
@@ -85,7 +86,10 @@ def learner_for_env(
     """A fresh learner sized for ``fleet_env``: its zones, actions, state width, stays and
     decision (and its scenario, for the graph network)."""
     core = fleet_env.core
-    return make_learner(
+    learner = make_learner(
         core.n_zones, core.n_actions, config, int(np.prod(fleet_env.state_space.shape)),
         stay_actions(core.table), decision=fleet_env.config.decision, scenario=core.scenario,
     )  # fmt: skip
+    # an episode ("week") of the env's steps: exploration schedules span the run's steps
+    learner.episode_steps = episode_length(fleet_env.config)
+    return learner

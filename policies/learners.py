@@ -144,7 +144,11 @@ class DQNLearner(ZoneLearner):
         ).to(self.device)
         self.target.load_state_dict(self.network.state_dict())
         self.buffer = ReplayBuffer(config.buffer_size, self.state_dim, n_zones, n_actions)
-        self.total_steps = config.weeks * config.episode_hours
+
+    @property
+    def total_steps(self) -> int:
+        """The run's env steps: its episodes ("weeks") of `episode_steps` steps each."""
+        return self.config.weeks * self.episode_steps
 
     def exploration(self) -> float:
         """Epsilon now: linear decay over ``epsilon_fraction`` of the run."""

@@ -116,6 +116,10 @@ class TorchLearner:
         self.device = torch.device(config.device)
         self.rng = np.random.default_rng(config.seed)
         self.steps = 0
+        """Env steps observed so far."""
+        self.episode_steps = config.episode_hours
+        """Decision steps per training episode: the env's, which `learner_for_env` sets (the
+        config's ``episode_hours`` at hourly steps until then)."""
         self.updates = 0
         self.last_loss = float("nan")
         self._grad_norms: list[torch.Tensor] = []  # the last step's, before clipping

@@ -1,13 +1,14 @@
-"""LP rebalancing in the style of Pavone, Smith, Frazzoli & Rus (2012), re-solved every hour.
+"""LP rebalancing in the style of Pavone, Smith, Frazzoli & Rus (2012), re-solved every step.
 
-Each hour the policy solves a transportation problem with HiGHS (`scipy.optimize.linprog`):
+Each step (an hour at the study's defaults) the policy solves a transportation problem with
+HiGHS (`scipy.optimize.linprog`):
 
 * **supply** ``s_i``: the vehicles the coming decision can move in zone i,
   ``info["zone_movable"]`` (parked there now, plus those dropping a client there within
-  the hour);
-* **need** ``d_j``: the coming hour's expected requests originating in zone j (the scenario's
-  demand rates at that hour of week) plus the clients waiting there now,
-  ``info["zone_waiting"]``;
+  the step);
+* **need** ``d_j``: the coming step's expected requests originating in zone j (the scenario's
+  demand rates at that hour of week, times the step's share of the hour) plus the clients
+  waiting there now, ``info["zone_waiting"]``;
 * **target** ``t_j = d_j * sum(s) / sum(d)``: the movable vehicles shared out in proportion to
   need, so that targets and supply have the same total. The fleet is rarely the size of the
   coming hour's demand, so absolute needs could not all be met, or would leave vehicles
@@ -21,7 +22,8 @@ table and allowed by the mask)::
                 sum_i x_ij + u_j >= t_j     every zone gets its target, or records a shortfall
                 x_ij >= 0, u_j >= 0
 
-``tt`` is the hour's travel time in minutes, with staying free (``tt_ii = 0``). Because targets
+``tt`` is the hour's empty travel time in minutes (the trip times where the scenario has no
+empty ones), with staying free (``tt_ii = 0``). Because targets
 and supply have the same total, a solution with no shortfall balances every zone exactly.
 
 **Reach.** Under ``"nearest"`` actions a zone reaches only its k nearest zones, and a target may
@@ -57,7 +59,7 @@ import numpy as np
 from savmarl.envs.core import ZONE_PREFIX
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
-from savmarl.policies.base import Policy, PolicyContext
+from savmarl.policies.base import MINUTES_PER_HOUR, Policy, PolicyContext
 from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK
 
 CONVERSIONS = ("largest", "sample")
@@ -138,6 +140,8 @@ class LPPolicy(Policy):
         scenario = context.scenario
         self._stay = stay_actions(context.action_table)
         self._expected = scenario.demand_per_hour.sum(axis=2)  # (168, n) requests by origin
+        # a step expects its share of the hour's requests (the hour's own at 60 minutes)
+        self._per_step = context.step_minutes / MINUTES_PER_HOUR
         totals = self._expected.sum(axis=1, keepdims=True)
         self._shares = np.divide(
             self._expected, totals, out=np.zeros_like(self._expected), where=totals > 0
@@ -165,8 +169,12 @@ class LPPolicy(Policy):
         return 0 if error[0] <= _SHARE_TOLERANCE else int(np.argmin(error))
 
     def targets(self, hour: int, movable: np.ndarray, waiting: np.ndarray) -> np.ndarray:
-        """(n,) vehicles each zone should hold: the movable fleet shared out by need."""
-        need = self._expected[hour] + waiting
+        """(n,) vehicles each zone should hold: the movable fleet shared out by need (the
+        coming step's expected requests and the waiting clients)."""
+        expected = self._expected[hour]
+        if self._per_step != 1.0:
+            expected = expected * self._per_step
+        need = expected + waiting
         total_need = need.sum()
         if total_need <= 0:
             return np.zeros(len(need))
@@ -188,7 +196,10 @@ class LPPolicy(Policy):
         row, col = np.nonzero(action_mask == 1)
         allowed[row, table[row, col]] = True
         allowed[np.arange(n), np.arange(n)] = True  # staying is always possible
-        cost = self.context.scenario.travel_time_min[hour % HOURS_PER_DAY].copy()
+        scenario = self.context.scenario
+        # a relocation is an empty leg: its own times where the scenario has them
+        empty = getattr(scenario, "empty_travel_time_min", None)
+        cost = (scenario.travel_time_min if empty is None else empty)[hour % HOURS_PER_DAY].copy()
         np.fill_diagonal(cost, 0.0)  # staying costs nothing
         flows, unmet = solve_flows(movable, target, cost, allowed)
         self.last_flows, self.last_unmet = flows, float(unmet.sum())

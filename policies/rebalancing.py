@@ -1,21 +1,25 @@
 """Baselines that move counts of idle vehicles, as the rebalancing literature does.
 
 Each decides under ``decision="rebalance"``: it reads the idle (parked) vehicles, the queued
-clients and the hour from the env's info, computes how many idle vehicles should leave each
-zone for which other zone this hour, and hands the env the resulting desired share of the idle
+clients and the clock from the env's info, computes how many idle vehicles should leave each
+zone for which other zone this step, and hands the env the resulting desired share of the idle
 fleet per zone. The env's min-cost flow carries it out along the action table's moves
 (`savmarl.envs.decisions`); freed vehicles stay where they drop their clients.
 
-* `FluidLPPolicy` (``lp``): Pavone et al.'s rate-balancing fluid LP for the coming hour.
-* `SurplusLPPolicy` (``lp_surplus``): idle surplus over the coming hour's need, sent to zones
+* `FluidLPPolicy` (``lp``): Pavone et al.'s rate-balancing fluid LP for the coming step.
+* `SurplusLPPolicy` (``lp_surplus``): idle surplus over the coming step's need, sent to zones
   short of theirs.
 * `ParkingLPPolicy` (``lp_parking``): ``lp_surplus``, then what surplus is left parks where
   the fee saved beats the drive.
 * `BlockBalancePolicy` (``imbalance``): Fagnant & Kockelman's block balance on idle vehicles.
 * `LookaheadPolicy` (``mpc``): receding-horizon planning that simulates the candidate plans
-  over the next H hours against the demand model; `OraclePolicy` (``oracle``): the same,
-  against the actual coming clients, the upper reference a policy is read against, not a
-  deployable policy.
+  over the next H hours (in steps) against the demand model; `OraclePolicy` (``oracle``): the
+  same, against the actual coming clients, the upper reference a policy is read against, not
+  a deployable policy.
+
+A step of ``step_minutes`` (`PolicyContext.step_minutes`) expects that share of its hour's
+demand rates (`expected_requests`); windows given in hours (``lp_parking``'s and ``mpc``'s 3)
+stay hours, counted in steps. At 60-minute steps every number is the hourly one.
 
 docs/baselines.md states what each sees, what it decides and what it costs per decision.
 """
@@ -30,8 +34,14 @@ import numpy as np
 from savmarl.envs.core import ZONE_PREFIX
 from savmarl.envs.decisions import FixedLP, allowed_moves, as_moves, incidence
 from savmarl.errors import ConfigError
-from savmarl.policies.base import Policy, PolicyContext
-from savmarl.scenario import HOURS_PER_WEEK
+from savmarl.policies.base import (
+    MINUTES_PER_HOUR,
+    Policy,
+    PolicyContext,
+    expected_requests,
+    step_clock,
+    steps_in_hours,
+)
 from savmarl.validation import check_integer
 
 
@@ -114,8 +124,15 @@ class _CountPolicy(Policy):
         self.sources, self.targets = allowed_moves(context.action_table)
         self._km = scenario.distance_km[self.sources, self.targets]
         self._requests = scenario.demand_per_hour  # (168, n, n) expected requests per hour
+        self.step_minutes = context.step_minutes
         self.last_moves = np.zeros((scenario.n_zones, scenario.n_zones), np.int64)
         """(n, n) the moves the last decision asked for."""
+
+    def coming(self, hour: int, minute: int = 0, minutes: int | None = None) -> np.ndarray:
+        """(n, n) expected requests over the ``minutes`` (default: one step) from ``minute``
+        of hour of week ``hour``."""
+        span = self.step_minutes if minutes is None else minutes
+        return expected_requests(self._requests, hour, minute, span)
 
     @staticmethod
     def state(info: Mapping[str, Any]) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
@@ -133,22 +150,24 @@ class _CountPolicy(Policy):
     def act(
         self, observation: np.ndarray, action_mask: np.ndarray, info: Mapping[str, Any]
     ) -> np.ndarray:
-        hour, idle, queued, free = self.state(info)
-        self.last_moves = self.moves(hour, idle, queued, free)
+        _, idle, queued, free = self.state(info)
+        hour, minute = step_clock(info, self.step_minutes)
+        self.last_moves = self.moves(hour, idle, queued, free, minute)
         return shares_after(idle, self.last_moves)
 
     def moves(
-        self, hour: int, idle: np.ndarray, queued: np.ndarray, free: np.ndarray
+        self, hour: int, idle: np.ndarray, queued: np.ndarray, free: np.ndarray, minute: int = 0
     ) -> np.ndarray:
-        """(n, n) idle vehicles to move from zone i to zone j at this hour's start."""
+        """(n, n) idle vehicles to move from zone i to zone j at the start of the step that
+        begins ``minute`` minutes into hour of week ``hour``."""
         raise NotImplementedError
 
 
 class FluidLPPolicy(_CountPolicy):
-    """Pavone et al.'s rate-balancing LP, re-solved every hour (``lp``).
+    """Pavone et al.'s rate-balancing LP, re-solved every step (``lp``).
 
-    Sees the coming hour's expected requests (the scenario's rates), the idle vehicles and
-    the free parking. Over the hour, zone i gains ``excess_i = arrivals_i - departures_i``
+    Sees the coming step's expected requests (the scenario's rates), the idle vehicles and
+    the free parking. Over the step, zone i gains ``excess_i = arrivals_i - departures_i``
     expected vehicles; the LP sends that excess (rounded to whole vehicles) from zones that
     gain to zones that lose, at least empty km, moving only idle vehicles and never more into
     a zone than it can park (`BalanceLP`).
@@ -160,16 +179,16 @@ class FluidLPPolicy(_CountPolicy):
         super().__init__(context)
         self._lp = BalanceLP(context.scenario.n_zones, self.sources, self.targets, self._km)
 
-    def moves(self, hour, idle, queued, free):
-        rates = self._requests[hour % HOURS_PER_WEEK]
+    def moves(self, hour, idle, queued, free, minute=0):
+        rates = self.coming(hour, minute)
         excess = np.rint(rates.sum(axis=0) - rates.sum(axis=1))
         return self._lp.solve(excess, idle, free)
 
 
 class SurplusLPPolicy(_CountPolicy):
-    """Idle surplus over the coming hour's need, sent where the need is short (``lp_surplus``).
+    """Idle surplus over the coming step's need, sent where the need is short (``lp_surplus``).
 
-    A zone needs its coming hour's expected requests plus its queued clients, rounded up. A
+    A zone needs its coming step's expected requests plus its queued clients, rounded up. A
     zone keeps its own need at home; what it has beyond it is surplus, and the LP sends as much
     surplus as can reach the zones short of idle vehicles, each capped by its free parking, at
     least empty km (`TransportLP`).
@@ -181,8 +200,8 @@ class SurplusLPPolicy(_CountPolicy):
         super().__init__(context)
         self._lp = TransportLP(context.scenario.n_zones, self.sources, self.targets, self._km)
 
-    def moves(self, hour, idle, queued, free):
-        need = np.ceil(self._requests[hour % HOURS_PER_WEEK].sum(axis=1) - 1e-9) + queued
+    def moves(self, hour, idle, queued, free, minute=0):
+        need = np.ceil(self.coming(hour, minute).sum(axis=1) - 1e-9) + queued
         surplus = np.maximum(idle - need, 0)
         shortage = np.minimum(np.maximum(need - idle, 0), free)
         return self._lp.solve(surplus, shortage)
@@ -235,10 +254,15 @@ class ParkingLPPolicy(SurplusLPPolicy):
         energy = scenario.energy_cost_per_km * self._km
         self._parking = ParkingLP(scenario.n_zones, self.sources, self.targets, saved - energy)
 
-    def moves(self, hour, idle, queued, free):
-        coming = [
-            self._requests[(hour + t) % HOURS_PER_WEEK].sum(axis=1) for t in range(self.hours)
-        ]
+    def moves(self, hour, idle, queued, free, minute=0):
+        # the coming ``hours`` hours from the step's start, hour by hour (parts of an hour at
+        # the ends when the step starts within one), added as the hourly plan adds them
+        window = self.hours * MINUTES_PER_HOUR
+        coming, start = [], minute
+        for t in range(self.hours + (minute > 0)):
+            span = min(window, MINUTES_PER_HOUR - start)
+            coming.append(self.coming(hour + t, start, span).sum(axis=1))
+            window, start = window - span, 0
         need = np.ceil(np.sum(coming, axis=0) - 1e-9) + queued
         surplus = np.maximum(idle - need, 0)
         shortage = np.minimum(np.maximum(need - idle, 0), free)
@@ -254,7 +278,7 @@ class BlockBalancePolicy(_CountPolicy):
     As in Fagnant's code (docs/baselines.md), run once per decision:
 
     1. ``balance_b = idle_b - queued_b - share_b * idle_total``, with ``share_b`` the zone's
-       share of the coming hour's expected requests; positive is surplus.
+       share of the coming step's expected requests; positive is surplus.
     2. The threshold is ``max(1, idle_total / 250)``: Fagnant's 5 was for blocks of a
        100-square-mile grid; a floor of 1 keeps a small fleet rebalancing.
     3. Repeatedly take the zone with the largest ``|balance|`` above the threshold; each zone
@@ -272,11 +296,11 @@ class BlockBalancePolicy(_CountPolicy):
         self._out = [self.targets[self.sources == i] for i in range(n)]
         self._in = [self.sources[self.targets == i] for i in range(n)]
 
-    def moves(self, hour, idle, queued, free):
+    def moves(self, hour, idle, queued, free, minute=0):
         n = len(idle)
         moves = np.zeros((n, n), np.int64)
         total = int(idle.sum())
-        expected = self._requests[hour % HOURS_PER_WEEK].sum(axis=1)
+        expected = self.coming(hour, minute).sum(axis=1)
         share = expected / expected.sum() if expected.sum() > 0 else np.full(n, 1.0 / n)
         balance = (idle - queued - share * total).astype(float)
         spare = idle.copy()
@@ -325,12 +349,12 @@ class BlockBalancePolicy(_CountPolicy):
 class LookaheadPolicy(_CountPolicy):
     """Receding-horizon planning against the scenario's demand model (``mpc``).
 
-    Each hour it weighs candidate plans of hour-start moves: none, and those of ``lp``,
+    Each step it weighs candidate plans of step-start moves: none, and those of ``lp``,
     ``lp_surplus``, ``imbalance`` and ``lp_parking``. It simulates the next ``horizon`` hours
-    (default 3) under each, from a copy of the current state, against clients drawn from the
-    scenario's rates with the policy's own generator, and carries out the plan of least total
-    cost. This
-    is what an operator who knows the demand model, and can simulate it, can do.
+    (default 3, `horizon_steps` steps of the env's length) under each, from a copy of the
+    current state, against clients drawn from the scenario's rates with the policy's own
+    generator, and carries out the plan of least total cost. This is what an operator who knows
+    the demand model, and can simulate it, can do.
 
     A fluid LP over the horizon, serving clients only from their own zone, was tried first:
     it cost more than ``stay`` on ``atlanta21`` ($0.851M against $0.841M, seed 0), because a
@@ -341,11 +365,14 @@ class LookaheadPolicy(_CountPolicy):
     name = "mpc"
     needs_what_if = True
     what_if = None
-    """``what_if(plans, hours, rng)`` -> the plans' costs, set by the rollout from the env."""
+    """``what_if(plans, steps, rng)`` -> the plans' costs, set by the rollout from the env."""
 
     def __init__(self, context: PolicyContext, *, horizon: int = 3) -> None:
         super().__init__(context)
         self.horizon = check_integer("horizon", horizon, 1)
+        """The window in hours."""
+        self.horizon_steps = steps_in_hours(self.horizon, context.step_minutes)
+        """The window in decision steps: ``horizon`` hours of the env's steps."""
         self.planners = [
             FluidLPPolicy(context),
             SurplusLPPolicy(context),
@@ -359,15 +386,15 @@ class LookaheadPolicy(_CountPolicy):
         """Whose clients the plans are simulated against: drawn with the policy's generator."""
         return self.rng
 
-    def moves(self, hour, idle, queued, free):
+    def moves(self, hour, idle, queued, free, minute=0):
         if self.what_if is None:
             raise ConfigError(
                 self.name, "no what-if simulation", "an env that simulates plans (env.core)"
             )
         n = len(idle)
         plans = [np.zeros((n, n), np.int64)]
-        plans += [planner.moves(hour, idle, queued, free) for planner in self.planners]
-        self.last_costs = self.what_if(plans, self.horizon, self.clients())
+        plans += [planner.moves(hour, idle, queued, free, minute) for planner in self.planners]
+        self.last_costs = self.what_if(plans, self.horizon_steps, self.clients())
         return plans[int(np.argmin(self.last_costs))]  # the first of equal costs: fewest moves
 
 
@@ -375,10 +402,10 @@ class OraclePolicy(LookaheadPolicy):
     """`LookaheadPolicy` against the episode's actual coming clients (``oracle``).
 
     A perfect-information reference, not a deployable policy: it sees the clients the
-    coming hours will bring, through the env (`Simulator.upcoming_requests`), which draws them
+    coming steps will bring, through the env (`Simulator.upcoming_requests`), which draws them
     exactly as it would anyway, so looking ahead never changes which clients arrive. The
     policy itself never touches a random generator. Being judged on the truth, its choice
-    each hour is at least as good over the horizon as any candidate's, "no moves" included.
+    each step is at least as good over the horizon as any candidate's, "no moves" included.
     """
 
     name = "oracle"

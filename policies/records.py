@@ -220,16 +220,39 @@ def mean_cost(records: list[EvalRecord]) -> float:
     return float(np.mean([r.total_cost for r in records]))
 
 
-def write_evaluations_csv(path: str | os.PathLike, records: list[EvalRecord]) -> Path:
-    """One row per evaluation week, written atomically."""
-    fields = [f.name for f in dataclasses.fields(EvalRecord)]
+FARE_KPIS = ("empty_vehicle_hours", "revenue", "vehicle_time_cost", "profit")
+"""The KPIs of the fares and profit model (vehicle time, its cost, fares and profit): a run's
+files and reports carry them only where its scenario has fares (`has_fares`), so that those
+of a city without fares read as they always did. A file without them reads them back as 0."""
+
+
+def has_fares(scenario: Any) -> bool:
+    """Whether ``scenario`` has fares (``fare_per_trip``), so that its revenue and profit are
+    reported."""
+    return getattr(scenario, "fare_per_trip", None) is not None
+
+
+def written_fields(record_class: type, fares: bool) -> list[str]:
+    """The fields of ``record_class`` a CSV holds: every one, `FARE_KPIS` only with
+    ``fares``."""
+    names = [f.name for f in dataclasses.fields(record_class)]
+    return names if fares else [name for name in names if name not in FARE_KPIS]
+
+
+def write_evaluations_csv(
+    path: str | os.PathLike, records: list[EvalRecord], *, fares: bool = False
+) -> Path:
+    """One row per evaluation week, written atomically (`FARE_KPIS` only with ``fares``)."""
+    fields = written_fields(EvalRecord, fares)
     rows = ([getattr(r, name) for name in fields] for r in records)
     return write_csv_atomic(path, fields, rows)
 
 
-def write_weeks_csv(path: str | os.PathLike, records: list[WeekRecord]) -> Path:
-    """One row per training week, written atomically."""
-    fields = [f.name for f in dataclasses.fields(WeekRecord)]
+def write_weeks_csv(
+    path: str | os.PathLike, records: list[WeekRecord], *, fares: bool = False
+) -> Path:
+    """One row per training week, written atomically (`FARE_KPIS` only with ``fares``)."""
+    fields = written_fields(WeekRecord, fares)
     rows = ([getattr(r, name) for name in fields] for r in records)
     return write_csv_atomic(path, fields, rows)
 

@@ -40,6 +40,26 @@ queues and counts) and the hour's dollars per vehicle as the reward. `EnvConfig(
 study's observation and reward, is the study-faithful env (docs/learners.md)."""
 RUN_OWNED_ENV = ("episode_hours", "mask_mode", "render_mode")
 """Env options a training or experiment run sets itself; not settings."""
+
+
+def protocol_env(
+    name: str | None, scenario: Any, base: EnvConfig, explicit: Mapping[str, Any]
+) -> EnvConfig:
+    """``base`` with the options a user gave (``explicit``), under protocol preset ``name``.
+
+    ``base`` holds a command's own defaults (`LEARNING_ENV`'s reward, say): the preset's
+    options replace them. An option given in ``explicit`` must agree with the preset
+    (`savmarl.envs.protocols.apply_protocol`). ``name=None``: ``base`` with ``explicit``.
+    """
+    if name is None:
+        return EnvConfig.build(base, **explicit)
+    from savmarl.envs.protocols import apply_protocol, protocol_options
+
+    preset = protocol_options(name, scenario)
+    kept = {option: v for option, v in base.changed().items() if option not in preset}
+    return apply_protocol(name, scenario, EnvConfig.build(None, **kept), explicit)
+
+
 LEARNER_KEYS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
 ENV_KEYS = tuple(name for name in EnvConfig.fields() if name not in RUN_OWNED_ENV)
 SECTIONS = {"learner": LEARNER_KEYS, "env": ENV_KEYS}

@@ -13,6 +13,7 @@ import numpy as np
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.policies.algorithms import ALGORITHMS
+from savmarl.policies.base import episode_length
 from savmarl.policies.checkpoint import (
     check_compatible,
     load_checkpoint,
@@ -33,15 +34,18 @@ from savmarl.scenario import Scenario
 from savmarl.sim import HourMetrics, summarize
 
 
-def warn_if_never_updates(config: LearnerConfig) -> None:
+def warn_if_never_updates(config: LearnerConfig, episode_steps: int | None = None) -> None:
     """Warn (once, a `UserWarning`) when the run's ``learning_starts`` exceeds its env steps:
-    a learner that waits for it would end as it started."""
-    total = config.weeks * config.episode_hours
+    a learner that waits for it would end as it started. ``episode_steps``: the env's steps
+    per episode (default ``config.episode_hours``, the hourly steps of a week)."""
+    hourly = episode_steps is None or episode_steps == config.episode_hours
+    per_episode = config.episode_hours if episode_steps is None else episode_steps
+    total = config.weeks * per_episode
     if "learning_starts" in ALGORITHMS[config.algorithm].section and config.learning_starts > total:
+        length = f"{config.episode_hours} hours" if hourly else f"{per_episode} steps"
         warnings.warn(
             f"learner.learning_starts={config.learning_starts} exceeds the run's {total} env "
-            f"steps ({config.weeks} weeks of {config.episode_hours} hours): the learner never "
-            "updates its network",
+            f"steps ({config.weeks} weeks of {length}): the learner never updates its network",
             stacklevel=3,
         )
 
@@ -104,7 +108,7 @@ def train(
     fleet_env = make_env(scenario, config, env)
     view = _PlannerView(fleet_env)
     learner = learner_for_env(fleet_env, config)
-    warn_if_never_updates(config)
+    warn_if_never_updates(config, episode_length(fleet_env.config))
     meta = run_meta(scenario, fleet_env.config)
     records: list[WeekRecord] = []
     evaluations: list[EvalRecord] = []
@@ -140,7 +144,7 @@ def train(
             hours.append(fleet_env.core.last_metrics)  # the info's metrics, not rebuilt
             total += hour_reward
             state, mask = next_state, next_mask
-        summary = summarize(hours, scenario.fleet_size)
+        summary = summarize(hours, scenario.fleet_size, fleet_env.config.step_minutes)
         record = WeekRecord.from_summary(
             week, total, summary, learner.exploration(), learner.last_loss
         )
@@ -191,7 +195,7 @@ def evaluate_learner(
             state, mask, hour_reward, over, _ = view.step(learner.greedy(state, mask))
             hours.append(view.env.core.last_metrics)
             total += hour_reward
-        summary = summarize(hours, scenario.fleet_size)
+        summary = summarize(hours, scenario.fleet_size, view.env.config.step_minutes)
         rows.append(EvalRecord.from_summary(after_week, index, total, summary))
     return rows
 

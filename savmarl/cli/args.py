@@ -280,3 +280,93 @@ def _list_arg(text: str) -> tuple[str, ...]:
     if not parts:
         raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
     return parts
+
+
+# ====================================================================== the decision step
+MINUTES_PER_HOUR = 60
+STEP_MINUTES = tuple(m for m in range(1, MINUTES_PER_HOUR + 1) if MINUTES_PER_HOUR % m == 0)
+"""The step lengths an env takes: the whole minutes that divide an hour."""
+MAX_EPISODE_STEPS = 10_000 * 7 * 24 * MINUTES_PER_HOUR
+"""The most steps an episode takes: the most weeks a command simulates, in one-minute steps."""
+STEP_OPTIONS = ("step_minutes", "episode_steps", "matching", "patience")
+"""The env options of `add_step_options`, by their `EnvConfig` names."""
+
+
+def step_minutes_arg(text: str) -> int:
+    """An argparse type for a step length: whole minutes that divide 60."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value not in STEP_MINUTES:
+        raise argparse.ArgumentTypeError(
+            f"expected whole minutes that divide 60 ({', '.join(map(str, STEP_MINUTES))}), "
+            f"got {text!r}"
+        )
+    return value
+
+
+episode_steps_arg = number_arg(1, integer=True, high=MAX_EPISODE_STEPS)
+"""Decision steps per episode: an integer in 1..MAX_EPISODE_STEPS."""
+
+
+def _vocabulary(name: str, fallback: tuple[str, ...]) -> tuple[str, ...]:
+    import savmarl.vocabulary as vocabulary
+
+    return tuple(getattr(vocabulary, name, fallback))
+
+
+def add_step_options(parser: argparse.ArgumentParser, *, protocol: bool = True) -> None:
+    """``--step-minutes``, ``--episode-steps``, ``--matching``, ``--patience`` and
+    ``--protocol``: the env's clock and dynamics (docs/envs.md). Each is left None when not
+    given, so a command's defaults stay the study's."""
+    parser.add_argument(
+        "--step-minutes",
+        type=step_minutes_arg,
+        metavar="MIN",
+        help="minutes per decision step, a divisor of 60 (default 60)",
+    )
+    parser.add_argument(
+        "--episode-steps",
+        type=episode_steps_arg,
+        metavar="N",
+        help="decision steps per episode (default: a week of steps)",
+    )
+    parser.add_argument(
+        "--matching",
+        choices=_vocabulary("MATCHINGS", ("radius", "zone")),
+        help="nearest vehicle within the pick-up radius (default), or the client's zone only",
+    )
+    parser.add_argument(
+        "--patience",
+        choices=_vocabulary("PATIENCES", ("scenario", "step")),
+        help="clients wait up to the scenario's limit (default), or one step",
+    )
+    if protocol:
+        parser.add_argument(
+            "--protocol",
+            choices=_vocabulary("PROTOCOLS", ("rl4amod",)),
+            help="a benchmark's protocol preset: rl4amod sets the city's start hour and step, "
+            "20-step episodes, zone matching, one-step patience and the profit reward "
+            "(an option above given against it is an error)",
+        )
+
+
+def step_values(args: argparse.Namespace) -> dict[str, Any]:
+    """The env options of `add_step_options` given on the command line."""
+    values = {name: getattr(args, name, None) for name in STEP_OPTIONS}
+    return {name: value for name, value in values.items() if value is not None}
+
+
+def run_env(args: argparse.Namespace, scenario: Any, base: Any) -> Any:
+    """The `EnvConfig` of a command line: ``base`` with the step options given
+    (`step_values`), under ``--protocol``'s preset for ``scenario`` where given (an option
+    given against the preset is an error)."""
+    from savmarl.policies.settings import protocol_env  # the envs: only when a run starts
+
+    return protocol_env(getattr(args, "protocol", None), scenario, base, step_values(args))
+
+
+def env_step(config: Any) -> int:
+    """An env config's minutes per step (60 where it has no step option)."""
+    return int(getattr(config, "step_minutes", MINUTES_PER_HOUR))

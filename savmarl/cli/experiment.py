@@ -18,9 +18,11 @@ from savmarl.cli.args import (
     Parser,
     add_dataclass_options,
     dataclass_values,
+    episode_steps_arg,
     number_arg,
     positive_int,
     scenario_arg,
+    step_minutes_arg,
     weeks_arg,
 )
 from savmarl.experiments import EXPERIMENTS
@@ -64,6 +66,8 @@ TYPES = {
     "target_wait": number_arg(0, above=True, high=1e6),
     "k": positive_int,
     "weeks": weeks_arg,
+    "step_minutes": step_minutes_arg,
+    "episode_steps": episode_steps_arg,
 }
 """Argument types of the fields whose annotation alone does not say enough."""
 

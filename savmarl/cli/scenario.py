@@ -15,6 +15,7 @@ from pathlib import Path
 from savmarl.cli.args import (
     Parser,
     add_json_option,
+    add_step_options,
     number_arg,
     positive_int,
     scenario_arg,
@@ -148,6 +149,7 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
         type=number_arg(1, integer=True, high=MAX_COUNT),
         help="SAVs (default: the scenario's)",
     )
+    add_step_options(headroom)
     add_json_option(headroom)
 
     plot = commands.add_parser(
@@ -185,12 +187,19 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.name)
         if args.fleet_size is not None:
             scenario = scenario.with_fleet(args.fleet_size)
+        from savmarl.cli.args import run_env
+        from savmarl.envs.core import EnvConfig
+
+        env = run_env(args, scenario, EnvConfig())
+        # the env reaches the runs only where the command changes it: the study's at 60
+        options = {"env": env} if env != EnvConfig() else {}
         report = run_headroom(
             scenario,
             weeks=args.weeks,
             seeds=args.seeds,
             first_seed=args.first_seed,
             bound=not args.no_bound,
+            **options,
         )
         print(json.dumps(report, indent=2) if args.json else format_headroom(report))
         return 0

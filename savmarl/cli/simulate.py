@@ -6,7 +6,15 @@ import argparse
 import dataclasses
 import json
 
-from savmarl.cli.args import add_scenario_option, positive_int, seed_arg, weeks_arg
+from savmarl.cli.args import (
+    add_scenario_option,
+    add_step_options,
+    env_step,
+    positive_int,
+    run_env,
+    seed_arg,
+    weeks_arg,
+)
 from savmarl.policies import PolicyContext, list_policies, make_policy
 from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS
@@ -37,6 +45,7 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         default=None,
         help="trained weights (the policies dqn, ddqn, reinforce, ppo and vdn)",
     )
+    add_step_options(simulate)
     simulate.add_argument("--json", action="store_true", help="print machine-readable JSON")
 
 
@@ -46,13 +55,19 @@ def run(args: argparse.Namespace) -> int:
     from savmarl.envs.core import EnvConfig
     from savmarl.envs.planner import action_table
     from savmarl.envs.rollout import run_policy
+    from savmarl.policies.records import FARE_KPIS, has_fares
 
     scenario = load_scenario(args.scenario)
-    env = EnvConfig(actions=args.actions, k=args.k)
+    env = run_env(args, scenario, EnvConfig(actions=args.actions, k=args.k))
     table = action_table(scenario, env.actions, env.k)
-    policy = make_policy(args.policy, PolicyContext(scenario, table, args.checkpoint))
+    context = PolicyContext(scenario, table, args.checkpoint, step_minutes=env_step(env))
+    policy = make_policy(args.policy, context)
     result = run_policy(scenario, policy, weeks=args.weeks, seed=args.seed, config=env)
     summary = dataclasses.asdict(result.summary)
+    fares = has_fares(scenario)
+    if not fares:  # a city without fares reports no revenue or profit: its report as ever
+        for name in FARE_KPIS:
+            summary.pop(name, None)
     report = {
         "scenario": scenario.name,
         "policy": args.policy,
@@ -78,10 +93,14 @@ def run(args: argparse.Namespace) -> int:
     from savmarl.sim.metrics import shown_rows
 
     # every KPI declared with a row (savmarl.sim.metrics.Kpi.shown), then the weekly rewards
-    rows = [
-        *shown_rows(result.summary),
-        ("weekly reward", ", ".join(f"{r:.1f}" for r in report["weekly_reward"])),
-    ]
+    rows = [*shown_rows(result.summary)]
+    if fares:  # revenue and profit beside the cost
+        rows += [
+            ("revenue", f"${report['revenue']:,.0f}"),
+            ("vehicle-time cost", f"${report['vehicle_time_cost']:,.0f}"),
+            ("profit", f"${report['profit']:,.0f}"),
+        ]
+    rows.append(("weekly reward", ", ".join(f"{r:.1f}" for r in report["weekly_reward"])))
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
         print(f"  {label:<{width}}  {value}")

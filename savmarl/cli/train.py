@@ -11,8 +11,10 @@ from typing import TYPE_CHECKING
 from savmarl.cli.args import (
     add_scenario_option,
     add_settings_options,
+    add_step_options,
     positive_int,
     seed_arg,
+    step_values,
     weeks_arg,
 )
 from savmarl.errors import ConfigError
@@ -65,6 +67,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     # PPO learns every decision, on a fully connected or a graph network (docs/learners.md)
     train.add_argument("--decision", choices=DECISIONS, help="what a zone's action is")
     train.add_argument("--network", choices=NETWORKS, help="PPO's network (default mlp)")
+    # a "week" of training is one episode: --episode-steps steps where given
+    add_step_options(train)
     add_settings_options(train)
     train.add_argument("--out", required=True, help="run directory")
     train.add_argument("--quiet", action="store_true", help="no per-week progress lines")
@@ -83,12 +87,12 @@ def run(args: argparse.Namespace) -> int:
 
     from savmarl.policies.settings import LEARNING_ENV
 
-    config, env = resolve_run(args, LEARNING_ENV)
+    scenario = load_scenario(args.scenario)
+    config, env = resolve_run(args, LEARNING_ENV, scenario)
     # seed every library at the entry point; one thread is faster for this small network
     torch.set_num_threads(1)
     torch.manual_seed(config.seed)
     np.random.seed(config.seed)
-    scenario = load_scenario(args.scenario)
     out = Path(args.out)
     make_folder(out)
     # one training per folder: a second one on it stops at once rather than interleave weeks
@@ -97,13 +101,16 @@ def run(args: argparse.Namespace) -> int:
         return _train(args, scenario, config, env, out)
 
 
-def resolve_run(args: argparse.Namespace, base_env: EnvConfig) -> tuple[LearnerConfig, EnvConfig]:
+def resolve_run(
+    args: argparse.Namespace, base_env: EnvConfig, scenario=None
+) -> tuple[LearnerConfig, EnvConfig]:
     """The learner config and env of a ``train`` command line.
 
-    Precedence, lowest first: the learning defaults (``base_env``), the ``--config`` file, the
-    named options (``--weeks``, ``--reward``, ...), then each ``--set`` in order.
+    Precedence, lowest first: the learning defaults (``base_env``), ``--protocol``'s preset
+    for ``scenario``, the ``--config`` file, the named options (``--weeks``, ``--reward``,
+    ``--step-minutes``, ...), then each ``--set`` in order.
     """
-    from savmarl.policies.settings import Settings, read_settings
+    from savmarl.policies.settings import Settings, protocol_env, read_settings
 
     from_file = read_settings(args.config)
     named_learner = {
@@ -116,6 +123,7 @@ def resolve_run(args: argparse.Namespace, base_env: EnvConfig) -> tuple[LearnerC
         for name in ("actions", "k", "reward", "decision")
         if getattr(args, name) is not None
     }
+    named_env.update(step_values(args))
     named = Settings(tuple(named_learner.items()), tuple(named_env.items()))
     settings = from_file.merged(named).merged(read_settings(None, args.set or ()))
     if settings.learner_values().get("algorithm", args.algorithm) != args.algorithm:
@@ -124,15 +132,17 @@ def resolve_run(args: argparse.Namespace, base_env: EnvConfig) -> tuple[LearnerC
             f"{args.algorithm!r}, the command's algorithm (or leave it out)",
         )  # fmt: skip
     config = settings.learner_config(algorithm=args.algorithm)
-    return config, settings.env_config(base_env)
+    protocol = getattr(args, "protocol", None)
+    return config, protocol_env(protocol, scenario, base_env, settings.env_values())
 
 
 def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path) -> int:
-    from savmarl.policies.records import write_evaluations_csv, write_weeks_csv
+    from savmarl.policies.records import has_fares, write_evaluations_csv, write_weeks_csv
     from savmarl.policies.training import check_resumable, train
 
     started = time.perf_counter()
     checkpoint = out / "checkpoint.pt"
+    fares = has_fares(scenario)  # revenue and profit columns only for a city with fares
     # a resumed run's weeks.csv keeps the weeks done before the interruption; config.json is
     # written only once the checkpoint is known to belong to this run
     records = check_resumable(checkpoint, scenario, config, env)
@@ -153,7 +163,7 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
 
     def on_week(record) -> None:
         records.append(record)
-        write_weeks_csv(out / "weeks.csv", records)
+        write_weeks_csv(out / "weeks.csv", records, fares=fares)
         if args.quiet:
             return
         per_week = (time.perf_counter() - started) / (len(records) - resumed)
@@ -173,10 +183,10 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
         if log is not None:  # the weeks logged stay readable; a rerun appends after them
             log.close()
         raise
-    write_weeks_csv(out / "weeks.csv", result.weeks)
-    write_evaluations_csv(out / "evaluation.csv", result.evaluations)
+    write_weeks_csv(out / "weeks.csv", result.weeks, fares=fares)
+    write_evaluations_csv(out / "evaluation.csv", result.evaluations, fares=fares)
     if result.validations:
-        write_evaluations_csv(out / "validation.csv", result.validations)
+        write_evaluations_csv(out / "validation.csv", result.validations, fares=fares)
     reported = result.reported_evaluation()
     if log is not None:
         log.close(sum(r.total_cost for r in reported) / len(reported) if reported else None)
