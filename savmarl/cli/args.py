@@ -365,8 +365,3 @@ def run_env(args: argparse.Namespace, scenario: Any, base: Any) -> Any:
     from savmarl.policies.settings import protocol_env  # the envs: only when a run starts
 
     return protocol_env(getattr(args, "protocol", None), scenario, base, step_values(args))
-
-
-def env_step(config: Any) -> int:
-    """An env config's minutes per step (60 where it has no step option)."""
-    return int(getattr(config, "step_minutes", MINUTES_PER_HOUR))

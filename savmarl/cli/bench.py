@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 
-from savmarl.cli.args import add_scenario_option, number_arg, weeks_arg
+from savmarl.cli.args import (
+    add_scenario_option,
+    episode_steps_arg,
+    number_arg,
+    step_minutes_arg,
+    weeks_arg,
+)
 from savmarl.scenario import MAX_COUNT, load_scenario
 
 
@@ -21,6 +27,19 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     )
     add_scenario_option(bench)
     bench.add_argument("--weeks", type=weeks_arg, default=1, help="weeks per policy")
+    bench.add_argument(
+        "--step-minutes",
+        type=step_minutes_arg,
+        default=60,
+        metavar="MIN",
+        help="minutes per simulated step, a divisor of 60 (default 60)",
+    )
+    bench.add_argument(
+        "--episode-steps",
+        type=episode_steps_arg,
+        metavar="N",
+        help="also time episodes of N steps under stay, in the core and in the planner env",
+    )
     bench.add_argument(
         "--import", dest="import_", action="store_true", help="measure importing trip records"
     )
@@ -59,6 +78,11 @@ def run(args: argparse.Namespace) -> int:
         text = json.dumps(import_bench_dict(timings), indent=2)
         print(text if args.json else format_import_bench(timings))
         return 0
-    result = run_bench(load_scenario(args.scenario), weeks=args.weeks)
+    result = run_bench(
+        load_scenario(args.scenario),
+        weeks=args.weeks,
+        step_minutes=args.step_minutes,
+        episode_steps=args.episode_steps,
+    )
     print(json.dumps(bench_dict(result), indent=2) if args.json else format_bench(result))
     return 0

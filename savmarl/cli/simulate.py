@@ -9,7 +9,6 @@ import json
 from savmarl.cli.args import (
     add_scenario_option,
     add_step_options,
-    env_step,
     positive_int,
     run_env,
     seed_arg,
@@ -20,6 +19,9 @@ from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS
 
 WEEKLY_REWARD_HELP = "sum of the study's hourly rewards over each week"
+EPISODE_REWARD_HELP = "sum of the study's per-step rewards over the episode"
+SHOWN_OPTIONS = ("step_minutes", "episode_steps", "matching", "patience", "reward", "start_hour")
+"""Env options the report names where the run changed them (the study's hourly week: none)."""
 
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
@@ -31,7 +33,12 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     )
     add_scenario_option(simulate)
     simulate.add_argument("--policy", default="stay", choices=list_policies())
-    simulate.add_argument("--weeks", type=weeks_arg, default=1, help="weeks to simulate")
+    simulate.add_argument(
+        "--weeks",
+        type=weeks_arg,
+        help="weeks to simulate (default 1; with --episode-steps or a protocol's episode: "
+        "one episode of its steps)",
+    )
     simulate.add_argument("--seed", type=seed_arg, default=0)
     simulate.add_argument(
         "--actions",
@@ -55,15 +62,26 @@ def run(args: argparse.Namespace) -> int:
     from savmarl.envs.core import EnvConfig
     from savmarl.envs.planner import action_table
     from savmarl.envs.rollout import run_policy
+    from savmarl.errors import ConfigError
     from savmarl.policies.records import FARE_KPIS, has_fares
+    from savmarl.sim import summarize
 
     scenario = load_scenario(args.scenario)
     env = run_env(args, scenario, EnvConfig(actions=args.actions, k=args.k))
+    # an episode of set steps (--episode-steps, a protocol's) is played once, whole
+    episode = env.episode_steps is not None
+    if episode and args.weeks is not None:
+        raise ConfigError(
+            "--weeks", args.weeks, f"left out: the run is one episode of {env.episode_steps} steps"
+        )
+    weeks = None if episode else (args.weeks or 1)
     table = action_table(scenario, env.actions, env.k)
-    context = PolicyContext(scenario, table, args.checkpoint, step_minutes=env_step(env))
+    context = PolicyContext(scenario, table, args.checkpoint, step_minutes=env.step_minutes)
     policy = make_policy(args.policy, context)
-    result = run_policy(scenario, policy, weeks=args.weeks, seed=args.seed, config=env)
-    summary = dataclasses.asdict(result.summary)
+    result = run_policy(scenario, policy, weeks=weeks, seed=args.seed, config=env)
+    # the run's KPIs over its steps (per day and per hour by the step's length)
+    kpis = summarize(result.hours, scenario.fleet_size, env.step_minutes)
+    summary = dataclasses.asdict(kpis)
     fares = has_fares(scenario)
     if not fares:  # a city without fares reports no revenue or profit: its report as ever
         for name in FARE_KPIS:
@@ -73,8 +91,9 @@ def run(args: argparse.Namespace) -> int:
         "policy": args.policy,
         "actions": args.actions,
         "k": args.k if args.actions == "nearest" else None,
-        "weeks": args.weeks,
+        "weeks": weeks,
         "seed": args.seed,
+        **{name: value for name, value in env.changed().items() if name in SHOWN_OPTIONS},
         "generated": summary.pop("requests"),
         "served": summary.pop("served"),
         "abandoned": summary.pop("abandoned"),
@@ -86,23 +105,24 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
-    print(
-        f"savmarl simulate: {scenario.name}, policy {args.policy}, {args.weeks} week(s), "
-        f"seed {args.seed}"
-    )
+    length = f"{weeks} week(s)" if weeks else f"one episode of {env.episode_steps} steps"
+    if env.step_minutes != EnvConfig().step_minutes:
+        length += f" of {env.step_minutes} minutes"
+    print(f"savmarl simulate: {scenario.name}, policy {args.policy}, {length}, seed {args.seed}")
     from savmarl.sim.metrics import shown_rows
 
     # every KPI declared with a row (savmarl.sim.metrics.Kpi.shown), then the weekly rewards
-    rows = [*shown_rows(result.summary)]
+    rows = [*shown_rows(kpis)]
     if fares:  # revenue and profit beside the cost
         rows += [
             ("revenue", f"${report['revenue']:,.0f}"),
             ("vehicle-time cost", f"${report['vehicle_time_cost']:,.0f}"),
             ("profit", f"${report['profit']:,.0f}"),
         ]
-    rows.append(("weekly reward", ", ".join(f"{r:.1f}" for r in report["weekly_reward"])))
+    reward = "weekly reward" if weeks else "episode reward"
+    rows.append((reward, ", ".join(f"{r:.1f}" for r in report["weekly_reward"])))
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
         print(f"  {label:<{width}}  {value}")
-    print(f"  (weekly reward: {WEEKLY_REWARD_HELP})")
+    print(f"  ({reward}: {WEEKLY_REWARD_HELP if weeks else EPISODE_REWARD_HELP})")
     return 0
