@@ -417,6 +417,7 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
     records = records[: spec.weeks]
     table = action_table(scenario, spec.env.actions, spec.env.k)
     step = spec.env.step_minutes
+    fares = has_fares(scenario)
     context = PolicyContext(scenario, table, spec.checkpoint, step_minutes=step)
     # an instance, not the class: a learned policy's observation is its checkpoint's
     config = policy_env_config(make_policy(spec.method, context), spec.env, HOURS_PER_WEEK)
@@ -428,9 +429,9 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
             env, policy, week_seed(spec.seed, week), policy_seed(spec.seed, week)
         )
         summary = summarize(episode.hours, scenario.fleet_size, step)
-        record = WeekRecord.from_summary(week, episode.reward, summary)
+        record = WeekRecord.from_summary(week, episode.reward, summary, fares=fares)
         records.append(record)
-        write_weeks_csv(folder / WEEKS, records, fares=has_fares(scenario))
+        write_weeks_csv(folder / WEEKS, records, fares=fares)
         if on_week is not None:
             on_week(record)
     evaluations = []
@@ -440,7 +441,9 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
             env, policy, evaluation_seed(index), evaluation_policy_seed(spec.seed, index)
         )
         summary = summarize(episode.hours, scenario.fleet_size, step)
-        evaluations.append(EvalRecord.from_summary(spec.weeks, index, episode.reward, summary))
+        evaluations.append(
+            EvalRecord.from_summary(spec.weeks, index, episode.reward, summary, fares=fares)
+        )
     return records, evaluations
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from savmarl.experiments.results import KPIS, Results
 from savmarl.experiments.stats import Estimate, best_of, estimate
-from savmarl.policies.records import FARE_KPIS
+from savmarl.policies.records import FARE_KPIS, carried_kpis
 from savmarl.sim.metrics import REPORT, Kpi, kpis_of
 
 
@@ -90,7 +90,9 @@ TABLED = (
     *("trips_per_sav_per_day", "wait_cost", "empty_cost", "parking_cost", "total_cost"),
 )
 """The KPI table's columns above, in ``results.csv``'s names."""
-LATER_KPIS = tuple(kpi for kpi in kpis_of(REPORT) if kpi.name in KPIS and kpi.name not in TABLED)
+LATER_KPIS = tuple(
+    kpi for kpi in kpis_of(REPORT, carried_kpis()) if kpi.name in KPIS and kpi.name not in TABLED
+)
 """The KPIs declared for reports (`savmarl.sim.metrics.KPIS`) after the table's columns were
 fixed, which ``results.csv`` carries: each is one more column, after them."""
 

@@ -23,7 +23,7 @@ from savmarl.errors import SavmarlError
 from savmarl.io import write_csv_atomic
 from savmarl.policies.config import LearnerConfig
 from savmarl.sim import EpisodeSummary
-from savmarl.sim.metrics import KPIS, Kpi, kpis_of, made_in, stored_order
+from savmarl.sim.metrics import EVAL, KPIS, REPORT, WEEK, Kpi, kpis_of, made_in, stored_order
 
 WEEK_COLUMNS = (
     "week", "reward", "paper_reward", "total_cost", "wait_cost", "empty_cost", "parking_cost",
@@ -54,6 +54,25 @@ _EVAL_OWN = {
     "reward": (float, "The week's sum of the env's hourly rewards (what the learner learns "
                       "from)."),
 }  # fmt: skip
+
+
+FARE_KPIS = ("empty_vehicle_hours", "revenue", "vehicle_time_cost", "profit")
+"""The KPIs of the fares and profit model (vehicle time, its cost, fares and profit). The
+records and reports carry them (`carried_kpis`); a run's files and reports show them only
+where its scenario has fares (`has_fares`), so that those of a city without fares read as
+they always did. A file or checkpoint without them reads them back as 0 (no fares)."""
+
+
+def carried_kpis(kpis: Sequence[Kpi] = KPIS) -> tuple[Kpi, ...]:
+    """``kpis`` with those of `FARE_KPIS` carried by the week and evaluation records and the
+    reports besides wherever they are declared (0 where a record was stored without them)."""
+    extra = frozenset({WEEK, EVAL, REPORT})
+    return tuple(
+        dataclasses.replace(kpi, records=kpi.records | extra, default=0.0)
+        if kpi.name in FARE_KPIS
+        else kpi
+        for kpi in kpis
+    )
 
 
 def _kind(annotation: Any) -> type:
@@ -144,23 +163,38 @@ def _week_from_summary(
     summary: EpisodeSummary,
     epsilon: float = float("nan"),
     loss: float = float("nan"),
+    *,
+    fares: bool = False,
 ) -> WeekRecord:
-    """The record of a week from its summed reward and its KPIs."""
-    kpis = {name: getattr(summary, name) for name in cls.KPI_FIELDS}
-    return cls(week=week, reward=reward, epsilon=epsilon, loss=loss, **kpis)
+    """The record of a week from its summed reward and its KPIs (`FARE_KPIS` only with
+    ``fares``: their defaults otherwise, as the files without them read)."""
+    return cls(week=week, reward=reward, epsilon=epsilon, loss=loss, **_kpis(cls, summary, fares))
 
 
 def _eval_from_summary(
-    cls, after_week: int, eval_week: int, reward: float, summary: EpisodeSummary
+    cls,
+    after_week: int,
+    eval_week: int,
+    reward: float,
+    summary: EpisodeSummary,
+    *,
+    fares: bool = False,
 ) -> EvalRecord:
-    """The record of an evaluation week from its summed reward and its KPIs."""
-    kpis = {name: getattr(summary, name) for name in cls.KPI_FIELDS}
+    """The record of an evaluation week from its summed reward and its KPIs (`FARE_KPIS` only
+    with ``fares``)."""
+    kpis = _kpis(cls, summary, fares)
     return cls(after_week=after_week, eval_week=eval_week, reward=reward, **kpis)
+
+
+def _kpis(cls, summary: EpisodeSummary, fares: bool) -> dict[str, Any]:
+    return {
+        name: getattr(summary, name) for name in cls.KPI_FIELDS if fares or name not in FARE_KPIS
+    }
 
 
 def week_record_class(kpis: Sequence[Kpi] = KPIS) -> type:
     """The week record made from the KPI declarations ``kpis`` (`WeekRecord` is made from
-    `KPIS`; tests pass others to see records grow)."""
+    `carried_kpis`; tests pass others to see records grow)."""
     return _record_class(
         "WeekRecord", "One training week (episode): its reward and KPIs.", "week", _WEEK_OWN,
         WEEK_COLUMNS, kpis, {"from_summary": classmethod(_week_from_summary)},
@@ -177,9 +211,9 @@ def eval_record_class(kpis: Sequence[Kpi] = KPIS) -> type:
     )  # fmt: skip
 
 
-WeekRecord = week_record_class()
+WeekRecord = week_record_class(carried_kpis())
 """One training week (episode): its reward and KPIs (fields: see its doc)."""
-EvalRecord = eval_record_class()
+EvalRecord = eval_record_class(carried_kpis())
 """One evaluation week of a policy acting greedily (DQN) or by its mode (REINFORCE)."""
 
 
@@ -218,12 +252,6 @@ class TrainResult:
 def mean_cost(records: list[EvalRecord]) -> float:
     """The mean weekly total cost of some evaluation weeks."""
     return float(np.mean([r.total_cost for r in records]))
-
-
-FARE_KPIS = ("empty_vehicle_hours", "revenue", "vehicle_time_cost", "profit")
-"""The KPIs of the fares and profit model (vehicle time, its cost, fares and profit): a run's
-files and reports carry them only where its scenario has fares (`has_fares`), so that those
-of a city without fares read as they always did. A file without them reads them back as 0."""
 
 
 def has_fares(scenario: Any) -> bool:

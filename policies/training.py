@@ -28,7 +28,7 @@ from savmarl.policies.config import LearnerConfig
 from savmarl.policies.eventlog import TrainingLog, learner_stats
 from savmarl.policies.factory import learner_for_env, make_env
 from savmarl.policies.learning import check_finite
-from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, mean_cost
+from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, has_fares, mean_cost
 from savmarl.policies.seeds import evaluation_seed, training_seeds, validation_seeds, week_seed
 from savmarl.scenario import Scenario
 from savmarl.sim import HourMetrics, summarize
@@ -110,6 +110,7 @@ def train(
     learner = learner_for_env(fleet_env, config)
     warn_if_never_updates(config, episode_length(fleet_env.config))
     meta = run_meta(scenario, fleet_env.config)
+    fares = has_fares(scenario)  # the records carry revenue and profit only with fares
     records: list[WeekRecord] = []
     evaluations: list[EvalRecord] = []
     validations: list[EvalRecord] = []
@@ -146,7 +147,7 @@ def train(
             state, mask = next_state, next_mask
         summary = summarize(hours, scenario.fleet_size, fleet_env.config.step_minutes)
         record = WeekRecord.from_summary(
-            week, total, summary, learner.exploration(), learner.last_loss
+            week, total, summary, learner.exploration(), learner.last_loss, fares=fares
         )
         records.append(record)
         if evaluation_due(week + 1, config):
@@ -196,7 +197,9 @@ def evaluate_learner(
             hours.append(view.env.core.last_metrics)
             total += hour_reward
         summary = summarize(hours, scenario.fleet_size, view.env.config.step_minutes)
-        rows.append(EvalRecord.from_summary(after_week, index, total, summary))
+        rows.append(
+            EvalRecord.from_summary(after_week, index, total, summary, fares=has_fares(scenario))
+        )
     return rows
 
 

@@ -26,6 +26,7 @@ from savmarl.policies import records
 from savmarl.policies.checkpoint import load_checkpoint, saved_evaluations, saved_weeks
 from savmarl.policies.records import (
     EVAL_COLUMNS,
+    FARE_KPIS,
     WEEK_COLUMNS,
     EvalRecord,
     WeekRecord,
@@ -77,8 +78,9 @@ def later_records(monkeypatch):
 
 
 def test_the_records_have_the_columns_savmarl_0_1_0_wrote():
-    assert [f.name for f in dataclasses.fields(WeekRecord)] == list(WEEK_COLUMNS)
-    assert [f.name for f in dataclasses.fields(EvalRecord)] == list(EVAL_COLUMNS)
+    # then the profit model's KPIs, which only the files of a city with fares hold
+    assert [f.name for f in dataclasses.fields(WeekRecord)] == [*WEEK_COLUMNS, *FARE_KPIS]
+    assert [f.name for f in dataclasses.fields(EvalRecord)] == [*EVAL_COLUMNS, *FARE_KPIS]
     assert _header(COMPLETE / "weeks.csv") == list(WEEK_COLUMNS)
     assert _header(COMPLETE / "evaluation.csv") == list(EVAL_COLUMNS)
 
