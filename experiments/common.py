@@ -8,14 +8,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from savmarl import vocabulary
 from savmarl.errors import ConfigError
 from savmarl.io import make_folder, remove_stale_temporaries
 from savmarl.policies import fixed_policies
 from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
-from savmarl.vocabulary import BACKENDS
+from savmarl.vocabulary import BACKENDS, MATCHINGS, PATIENCES
 
 if TYPE_CHECKING:  # the runs and settings load the envs (numba): imported where they are used
     from savmarl.envs.core import EnvConfig
@@ -87,21 +86,15 @@ class ExperimentArgs:
     """Minutes per decision step of every run, a divisor of 60 (none: 60, the study's hours)."""
     episode_steps: int | None = None
     """Decision steps per episode; a run's "week" is then one episode of this many steps."""
-    matching: str | None = field(
-        default=None, metadata={"choices": getattr(vocabulary, "MATCHINGS", ("radius", "zone"))}
-    )
+    matching: str | None = field(default=None, metadata={"choices": MATCHINGS})
     """Who serves a client: the nearest vehicle within the pick-up radius (radius), or only
     a vehicle of the client's zone (zone)."""
-    patience: str | None = field(
-        default=None, metadata={"choices": getattr(vocabulary, "PATIENCES", ("scenario", "step"))}
-    )
+    patience: str | None = field(default=None, metadata={"choices": PATIENCES})
     """How long a client waits: up to the scenario's limit (scenario), or one step (step)."""
-    protocol: str | None = field(
-        default=None, metadata={"choices": getattr(vocabulary, "PROTOCOLS", ("rl4amod",))}
-    )
+    protocol: str | None = field(default=None, metadata={"metavar": "NAME"})
     """A benchmark's protocol preset for every run (rl4amod: the city's start hour and step,
-    20-step episodes, zone matching, one-step patience, the profit reward), under --config,
-    --set and the options above."""
+    20-step episodes, zone matching, one-step patience, the profit reward); an env option
+    given against it (by the options above, --config or --set) is an error."""
 
     def __post_init__(self) -> None:
         from savmarl.experiments.runs import SPEC_OWNED

@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from savmarl.scenario import list_scenarios
+from savmarl.vocabulary import MATCHINGS, PATIENCES
 
 
 class Parser(argparse.ArgumentParser):
@@ -310,12 +311,6 @@ episode_steps_arg = number_arg(1, integer=True, high=MAX_EPISODE_STEPS)
 """Decision steps per episode: an integer in 1..MAX_EPISODE_STEPS."""
 
 
-def _vocabulary(name: str, fallback: tuple[str, ...]) -> tuple[str, ...]:
-    import savmarl.vocabulary as vocabulary
-
-    return tuple(getattr(vocabulary, name, fallback))
-
-
 def add_step_options(parser: argparse.ArgumentParser, *, protocol: bool = True) -> None:
     """``--step-minutes``, ``--episode-steps``, ``--matching``, ``--patience`` and
     ``--protocol``: the env's clock and dynamics (docs/envs.md). Each is left None when not
@@ -334,18 +329,20 @@ def add_step_options(parser: argparse.ArgumentParser, *, protocol: bool = True) 
     )
     parser.add_argument(
         "--matching",
-        choices=_vocabulary("MATCHINGS", ("radius", "zone")),
+        choices=MATCHINGS,
         help="nearest vehicle within the pick-up radius (default), or the client's zone only",
     )
     parser.add_argument(
         "--patience",
-        choices=_vocabulary("PATIENCES", ("scenario", "step")),
+        choices=PATIENCES,
         help="clients wait up to the scenario's limit (default), or one step",
     )
     if protocol:
+        # the presets' names are the envs' registry (savmarl.envs.protocols), checked when the
+        # run builds its env: listing them here would load the envs for --help
         parser.add_argument(
             "--protocol",
-            choices=_vocabulary("PROTOCOLS", ("rl4amod",)),
+            metavar="NAME",
             help="a benchmark's protocol preset: rl4amod sets the city's start hour and step, "
             "20-step episodes, zone matching, one-step patience and the profit reward "
             "(an option above given against it is an error)",
