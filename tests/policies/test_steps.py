@@ -66,7 +66,7 @@ def test_every_baseline_runs_per_step_and_accounts_for_every_client(name, option
 def test_a_step_expects_its_share_of_the_hours_demand():
     rates = busy_city().demand_per_hour
     hour = expected_requests(rates, 13, 0, 60)
-    assert hour is rates[13] or np.array_equal(hour, rates[13])  # the hour's own numbers
+    assert np.shares_memory(hour, rates) and np.array_equal(hour, rates[13])  # its own numbers
     steps = [expected_requests(rates, 13, minute, 5) for minute in range(0, 60, 5)]
     np.testing.assert_allclose(np.sum(steps, axis=0), rates[13])
     np.testing.assert_allclose(steps[4], rates[13] / 12)
@@ -166,3 +166,25 @@ def test_an_episode_counts_its_steps():
     assert episode_length(EnvConfig(step_minutes=5)) == 168 * 12
     assert episode_length(EnvConfig(step_minutes=3, episode_steps=20)) == 20
     assert episode_length(EnvConfig(episode_hours=24, step_minutes=30)) == 48
+
+
+@pytest.mark.parametrize("name", ["lp", "lp_surplus", "imbalance", "lp_parking", "mpc"])
+def test_a_count_baseline_expects_the_coming_steps_share_of_the_hour(name):
+    scenario = busy_city()
+    table = action_table(scenario, "all")
+    rates = scenario.demand_per_hour
+    policy = make_policy(name, PolicyContext(scenario, table, step_minutes=20))
+    np.testing.assert_allclose(policy.coming(13, 40), rates[13] / 3)
+    hourly = make_policy(name, PolicyContext(scenario, table)).coming(13)
+    assert np.shares_memory(hourly, rates) and np.array_equal(hourly, rates[13])  # as it was
+
+
+def test_lp_destination_shares_the_fleet_by_the_steps_need():
+    scenario = busy_city()
+    table = action_table(scenario, "all")
+    hourly = make_policy("lp_destination", PolicyContext(scenario, table))
+    fine = make_policy("lp_destination", PolicyContext(scenario, table, step_minutes=6))
+    movable, waiting = np.array([6.0, 0.0, 0.0]), np.array([0.0, 3.0, 0.0])
+    expected = scenario.demand_per_hour[12].sum(axis=1)
+    for policy, need in ((hourly, expected + waiting), (fine, expected / 10 + waiting)):
+        np.testing.assert_allclose(policy.targets(12, movable, waiting), need * 6 / need.sum())
