@@ -128,6 +128,30 @@ class ExperimentArgs:
         values = {name: getattr(self, name) for name in STEP_FIELDS}
         return {name: value for name, value in values.items() if value is not None}
 
+    def env_budget(self) -> dict[str, Any]:
+        """The runs' env options that are not the study's hourly week (their step, episode,
+        matching, patience and reward), for a report's budget; none at the defaults."""
+        if self.protocol is None and not self.step_options():
+            return {}
+        env = self.baseline_env()
+        shown = (*STEP_FIELDS, "reward", "start_hour")
+        changed = {name: value for name, value in env.changed().items() if name in shown}
+        return {**({"protocol": self.protocol} if self.protocol else {}), **changed}
+
+    def env_note(self) -> str:
+        """`env_budget` as the report's line (empty at the defaults)."""
+        budget = self.env_budget()
+        if not budget:
+            return ""
+        env = self.baseline_env()
+        parts = [f"decision steps of {env.step_minutes} minutes"]
+        if env.episode_steps is not None:
+            parts.append(f'a "week" is one episode of {env.episode_steps} steps')
+        parts += [f"{name} {budget[name]}" for name in ("matching", "patience") if name in budget]
+        parts.append(f"reward {env.reward}")
+        head = f"Protocol {self.protocol}: " if self.protocol else "Env: "
+        return head + "; ".join(parts) + "."
+
     @functools.cached_property
     def settings(self) -> Settings:
         """The ``--config`` file's settings with each ``--set`` over them."""

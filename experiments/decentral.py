@@ -183,7 +183,8 @@ better). Improvement over the centralised planner is (variant - centralised) / |
         weeks=args.weeks,
         tail=min(TAIL_WEEKS, args.weeks),
         best_seeds=BEST_SEEDS,
-        budget={"actions": args.actions, "k": args.k},
+        budget={"actions": args.actions, "k": args.k, **args.env_budget()},
+        env_note=args.env_note(),
         budget_note=": every variant gets the same budget of\n"
         "hourly steps and sees the same clients",
     )

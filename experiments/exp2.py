@@ -180,5 +180,6 @@ hourly rewards over a week (higher is better). Improvement over imbalance is
         weeks=args.weeks,
         tail=min(TAIL_WEEKS, args.weeks),
         best_seeds=BEST_SEEDS,
-        budget={"k": args.k},
+        budget={"k": args.k, **args.env_budget()},
+        env_note=args.env_note(),
     )

@@ -162,6 +162,9 @@ class ReportSpec:
     """The summary's budget besides weeks, seeds and the tail."""
     budget_note: str = ""
     """What follows "training weeks per run" in the report's first line."""
+    env_note: str = ""
+    """The runs' clock and dynamics where they are not the study's hourly weeks (a line of its
+    own after the first; `ExperimentArgs.env_note`)."""
 
     def format(self, template: str) -> str:
         """A header, key or title with the budget's numbers in it."""
@@ -255,7 +258,7 @@ def write_report(spec: ReportSpec, results: Results, out: Path) -> Path:
     report = f"""# {spec.title.format(scenario=scenario)}
 
 {spec.seeds} seeds x {spec.weeks} training weeks per run{spec.budget_note}.
-
+{f"{chr(10)}{spec.env_note}{chr(10)}" if spec.env_note else ""}
 ## Evaluation (the headline)
 
 {headline}

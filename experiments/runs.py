@@ -45,7 +45,7 @@ from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
 from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.policies.algorithms import ALGORITHM_NAMES
-from savmarl.scenario import HOURS_PER_WEEK, get_builtin, list_scenarios, load_scenario
+from savmarl.scenario import get_builtin, list_scenarios, load_scenario
 from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
@@ -420,7 +420,8 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
     fares = has_fares(scenario)
     context = PolicyContext(scenario, table, spec.checkpoint, step_minutes=step)
     # an instance, not the class: a learned policy's observation is its checkpoint's
-    config = policy_env_config(make_policy(spec.method, context), spec.env, HOURS_PER_WEEK)
+    # the spec's own episode: a week (its episode_hours stay the default), or its episode_steps
+    config = policy_env_config(make_policy(spec.method, context), spec.env, None)
     env = FleetPlannerParallelEnv(scenario, config)
     for week in range(len(records), spec.weeks):
         # a fresh policy every week: each week depends on its seeds only, so resuming is exact

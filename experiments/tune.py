@@ -49,7 +49,7 @@ from savmarl.io import (
 )
 from savmarl.policies.algorithms import ALGORITHM_NAMES, ALGORITHMS, check_supported
 from savmarl.policies.settings import LEARNING_ENV
-from savmarl.scenario import HOURS_PER_WEEK, Scenario, load_scenario
+from savmarl.scenario import Scenario, load_scenario
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import (
@@ -202,7 +202,8 @@ def evaluation_cost(
     table = action_table(scenario, env.actions, env.k)
     context = PolicyContext(scenario, table, str(checkpoint), step_minutes=env.step_minutes)
     policy = make_policy(algorithm, context)
-    planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, env, HOURS_PER_WEEK))
+    # the env's own episode: a week of its steps, or its episode_steps
+    planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, env, None))
     costs = []
     for seed in seeds:
         episode = play_episode(planner, policy, seed, 0)  # greedy: its own seed is unused
