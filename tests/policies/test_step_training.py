@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from savmarl.envs.core import EnvConfig
@@ -59,3 +60,20 @@ def test_a_resume_with_another_step_or_episode_is_refused(trained, changed):
     with pytest.raises(SavmarlError, match=r"^env\.(step_minutes|episode_steps) \(resuming"):
         check_resumable(path, one_way_city(), CONFIG, changed)
     assert len(check_resumable(path, one_way_city(), CONFIG, SHORT)) == 2
+
+
+def test_a_city_with_fares_records_revenue_and_profit(tmp_path):
+    city = one_way_city()
+    fares = city.replace(fare_per_trip=np.full((24, 2, 2), 8.0), vehicle_cost_per_min=0.1)
+    env = SHORT.replace(reward="profit")
+    config = dataclasses.replace(CONFIG, weeks=1, eval_every=1)
+    result = train(fares, config, env=env, checkpoint=tmp_path / "fares.pt")
+    for record in (*result.weeks, *result.evaluations):
+        assert record.revenue == pytest.approx(8.0 * record.served) and record.revenue > 0
+        assert record.profit == pytest.approx(
+            record.revenue - record.vehicle_time_cost - record.empty_cost - record.parking_cost
+        )
+        assert record.reward == pytest.approx(record.profit)  # the profit reward
+    # a city without fares: the records hold no revenue, as its files hold none
+    plain = train(city, config, env=SHORT, checkpoint=tmp_path / "plain.pt")
+    assert {r.revenue for r in plain.weeks} == {0.0} and {r.profit for r in plain.weeks} == {0.0}
