@@ -11,8 +11,9 @@ import numpy as np
 from savmarl.experiments.results import Evaluations
 from savmarl.experiments.stats import Estimate, estimate, improvement
 from savmarl.experiments.tables import interval, markdown_table
+from savmarl.policies import POLICIES
 
-PERFECT_INFORMATION = ("oracle",)
+PERFECT_INFORMATION = tuple(name for name, entry in POLICIES.items() if entry.perfect_information)
 """Policies that see the coming clients: references, never the best baseline."""
 
 
@@ -54,8 +55,9 @@ def evaluation_table(
     Every change is a saving in cost, positive where the arm is cheaper, paired by seed:
     (other - arm) / other x 100 against each arm of ``against``, where `BEST_BASELINE` stands
     for the best baseline (the cheapest fixed policy without perfect information, ``stay``
-    included). Where both ``stay`` and ``oracle`` were evaluated, "gap closed" is the share of
-    the stay-to-oracle saving the arm reaches, (stay - arm) / (stay - oracle) x 100. Arms
+    included). Where ``stay`` and a perfect-information reference (``oracle``,
+    ``flow_oracle``) were evaluated, "gap closed" is the share of the saving from stay to the
+    cheapest such reference that the arm reaches, (stay - arm) / (stay - oracle) x 100. Arms
     evaluated but not in ``arms`` (the planners of evaluation-only runs) follow them.
     """
     arms = [arm for arm in arms if arm in evaluations.arms]
@@ -68,7 +70,9 @@ def evaluation_table(
     ]  # fmt: skip
     best = min(baselines, key=lambda arm: cost[arm].mean()) if baselines else None
     by_method = {kind[arm][1]: arm for arm in arms if kind[arm][0] == "baseline"}
-    stay, oracle = by_method.get("stay"), by_method.get("oracle")
+    references = [by_method[m] for m in PERFECT_INFORMATION if m in by_method]
+    stay = by_method.get("stay")
+    oracle = min(references, key=lambda arm: cost[arm].mean()) if references else None
     gap = cost[stay].mean() - cost[oracle].mean() if stay and oracle else 0.0
     comparisons = [(title, other) for other, title in against_columns(against, cost, best).items()]
 
@@ -86,7 +90,7 @@ def evaluation_table(
     header = ["method", "cost ($/week)", *fare_columns.values()]
     header += [title for title, _ in comparisons]
     if gap > 0:
-        header.append("gap closed, stay to oracle (%)")
+        header.append(f"gap closed, stay to {oracle} (%)")
     header += ["study reward", "mean wait (min)", "empty km/week", "relocations/week"]
     rows, data = [], []
     for arm in arms:
@@ -124,6 +128,7 @@ def evaluation_table(
                 },
                 "best_baseline": best,
                 "stay_to_oracle_gap_closed_pct": None if closed is None else closed.as_dict(),
+                "gap_oracle": oracle if gap > 0 else None,
                 **{name: value.as_dict() for name, value in stats.items()},
             }
         )

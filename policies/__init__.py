@@ -30,6 +30,9 @@ class PolicyEntry:
     draws: bool = False
     """True where the policy draws from its own generator, so that its seed changes what it
     does; a fixed policy that draws nothing plays the same week the same way under any seed."""
+    perfect_information: bool = False
+    """True where the policy reads the coming clients themselves: a reference for headroom,
+    never a deployable baseline (nor the "best baseline" a report compares against)."""
 
 
 POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
@@ -83,6 +86,7 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
         "oracle": PolicyEntry(
             "savmarl.policies.rebalancing:OraclePolicy",
             summary="the same, simulated on the actual coming clients: an upper reference",
+            perfect_information=True,
         ),
         "flow_mpc": PolicyEntry(
             "savmarl.policies.flow:FlowMPCPolicy",
@@ -91,6 +95,7 @@ POLICIES: MappingProxyType[str, PolicyEntry] = MappingProxyType(
         "flow_oracle": PolicyEntry(
             "savmarl.policies.flow:FlowOraclePolicy",
             summary="the same LP on the actual coming clients: a perfect-information reference",
+            perfect_information=True,
         ),
         # every learner's trained policy, from its registry entry
         **{

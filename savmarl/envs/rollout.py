@@ -148,4 +148,5 @@ def run_policy(
         sum(h.paper_reward for h in steps[start : start + per_week])
         for start in range(0, len(steps), per_week)
     ]
-    return RunResult(steps, summarize(steps, scenario.fleet_size), weekly, episode.illegal_actions)
+    summary = summarize(steps, scenario.fleet_size, env_config.step_minutes)
+    return RunResult(steps, summary, weekly, episode.illegal_actions)
