@@ -204,9 +204,8 @@ def run(args: argparse.Namespace) -> int:
         from savmarl.cli.args import run_env
         from savmarl.envs.core import EnvConfig
 
-        env = run_env(args, scenario, EnvConfig())
-        # the env reaches the runs only where the command changes it: the study's at 60
-        options = {"env": env} if env != EnvConfig() else {}
+        # the env options the command changes (none: the study's hourly weeks, the call it was)
+        options = run_env(args, scenario, EnvConfig()).changed()
         report = run_headroom(
             scenario,
             weeks=args.weeks,

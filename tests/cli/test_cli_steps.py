@@ -175,7 +175,11 @@ def test_headroom_takes_the_step_options(monkeypatch, capsys):
     monkeypatch.setattr(headroom, "run_headroom", run_headroom)
     monkeypatch.setattr(headroom, "format_headroom", lambda report: "")
     assert in_process("scenario", "headroom", TINY3, "--step-minutes", "5", "--seeds", "1") == 0
-    assert seen["env"].step_minutes == 5
+    assert seen["step_minutes"] == 5
+    seen.clear()
+    args = ("scenario", "headroom", TINY3, "--seeds", "1", "--matching", "zone", "--patience")
+    assert in_process(*args, "step") == 0
+    assert (seen["matching"], seen["patience"]) == ("zone", "step")
     seen.clear()
     assert in_process("scenario", "headroom", TINY3, "--seeds", "1") == 0
-    assert "env" not in seen  # the study's hourly runs: the call it always was
+    assert set(seen) == {"weeks", "seeds", "first_seed", "bound"}  # the call it always was
