@@ -14,7 +14,7 @@ from savmarl.policies import fixed_policies
 from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
-from savmarl.vocabulary import BACKENDS, MATCHINGS, PATIENCES
+from savmarl.vocabulary import BACKENDS, MATCHINGS, PATIENCES, PROTOCOL_NAMES
 
 if TYPE_CHECKING:  # the runs and settings load the envs (numba): imported where they are used
     from savmarl.envs.core import EnvConfig
@@ -91,7 +91,7 @@ class ExperimentArgs:
     a vehicle of the client's zone (zone)."""
     patience: str | None = field(default=None, metadata={"choices": PATIENCES})
     """How long a client waits: up to the scenario's limit (scenario), or one step (step)."""
-    protocol: str | None = field(default=None, metadata={"metavar": "NAME"})
+    protocol: str | None = field(default=None, metadata={"choices": PROTOCOL_NAMES})
     """A benchmark's protocol preset for every run (rl4amod: the city's start hour and step,
     20-step episodes, zone matching, one-step patience, the profit reward); an env option
     given against it (by the options above, --config or --set) is an error."""

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from savmarl.scenario import list_scenarios
-from savmarl.vocabulary import MATCHINGS, PATIENCES
+from savmarl.vocabulary import MATCHINGS, PATIENCES, PROTOCOL_NAMES
 
 
 class Parser(argparse.ArgumentParser):
@@ -338,11 +338,9 @@ def add_step_options(parser: argparse.ArgumentParser, *, protocol: bool = True) 
         help="clients wait up to the scenario's limit (default), or one step",
     )
     if protocol:
-        # the presets' names are the envs' registry (savmarl.envs.protocols), checked when the
-        # run builds its env: listing them here would load the envs for --help
         parser.add_argument(
             "--protocol",
-            metavar="NAME",
+            choices=PROTOCOL_NAMES,
             help="a benchmark's protocol preset: rl4amod sets the city's start hour and step, "
             "20-step episodes, zone matching, one-step patience and the profit reward "
             "(an option above given against it is an error)",
