@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from savmarl.csv_records import read_records
+from savmarl.envs.core import EnvConfig
 from savmarl.experiments.runs import EVALUATION, WEEKS, Arm, read_done
 from savmarl.io import write_csv_atomic
 from savmarl.policies.records import EVAL_COLUMNS as RECORD_EVAL_COLUMNS
@@ -115,15 +116,12 @@ def has_fare_columns(path: str | os.PathLike) -> bool:
     return any(name in FARE_KPIS for name in header)
 
 
-def episode_days(env: Any) -> float:
+def episode_days(env: EnvConfig) -> float:
     """Days an episode (a run's "week") of the env ``env`` spans: 7 for a week of hourly
     steps, ``episode_steps`` steps of ``step_minutes`` where set."""
-    from savmarl.policies.base import episode_length
-
-    minutes = getattr(env, "step_minutes", 60)
-    if getattr(env, "episode_steps", None) is None and minutes == 60:
+    if env.episode_steps is None and env.step_minutes == 60:
         return HOURS_PER_WEEK / 24  # the study's week, as it always was computed
-    return episode_length(env) * minutes / (60 * 24)
+    return env.steps_per_episode * env.step_minutes / (60 * 24)
 
 
 def collect(

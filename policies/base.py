@@ -56,12 +56,6 @@ def expected_requests(
     return total
 
 
-def episode_length(config: Any) -> int:
-    """Decision steps per episode of an env config: its ``episode_steps`` where set, else its
-    ``episode_hours`` in steps of its ``step_minutes`` (the hours themselves at 60)."""
-    return int(config.steps_per_episode)
-
-
 @dataclass(frozen=True, eq=False)
 class PolicyContext:
     """What a policy may know before the first step: the scenario, the action table and the

@@ -10,7 +10,6 @@ from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.envs.planner import stay_actions
 from savmarl.errors import ConfigError
 from savmarl.policies.algorithms import algorithm, check_supported
-from savmarl.policies.base import episode_length
 from savmarl.policies.config import LearnerConfig, check_network_size
 from savmarl.policies.learning import Learner
 from savmarl.policies.settings import LEARNING_ENV
@@ -91,5 +90,5 @@ def learner_for_env(
         stay_actions(core.table), decision=fleet_env.config.decision, scenario=core.scenario,
     )  # fmt: skip
     # an episode ("week") of the env's steps: exploration schedules span the run's steps
-    learner.episode_steps = episode_length(fleet_env.config)
+    learner.episode_steps = fleet_env.config.steps_per_episode
     return learner

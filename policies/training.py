@@ -13,7 +13,6 @@ import numpy as np
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
 from savmarl.policies.algorithms import ALGORITHMS
-from savmarl.policies.base import episode_length
 from savmarl.policies.checkpoint import (
     check_compatible,
     load_checkpoint,
@@ -108,7 +107,7 @@ def train(
     fleet_env = make_env(scenario, config, env)
     view = _PlannerView(fleet_env)
     learner = learner_for_env(fleet_env, config)
-    warn_if_never_updates(config, episode_length(fleet_env.config))
+    warn_if_never_updates(config, fleet_env.config.steps_per_episode)
     meta = run_meta(scenario, fleet_env.config)
     fares = has_fares(scenario)  # the records carry revenue and profit only with fares
     records: list[WeekRecord] = []

@@ -19,7 +19,13 @@ from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
 from savmarl.experiments.backends import run_specs
 from savmarl.experiments.headline import BEST_BASELINE, evaluation_table
-from savmarl.experiments.results import COLUMNS, EvaluationRow, Evaluations, collect_evaluations
+from savmarl.experiments.results import (
+    COLUMNS,
+    EvaluationRow,
+    Evaluations,
+    collect_evaluations,
+    written,
+)
 from savmarl.experiments.runs import Arm, RunSpec, execute
 from savmarl.experiments.stats import best_of, estimate, improvement, t_quantile
 from savmarl.policies.config import LearnerConfig
@@ -56,7 +62,7 @@ def temporary_files(folder: Path) -> list[Path]:
 def check_outputs(out: Path, runs: int, weeks: int, figures: tuple[str, ...]) -> dict:
     """The files every experiment writes, and their shapes."""
     rows = read_csv(out / "results.csv")
-    assert list(rows[0]) == COLUMNS
+    assert list(rows[0]) == written(COLUMNS, fares=False)  # no city here has fares
     assert len(rows) == runs * weeks
     assert len({row["run_id"] for row in rows}) == runs
     assert all(math.isfinite(float(row["reward"])) for row in rows)

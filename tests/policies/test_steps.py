@@ -16,7 +16,7 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.policies import PolicyContext, fixed_policies, make_policy
-from savmarl.policies.base import episode_length, expected_requests, step_clock, steps_in_hours
+from savmarl.policies.base import expected_requests, step_clock, steps_in_hours
 from savmarl.policies.rebalancing import LookaheadPolicy, ParkingLPPolicy
 from savmarl.sim import summarize
 from tests.cities import line_city
@@ -159,13 +159,6 @@ def test_the_clock_of_a_step_comes_from_the_info():
     # a policy built for hourly steps in an env of 15-minute steps
     with pytest.raises(ConfigError, match="step_minutes"):
         step_clock({"hour_of_week": 5, "minute_of_hour": 45}, 60)
-
-
-def test_an_episode_counts_its_steps():
-    assert episode_length(EnvConfig()) == 168
-    assert episode_length(EnvConfig(step_minutes=5)) == 168 * 12
-    assert episode_length(EnvConfig(step_minutes=3, episode_steps=20)) == 20
-    assert episode_length(EnvConfig(episode_hours=24, step_minutes=30)) == 48
 
 
 @pytest.mark.parametrize("name", ["lp", "lp_surplus", "imbalance", "lp_parking", "mpc"])
