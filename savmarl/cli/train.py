@@ -190,17 +190,21 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
     reported = result.reported_evaluation()
     if log is not None:
         log.close(sum(r.total_cost for r in reported) / len(reported) if reported else None)
+    # a "week" is one episode: a week of steps, or episode_steps of them
+    per = "a week" if env.episode_steps is None else f"an episode of {env.episode_steps} steps"
     if reported:  # the headline is the greedy evaluation, dollars first
         cost = sum(r.total_cost for r in reported) / len(reported)
         paper = sum(r.paper_reward for r in reported) / len(reported)
+        profit = sum(r.profit for r in reported) / len(reported)
         chosen = (
             "" if result.selected_week is None
             else f" of the network after week {result.selected_week}, chosen on "
             f"{config.validation_weeks} validation weeks"
         )  # fmt: skip
+        earned = f", profit ${profit:,.0f}" if fares else ""  # revenue less costs, with fares
         headline = (
-            f"greedy evaluation{chosen} on {len(reported)} weeks: cost ${cost:,.0f} a week, "
-            f"study reward {paper:.2f}"
+            f"greedy evaluation{chosen} on {len(reported)} weeks: cost ${cost:,.0f} {per}"
+            f"{earned}, study reward {paper:.2f}"
         )
     else:
         last = result.weeks[-1]

@@ -119,6 +119,8 @@ def test_train_takes_the_step_options(tmp_path, capsys):
         "--set", "learner.learning_starts=1", "--episode-steps", 6,
     ]  # fmt: skip
     assert in_process(*run, "--step-minutes", 20) == 0, capsys.readouterr().err
+    assert "cost $" in (said := capsys.readouterr().out) and " an episode of 6 steps, " in said
+    assert "profit" not in said  # tiny3 has no fares
     config = json.loads((out / "config.json").read_text())
     assert config["env"]["step_minutes"] == 20 and config["env"]["episode_steps"] == 6
     with open(out / "weeks.csv", newline="") as handle:
@@ -129,6 +131,21 @@ def test_train_takes_the_step_options(tmp_path, capsys):
     assert "env.step_minutes (resuming" in one_line_error(capsys, "train")
     assert in_process(*run, "--step-minutes", 20, "--episode-steps", 7) == 2
     assert "env.episode_steps (resuming" in one_line_error(capsys, "train")
+
+
+def test_train_on_a_city_with_fares_reports_its_profit(tmp_path, capsys):
+    out = tmp_path / "brooklyn"
+    code = in_process(
+        "train", "ppo", "--scenario", "nyc_brooklyn", "--protocol", "rl4amod", "--weeks", 1,
+        "--set", "learner.eval_weeks=1", "--out", out, "--quiet", "--no-tensorboard",
+    )  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    said = capsys.readouterr().out
+    assert " an episode of 20 steps, profit $" in said
+    rows = list(csv.DictReader(open(out / "evaluation.csv", newline="")))
+    assert float(rows[0]["revenue"]) > 0 and float(rows[0]["profit"]) == pytest.approx(
+        float(rows[0]["reward"])
+    )
 
 
 def test_train_under_the_protocol_learns_the_profit(monkeypatch):
