@@ -10,6 +10,7 @@ interval over all seeds, with each method's improvement over imbalance.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -109,13 +110,16 @@ def build_arms(args: Args) -> list[Arm]:
 
 def main(args: Args) -> Path:
     """Run experiment 2 into ``args.out`` and return the path of its report."""
+    from savmarl.experiments.flowmaps import report_maps
     from savmarl.experiments.report import write_report
-    from savmarl.experiments.results import Results
+    from savmarl.experiments.results import Evaluations, Results
 
     out = prepare(args)
     arms = build_arms(args)
     results = Results.read(run_arms(args, arms, "exp2"))
-    return write_report(report_spec(args, arms), results, out)
+    maps = report_maps(Evaluations.read(out / "evaluation.csv"), arms, args.run_dir, out)
+    spec = dataclasses.replace(report_spec(args, arms), figures=() if maps is None else (maps,))
+    return write_report(spec, results, out)
 
 
 def report_spec(args: Args, arms: list[Arm]) -> ReportSpec:

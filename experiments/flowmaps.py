@@ -74,32 +74,83 @@ class FlowTally:
 def tally_flows(
     scenario: Scenario,
     policy_name: str,
+    config: EnvConfig,
+    seeds: tuple[int, int],
     *,
-    hours: int | None = 168,
-    seed: int = 0,
-    config: EnvConfig | None = None,
-    checkpoint: str | None = None,
+    hours: int | None = None,
+    checkpoint: str | os.PathLike | None = None,
 ) -> FlowTally:
-    """Play ``policy_name`` (a baseline, or a learner with its ``checkpoint``) for ``hours``
-    hours (None: the config's own episode) of seed ``seed`` and tally its flows; the run is
-    the one `savmarl simulate` makes with the same arguments."""
+    """Play ``policy_name`` (a baseline, or a learner with its ``checkpoint``) in the env of
+    ``config`` with the env's and the policy's ``seeds`` for ``hours`` hours (None: the
+    config's own episode) and tally its flows."""
     from savmarl.envs.parallel import FleetPlannerParallelEnv
     from savmarl.envs.planner import action_table
-    from savmarl.envs.rollout import play_episode, policy_env_config, run_seeds
+    from savmarl.envs.rollout import play_episode, policy_env_config
     from savmarl.policies import PolicyContext, make_policy
 
-    base = config or EnvConfig()
-    table = action_table(scenario, base.actions, base.k)
-    policy = make_policy(policy_name, PolicyContext(scenario, table, checkpoint))
-    env = FleetPlannerParallelEnv(scenario, policy_env_config(policy, base, hours))
+    table = action_table(scenario, config.actions, config.k)
+    path = None if checkpoint is None else str(checkpoint)
+    context = PolicyContext(scenario, table, path, step_minutes=config.step_minutes)
+    policy = make_policy(policy_name, context)
+    env = FleetPlannerParallelEnv(scenario, policy_env_config(policy, config, hours))
     tally = FlowTally(scenario.n_zones)
 
     def observe(core: Any) -> None:
         tally.observe(core.sim, core.last_metrics.hour_of_week)
 
-    env_seed, policy_seed = run_seeds(seed)
-    play_episode(env, policy, env_seed, policy_seed, on_step=observe)
+    play_episode(env, policy, *seeds, on_step=observe)
     return tally
+
+
+MAP_FILE = "flow_maps.png"
+"""The report's flow maps, beside its other figures."""
+
+
+def report_maps(
+    evaluations: Any, arms: Sequence[Any], run_dir: str | os.PathLike, out: Path
+) -> tuple[str, str] | None:
+    """Draw the flow maps of a report: ``stay``, the best baseline, ``mpc`` and the best
+    learner, each as its first seed's run played on the first evaluation week (the same
+    clients for all). Returns the figure's ``(caption, file name)``, or None where none of
+    them was evaluated."""
+    from savmarl.experiments.headline import PERFECT_INFORMATION
+    from savmarl.experiments.runs import CHECKPOINT, evaluation_policy_seed
+    from savmarl.policies.seeds import evaluation_seed
+    from savmarl.scenario import load_scenario
+
+    first = {}
+    for arm in arms:  # each label's run of its lowest seed, among those evaluated
+        if arm.label in evaluations.arms and (
+            arm.label not in first or arm.spec.seed < first[arm.label].spec.seed
+        ):
+            first[arm.label] = arm
+    cost = {label: float(evaluations.reported(label).mean()) for label in first}
+    baselines = [label for label, arm in first.items() if arm.spec.kind != "train"]
+    fixed = [label for label in baselines if first[label].spec.method not in PERFECT_INFORMATION]
+    learners = [label for label, arm in first.items() if arm.spec.kind == "train"]
+    chosen = [label for label in baselines if first[label].spec.method == "stay"]
+    chosen += sorted(fixed, key=cost.get)[:1]
+    chosen += [label for label in baselines if first[label].spec.method == "mpc"]
+    chosen += sorted(learners, key=cost.get)[:1]
+    chosen = list(dict.fromkeys(chosen))
+    if not chosen:
+        return None
+    panels = []
+    for label in chosen:
+        spec = first[label].spec
+        scenario = load_scenario(spec.scenario)
+        checkpoint = Path(run_dir) / spec.run_id / CHECKPOINT if spec.kind == "train" else None
+        seeds = (evaluation_seed(0), evaluation_policy_seed(spec.seed, 0))
+        tally = tally_flows(scenario, spec.method, spec.env, seeds, checkpoint=checkpoint)
+        panels.append((f"{label}\nmean ${cost[label]:,.0f}/week over seeds", tally))
+    plot_flow_maps(
+        scenario, panels, out / MAP_FILE,
+        title=f"{scenario.name}, evaluation week 0, each method's first seed",
+    )  # fmt: skip
+    caption = (
+        "flow maps: where " + ", ".join(chosen) + " send their vehicles and where clients wait"
+    )
+    return caption, MAP_FILE
 
 
 def zone_layout(scenario: Scenario) -> np.ndarray:

@@ -165,6 +165,9 @@ class ReportSpec:
     env_note: str = ""
     """The runs' clock and dynamics where they are not the study's hourly weeks (a line of its
     own after the first; `ExperimentArgs.env_note`)."""
+    figures: Sequence[tuple[str, str]] = ()
+    """``(caption, file name)`` of figures the experiment drew itself beside the report (the
+    flow maps), shown after the training figures."""
 
     def format(self, template: str) -> str:
         """A header, key or title with the budget's numbers in it."""
@@ -273,7 +276,7 @@ def write_report(spec: ReportSpec, results: Results, out: Path) -> Path:
 ![training curves](learning_curves.png)
 
 ![component costs](component_costs.png)
-"""
+{"".join(f"{chr(10)}![{caption}]({name}){chr(10)}" for caption, name in spec.figures)}"""
     return write_text_atomic(out / "report.md", report)
 
 

@@ -72,14 +72,14 @@ def test_a_tally_of_another_city_is_refused(tmp_path):
 
 def test_a_played_policy_tallies_the_relocations_its_run_reports():
     from savmarl.envs.planner import action_table
-    from savmarl.envs.rollout import run_policy
+    from savmarl.envs.rollout import run_policy, run_seeds
     from savmarl.experiments.flowmaps import tally_flows
     from savmarl.policies import PolicyContext, make_policy
 
     scenario = get_builtin("atlanta21")
-    stay = tally_flows(scenario, "stay", hours=24, seed=3)
+    stay = tally_flows(scenario, "stay", EnvConfig(), run_seeds(3), hours=24)
     assert stay.relocations.sum() == 0 and stay.steps.sum() == 24
-    moved = tally_flows(scenario, "imbalance", hours=24, seed=3)
+    moved = tally_flows(scenario, "imbalance", EnvConfig(), run_seeds(3), hours=24)
     table = action_table(scenario, "nearest", 4)
     policy = make_policy("imbalance", PolicyContext(scenario, table))
     run = run_policy(scenario, policy, weeks=None, seed=3, config=EnvConfig(episode_hours=24))
