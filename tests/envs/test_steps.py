@@ -176,7 +176,6 @@ def _play(env, seed: int = 0) -> list[dict]:
     return infos
 
 
-@pytest.mark.slow
 def test_a_week_of_five_minute_steps_meets_the_hourly_weeks_clients():
     """The demand does not depend on the step: the same seed gives the same clients, so a
     week at 5 minutes has exactly the hourly week's requests, and, under fixed decisions, about
