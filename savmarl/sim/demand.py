@@ -65,13 +65,35 @@ def split_into_steps(hours: list[Requests], t_start: float, step_minutes: int) -
     ``step_minutes`` (which divides 60); at 60 the hours themselves."""
     if step_minutes == 60:
         return hours
-    per_hour = 60 // step_minutes
-    steps = []
-    for h, requests in enumerate(hours):
-        edges = t_start + 60.0 * h + step_minutes * np.arange(per_hour + 1)
-        bounds = np.searchsorted(requests.time, edges, side="left")
-        steps += [
-            Requests(*(column[a:b] for column in requests))
-            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
-        ]
-    return steps
+    return list(StepBlocks.of(hours, t_start, step_minutes))
+
+
+class StepBlocks:
+    """Consecutive steps' requests held as one time-sorted block and cut on demand: a day of
+    short steps is hundreds of them, most of which a short episode never asks for."""
+
+    def __init__(self, columns: tuple[np.ndarray, ...], bounds: np.ndarray) -> None:
+        self._columns = columns
+        self._bounds = bounds
+
+    @classmethod
+    def of(cls, hours: list[Requests], t_start: float, step_minutes: int) -> StepBlocks:
+        """The steps of ``step_minutes`` that cut ``hours`` of requests from ``t_start``."""
+        columns = tuple(np.concatenate(c) for c in zip(*hours, strict=True)) if hours else ()
+        if not columns:
+            columns = tuple(np.zeros(0, dtype) for dtype in (float, np.int64, np.int64, float))
+        steps = len(hours) * 60 // step_minutes
+        edges = t_start + step_minutes * np.arange(steps + 1, dtype=np.float64)
+        return cls(columns, np.searchsorted(columns[0], edges, side="left"))
+
+    def __len__(self) -> int:
+        return len(self._bounds) - 1
+
+    def __getitem__(self, k: int) -> Requests:
+        if not 0 <= k < len(self):
+            raise IndexError(k)
+        a, b = self._bounds[k], self._bounds[k + 1]
+        return Requests(*(column[a:b] for column in self._columns))
+
+    def __iter__(self):
+        return (self[k] for k in range(len(self)))

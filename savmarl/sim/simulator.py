@@ -4,13 +4,14 @@ under per-zone decisions."""
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
 import numpy as np
 
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario
 from savmarl.sim import metrics as m
-from savmarl.sim.demand import Requests, sample_hours, split_into_steps
+from savmarl.sim.demand import Requests, StepBlocks, sample_hours
 from savmarl.sim.kernel import advance_step
 from savmarl.sim.state import (
     CLIENT_ORIGIN,
@@ -131,7 +132,7 @@ class Simulator:
         """(n, n) relocation legs the last step started from zone i to zone j: its decided
         rebalancing and the freed vehicles routed elsewhere (parking searches excluded)."""
         self.totals = dict.fromkeys(("requests", "served", "abandoned"), 0)
-        self._days: dict[int, list[Requests]] = {}  # drawn day blocks' steps, by episode day
+        self._days: dict[int, Sequence[Requests]] = {}  # drawn days' steps, by episode day
 
     @property
     def n_zones(self) -> int:
@@ -214,7 +215,10 @@ class Simulator:
                 60.0 * start,
                 self.scenario.value_of_time,
             )
-            self._days[day] = split_into_steps(hours, 60.0 * start, self.step_minutes)
+            if self.step_minutes == 60:
+                self._days[day] = hours
+            else:
+                self._days[day] = StepBlocks.of(hours, 60.0 * start, self.step_minutes)
         return [
             self._days[k // per_day][k % per_day]
             for k in range(self.step_index, self.step_index + steps)

@@ -132,11 +132,13 @@ def initial_state(initial_vehicles: np.ndarray, queue_capacity: int = 1024) -> S
     vehicle_int[:, [EMPTY_STAMP, PARKED_STAMP, CLIENT_STAMP]] = -1
     zone_int = np.zeros((n, N_ZONE_INT), np.int64)
     parked = np.full((n, fleet), -1, np.int64)
-    for v, z in enumerate(zone):
-        k = zone_int[z, N_PARKED]
-        parked[z, k] = v
-        vehicle_int[v, LIST_POS] = k
-        zone_int[z, N_PARKED] = k + 1
+    # vehicles are numbered zone by zone: a vehicle's place in its zone's list is its number
+    # less the zone's first
+    first = np.concatenate([[0], np.cumsum(initial_vehicles)[:-1]]).astype(np.int64)
+    position = np.arange(fleet, dtype=np.int64) - first[zone]
+    parked[zone, position] = np.arange(fleet, dtype=np.int64)
+    vehicle_int[:, LIST_POS] = position
+    zone_int[:, N_PARKED] = initial_vehicles
     queue_int = np.zeros((queue_capacity, N_QUEUE_INT), np.int64)
     queue_int[:, Q_STAMP] = -1
     queue_int[:, Q_NEXT] = -1
