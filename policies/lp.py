@@ -198,7 +198,7 @@ class LPPolicy(Policy):
         allowed[np.arange(n), np.arange(n)] = True  # staying is always possible
         scenario = self.context.scenario
         # a relocation is an empty leg: its own times where the scenario has them
-        empty = getattr(scenario, "empty_travel_time_min", None)
+        empty = scenario.empty_travel_time_min
         cost = (scenario.travel_time_min if empty is None else empty)[hour % HOURS_PER_DAY].copy()
         np.fill_diagonal(cost, 0.0)  # staying costs nothing
         flows, unmet = solve_flows(movable, target, cost, allowed)
