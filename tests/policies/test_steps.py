@@ -181,3 +181,25 @@ def test_lp_destination_shares_the_fleet_by_the_steps_need():
     expected = scenario.demand_per_hour[12].sum(axis=1)
     for policy, need in ((hourly, expected + waiting), (fine, expected / 10 + waiting)):
         np.testing.assert_allclose(policy.targets(12, movable, waiting), need * 6 / need.sum())
+
+
+def test_lp_destination_weighs_moves_by_the_empty_legs_times(monkeypatch):
+    import savmarl.policies.lp as lp_module
+
+    scenario = busy_city()
+    empty = np.array(scenario.travel_time_min) * 0.5
+    costs = []
+
+    def solve(supply, target, cost, allowed):
+        costs.append(cost)
+        return np.diag(supply), np.zeros(len(supply))
+
+    monkeypatch.setattr(lp_module, "solve_flows", solve)
+    table = action_table(scenario, "all")
+    info = {"hour_of_week": 30, "zone_movable": [2, 2, 2], "zone_waiting": [0, 1, 0]}
+    mask = np.ones(table.shape, np.int8)
+    for city in (scenario, scenario.replace(empty_travel_time_min=empty)):
+        make_policy("lp_destination", PolicyContext(city, table)).act(None, mask, info)
+    off_diagonal = ~np.eye(3, dtype=bool)
+    np.testing.assert_allclose(costs[0][off_diagonal], scenario.travel_time_min[6][off_diagonal])
+    np.testing.assert_allclose(costs[1][off_diagonal], empty[6][off_diagonal])
