@@ -176,6 +176,21 @@ def add_parser(parent: argparse._SubParsersAction) -> None:
     plot.add_argument("--out", required=True, metavar="FILE", help="PNG file to write")
 
 
+def _check_headroom_takes(run_headroom, options: dict) -> None:
+    """Refuse, in one line, env options the headroom study does not take as keywords."""
+    import inspect
+
+    from savmarl.errors import ConfigError
+
+    parameters = inspect.signature(run_headroom).parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        return
+    names = {p.name for p in parameters}
+    for name, value in options.items():
+        if name not in names:
+            raise ConfigError(name, value, "its default: scenario headroom runs the study's env")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run one ``savmarl scenario`` command."""
     command = args.scenario_command
@@ -206,6 +221,7 @@ def run(args: argparse.Namespace) -> int:
 
         # the env options the command changes (none: the study's hourly weeks, the call it was)
         options = run_env(args, scenario, EnvConfig()).changed()
+        _check_headroom_takes(run_headroom, options)
         report = run_headroom(
             scenario,
             weeks=args.weeks,

@@ -200,3 +200,16 @@ def test_headroom_takes_the_step_options(monkeypatch, capsys):
     seen.clear()
     assert in_process("scenario", "headroom", TINY3, "--seeds", "1") == 0
     assert set(seen) == {"weeks", "seeds", "first_seed", "bound"}  # the call it always was
+
+
+def test_headroom_refuses_in_one_line_an_option_its_study_does_not_take(monkeypatch, capsys):
+    import savmarl.experiments.headroom as headroom
+
+    def run_headroom(scenario, *, weeks=1, seeds=5, first_seed=0, bound=True):
+        return {}
+
+    monkeypatch.setattr(headroom, "run_headroom", run_headroom)
+    monkeypatch.setattr(headroom, "format_headroom", lambda report: "")
+    assert in_process("scenario", "headroom", TINY3, "--patience", "step") == 2
+    assert "patience: got 'step'" in one_line_error(capsys, "scenario")
+    assert in_process("scenario", "headroom", TINY3, "--seeds", "1") == 0
