@@ -42,7 +42,14 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
-from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
+from savmarl.io import (
+    check_regular_file,
+    locked_folder,
+    make_folder,
+    read_json,
+    remove_stale_temporaries,
+    write_json_atomic,
+)
 from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.policies.algorithms import ALGORITHM_NAMES
 from savmarl.scenario import HOURS_PER_WEEK, get_builtin, list_scenarios, load_scenario
@@ -260,7 +267,8 @@ def _cached_digest(path: str, signature: tuple) -> str:
 
 
 def file_sha256(path: str | os.PathLike) -> str:
-    """The hex digest of a file's bytes."""
+    """The hex digest of a plain file's bytes (a FIFO, which would block, is refused)."""
+    check_regular_file(path, "file")
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):
@@ -438,6 +446,6 @@ def read_done(spec: RunSpec, run_dir: str | os.PathLike) -> dict[str, Any]:
     """The ``done.json`` of a complete run."""
     path = Path(run_dir) / spec.run_id / DONE
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return read_json(path, "run record")
     except FileNotFoundError:
         raise SavmarlError(f"run {spec.run_id}: not complete (no {path})") from None

@@ -40,6 +40,7 @@ from savmarl.errors import ConfigError, SavmarlError, error_cause
 from savmarl.experiments.common import scenario_key
 from savmarl.io import (
     atomic_output,
+    bounded_lines,
     check_regular_file,
     locked_folder,
     make_folder,
@@ -548,6 +549,8 @@ def plot_trials(trials: list, optuna, path: Path) -> Path:
 
 
 def read_trials_csv(path: str | os.PathLike) -> list[dict[str, str]]:
-    """The rows of a ``trials.csv``."""
-    with open(path, newline="", encoding="utf-8") as handle:
-        return list(csv.DictReader(handle))
+    """The rows of a ``trials.csv``, read as bounded lines (`savmarl.io.bounded_lines`)."""
+    try:
+        return list(csv.DictReader(bounded_lines(path, "trials")))
+    except csv.Error as error:  # its messages never quote the file
+        raise SavmarlError(f"trials {path}: not a CSV savmarl reads ({error})") from None

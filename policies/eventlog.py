@@ -26,7 +26,6 @@ a log is opened, so nothing of it loads for ``--help`` or a run without logging.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import time
@@ -34,7 +33,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from savmarl.io import write_json_atomic
+from savmarl.errors import SavmarlError
+from savmarl.io import read_json, write_json_atomic
 
 LOGGED = "logged.json"
 """The file, among the event files, that counts the weeks already written."""
@@ -204,8 +204,8 @@ def _logged_weeks(marker: Path) -> int:
     """The weeks ``marker`` counts; 0 if it is missing or unreadable (an edited file): the
     log then repeats weeks rather than stop a training run."""
     try:
-        weeks = json.loads(marker.read_text(encoding="utf-8"))["weeks"]
-    except (OSError, ValueError, KeyError, TypeError):
+        weeks = read_json(marker, "TensorBoard week count")["weeks"]
+    except (OSError, SavmarlError, KeyError, TypeError):
         return 0
     return weeks if isinstance(weeks, int) and weeks >= 0 else 0
 

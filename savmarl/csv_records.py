@@ -16,12 +16,14 @@ import csv
 import dataclasses
 import functools
 import os
+import re
 import types
 import typing
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 from savmarl.errors import SavmarlError
+from savmarl.io import bounded_lines
 
 R = TypeVar("R")
 _PARSERS: dict[type, tuple[Callable[[str], Any], str]] = {
@@ -69,14 +71,25 @@ def _has_default(field: dataclasses.Field) -> bool:
     return field.default is not missing or field.default_factory is not missing
 
 
+_COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+_CELL = re.compile(r"[-+.\w]{0,40}")
+
+
+def _shown(text: str, pattern: re.Pattern[str], what: str) -> str:
+    """``text`` quoted where it could be savmarl's own (a column name, a number or a word);
+    otherwise a description: the file may not be savmarl's (a hard link to someone else's
+    file), and its content stays out of the message."""
+    return repr(text) if pattern.fullmatch(text) else f"a {what} savmarl does not write (not shown)"
+
+
 def check_header(path: str | os.PathLike, header: list[str], record: type) -> None:
     """Every column a field of ``record``, every field without a default a column."""
     columns = _columns(record)
     unknown = [name for name in header if name not in columns]
     if unknown:
         raise CsvRecordError(
-            f"{path}: unknown column {unknown[0]!r}, expected only the fields of "
-            f"{record.__name__} ({', '.join(columns)})"
+            f"{path}: unknown column {_shown(unknown[0], _COLUMN_NAME, 'column name')}, "
+            f"expected only the fields of {record.__name__} ({', '.join(columns)})"
         )
     repeated = [name for name in header if header.count(name) > 1]
     if repeated:
@@ -94,10 +107,15 @@ def read_records(path: str | os.PathLike, record: type[R]) -> list[R]:
     Values are parsed by the fields' types (int, float, str, or one of them | None, where an
     empty cell is None); a float written by savmarl reads back exactly. A field with a default
     whose column the file lacks takes its default.
+
+    The file is read through `savmarl.io.bounded_lines`: a FIFO or device is refused unread,
+    and a line or a file beyond its limit is refused as it is read.
     """
     columns = _columns(record)
-    with open(path, newline="", encoding="utf-8") as handle:
-        reader = csv.reader(handle)
+    lines = bounded_lines(path, f"{record.__name__} records")
+    reader = csv.reader(lines, strict=True)
+    number = 1
+    try:
         header = next(reader, None)
         if header is None:
             raise CsvRecordError(f"{path}: empty, expected a header row of {record.__name__}")
@@ -120,10 +138,16 @@ def read_records(path: str | os.PathLike, record: type[R]) -> list[R]:
                     values[name] = column.parse(text)
                 except ValueError:
                     raise CsvRecordError(
-                        f"{path}, row {number}, column {name!r}: got {text!r}, expected "
-                        f"{column.expected}"
+                        f"{path}, row {number}, column {name!r}: got "
+                        f"{_shown(text, _CELL, 'value')}, expected {column.expected}"
                     ) from None
             records.append(record(**values))
+    except csv.Error as error:  # its messages name the problem, never the text
+        raise CsvRecordError(
+            f"{path}, near row {number}: not a CSV savmarl reads ({error})"
+        ) from None
+    finally:
+        lines.close()
     return records
 
 

@@ -19,6 +19,7 @@ import contextlib
 import csv
 import errno
 import io
+import itertools
 import json
 import os
 import re
@@ -388,3 +389,98 @@ def parse_toml(text: str, what: str) -> dict[str, Any]:
     if table is None or nesting_depth(table) > MAX_NESTING:
         raise SavmarlError(f"{what}: values nested more than {MAX_NESTING} deep")
     return table
+
+
+MAX_LINE_BYTES = 16 * 2**20
+"""A line of a CSV savmarl reads back (a run's records, a study's trials) at most: 16 MiB."""
+
+
+def records_limit() -> int:
+    """The most bytes a CSV of records savmarl reads back may hold: a quarter of the memory
+    budget (its text and the records parsed from it must fit)."""
+    from savmarl.validation import memory_budget
+
+    return memory_budget() // 4
+
+
+def bounded_lines(
+    path: str | os.PathLike,
+    what: str,
+    *,
+    max_line: int = MAX_LINE_BYTES,
+    limit: int | None = None,
+) -> Iterator[str]:
+    """A plain file's lines as text (UTF-8, a BOM dropped), each refused beyond ``max_line``
+    bytes as it is read and the whole beyond ``limit`` bytes (default `records_limit`).
+
+    For `csv.reader`, which would otherwise read a file with no line end into memory whole.
+    Each error is a `SavmarlError` naming ``what``, the path and the line, never its text.
+    """
+    check_regular_file(path, what)
+    with open(path, "rb") as handle:
+        yield from lines_at_most(handle, f"{what} {path}", max_line=max_line, limit=limit)
+
+
+def lines_at_most(
+    handle: Any, what: str, *, max_line: int = MAX_LINE_BYTES, limit: int | None = None
+) -> Iterator[str]:
+    """The lines of an open binary stream (a decompressing one too) as text, as
+    `bounded_lines` gives a file's: no line read past ``max_line`` bytes, nor the stream past
+    ``limit``; ``what`` begins each error's message."""
+    limit = records_limit() if limit is None else limit
+    total = 0
+    for number in itertools.count(1):
+        line = handle.readline(max_line + 1)
+        if not line:
+            return
+        if len(line) > max_line:
+            raise SavmarlError(
+                f"{what}: line {number} is longer than {max_line} bytes, the limit for a line"
+            )
+        total += len(line)
+        if total > limit:
+            raise SavmarlError(
+                f"{what}: larger than {limit} bytes, the limit for such a file (a quarter of "
+                f"the memory budget, {_budget_variable()})"
+            )
+        try:
+            text = line.decode("utf-8-sig" if number == 1 else "utf-8")
+        except UnicodeDecodeError as error:
+            raise SavmarlError(
+                f"{what}: line {number} is not UTF-8 text (byte {error.start + 1})"
+            ) from None
+        yield text
+
+
+def _budget_variable() -> str:
+    from savmarl.validation import MEMORY_BUDGET_VARIABLE
+
+    return MEMORY_BUDGET_VARIABLE
+
+
+def parse_json(text: str | bytes, what: str) -> Any:
+    """A JSON text's value, nested at most `MAX_NESTING` deep. Malformed or too deep, it is a
+    `SavmarlError` naming ``what`` and where the text breaks, not quoting it."""
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        value = _TOO_DEEP
+    except UnicodeDecodeError as error:
+        raise SavmarlError(f"{what}: not UTF-8 text (byte {error.start + 1})") from None
+    except json.JSONDecodeError as error:
+        raise SavmarlError(
+            f"{what}: not valid JSON ({error.msg} at line {error.lineno}, column {error.colno})"
+        ) from None
+    if value is _TOO_DEEP or nesting_depth(value) > MAX_NESTING:
+        raise SavmarlError(f"{what}: values nested more than {MAX_NESTING} deep")
+    return value
+
+
+_TOO_DEEP = object()
+
+
+def read_json(path: str | os.PathLike, what: str, limit: int = MAX_TEXT_BYTES) -> Any:
+    """A plain JSON file's value: at most ``limit`` bytes (`read_bounded`), nested at most
+    `MAX_NESTING` deep (`parse_json`); every problem a `SavmarlError` naming ``what`` and
+    the path."""
+    return parse_json(read_bounded(path, what, limit), f"{what} {path}")

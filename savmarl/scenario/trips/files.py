@@ -15,7 +15,7 @@ import gzip
 import io
 import os
 import zlib
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -24,6 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from savmarl.errors import ScenarioError
+from savmarl.io import MAX_LINE_BYTES
 from savmarl.scenario.trips.schema import COLUMN_TYPES, resolve_columns
 
 
@@ -178,12 +179,24 @@ def read_csv_header(path: Path, kind: str) -> list[str]:
     with open_csv(path, kind) as (_, raw):
         text = io.TextIOWrapper(raw, encoding="utf-8-sig", newline="")
         try:
-            header = next(csv.reader(text), None)
+            header = next(csv.reader(_bounded_lines(text, path)), None)
         except (csv.Error, UnicodeDecodeError, EOFError, OSError, zlib.error) as error:
             raise ScenarioError("file", str(error), "readable CSV", source=str(path)) from None
     if header is None:
         raise ScenarioError("header", "an empty file", "a header row", source=str(path))
     return [h.strip() for h in header]
+
+
+def _bounded_lines(text: io.TextIOWrapper, path: Path) -> Iterator[str]:
+    """``text``'s lines, none read past `MAX_LINE_BYTES` characters: a gzip file whose first
+    line expands to a gigabyte is refused at its first 16 MiB, not read whole."""
+    while line := text.readline(MAX_LINE_BYTES + 1):
+        if len(line) > MAX_LINE_BYTES:
+            raise ScenarioError(
+                "header", f"a line over {MAX_LINE_BYTES} characters",
+                f"a header line of at most {MAX_LINE_BYTES} characters", source=str(path),
+            )  # fmt: skip
+        yield line
 
 
 class open_csv:  # lower case: it reads as a function in a with statement
