@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-all test-clients bench bench-import bench-startup lint clean manhattan61
+.PHONY: demo test test-all test-clients test-agilerl bench bench-import bench-startup lint clean manhattan61
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +52,24 @@ test-clients: $(CLIENTS)/torch/.installed $(CLIENTS)/rllib/.installed
 	SAVMARL_REQUIRE_CLIENTS="torchrl benchmarl sb3_contrib stable_baselines3" \
 		$(CLIENTS)/torch/bin/python -m pytest -m clients tests/clients -q
 	SAVMARL_REQUIRE_CLIENTS="ray.rllib" $(CLIENTS)/rllib/bin/python -m pytest -m clients tests/clients -q
+
+# AgileRL pins pettingzoo<1.27, which examples/constraints.txt (pettingzoo 1.27) cannot serve:
+# it gets a venv and constraints of its own (examples/constraints-agilerl.txt).
+AGILERL := $(CLIENTS)/agilerl
+
+$(AGILERL)/.installed: pyproject.toml examples/constraints-agilerl.txt examples/requirements-agilerl.txt
+	rm -rf $(AGILERL)
+	$(PYTHON) -m venv $(AGILERL)
+	$(AGILERL)/bin/python $(CLIENT_PIP) --upgrade pip
+	$(AGILERL)/bin/python $(CLIENT_PIP) torch==2.13.0
+	$(AGILERL)/bin/python $(CLIENT_PIP) -c examples/constraints-agilerl.txt -e . \
+		-r examples/requirements-agilerl.txt
+	touch $@
+
+# AgileRL's MADDPG and IPPO (examples/agilerl_maddpg.py), each for a handful of steps
+test-agilerl: $(AGILERL)/.installed
+	SAVMARL_REQUIRE_CLIENTS="agilerl" $(AGILERL)/bin/python -m pytest -m clients tests/clients -q \
+		-k agilerl
 
 bench: $(STAMP)
 	$(BIN)/savmarl bench

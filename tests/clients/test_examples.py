@@ -17,6 +17,7 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CLIENTS = {
+    "agilerl_maddpg.py": "agilerl",
     "torchrl_mappo.py": "torchrl",
     "benchmarl_task.py": "benchmarl",
     "rllib_ppo.py": "ray.rllib",
