@@ -1,17 +1,17 @@
-"""AgileRL's MADDPG and IPPO on the zones as agents, masked, with AgileRL's own training loops.
+"""AgileRL's MADDPG, MATD3 and IPPO on the zones as agents, masked, with AgileRL's own loops.
 
 AgileRL reads action masks from ``info["action_mask"]`` and refuses them in the observation,
 so the env needs ``mask_mode="info"``. Its IPPO stacks the zones' masks after ``None in
 masks``, which fails on numpy arrays ("The truth value of an array ... is ambiguous"): the
-small wrapper below hands it the masks as lists of ints. MADDPG takes the numpy masks as they
-are. AgileRL sums the agents' rewards into its score (``sum_scores=True``): every zone gets
-the same shared reward, so its score is the env's reward times the number of zones, 21 on
-atlanta21.
+small wrapper below hands it the masks as lists of ints. MADDPG and MATD3 take the numpy
+masks as they are. AgileRL sums the agents' rewards into its score (``sum_scores=True``):
+every zone gets the same shared reward, so its score is the env's reward times the number of
+zones, 21 on atlanta21.
 
 AgileRL pins pettingzoo<1.27: it needs an environment of its own (``make test-agilerl``).
 
-    python examples/agilerl_maddpg.py                     # MADDPG, then IPPO, a few hundred steps
-    python examples/agilerl_maddpg.py --algorithm ippo    # one of them
+    python examples/agilerl_maddpg.py                     # MADDPG, then IPPO: 336 steps each
+    python examples/agilerl_maddpg.py --algorithm matd3   # one of them (repeatable)
     python examples/agilerl_maddpg.py --quick             # a handful of steps (the clients test)
 """
 
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from agilerl.algorithms import IPPO, MADDPG
+from agilerl.algorithms import IPPO, MADDPG, MATD3
 from agilerl.components.replay_buffer import ReplayBuffer
 from agilerl.training.train_multi_agent_off_policy import train_multi_agent_off_policy
 from agilerl.training.train_multi_agent_on_policy import train_multi_agent_on_policy
@@ -81,18 +81,19 @@ def trained(agent: Any, before: torch.Tensor) -> tuple[int, float]:
     return int(agent.steps), moved
 
 
-def train_maddpg(steps: int, hours: int) -> tuple[int, float]:
+def train_off_policy(algorithm: type, steps: int, hours: int) -> tuple[int, float]:
+    """MADDPG or MATD3, unmodified: AgileRL's loop, the env's numpy masks in the infos."""
     env = make_env(hours)
     env.reset(seed=0)
     observations, actions, agents = spaces_of(env)
-    agent = MADDPG(
+    agent = algorithm(
         observations, actions, agent_ids=agents, batch_size=16, learn_step=4,
         net_config={"encoder_config": {"hidden_size": [64]}}, device="cpu",
     )  # fmt: skip
     memory = ReplayBuffer(max_size=10_000, device="cpu")
     before = weights(agent)
     train_multi_agent_off_policy(
-        env, "savmarl-atlanta21", "MADDPG", [agent], memory, max_steps=steps,
+        env, "savmarl-atlanta21", algorithm.__name__, [agent], memory, max_steps=steps,
         evo_steps=steps, eval_steps=hours, eval_loop=1, verbose=False,
     )  # fmt: skip
     return trained(agent, before)
@@ -114,7 +115,11 @@ def train_ippo(steps: int, hours: int) -> tuple[int, float]:
     return trained(agent, before)
 
 
-TRAINERS = {"maddpg": train_maddpg, "ippo": train_ippo}
+TRAINERS = {
+    "maddpg": lambda steps, hours: train_off_policy(MADDPG, steps, hours),
+    "matd3": lambda steps, hours: train_off_policy(MATD3, steps, hours),
+    "ippo": train_ippo,
+}
 
 
 def main() -> None:
