@@ -14,9 +14,14 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# a quick exp2 (imbalance, LP and stay against the learners); it prints where its report is
+# a quick exp2 (imbalance, LP and stay against the learners); it prints where its report is,
+# then what a 2-week budget shows
 demo: $(STAMP)
 	$(BIN)/savmarl experiment exp2 --quick --scenario atlanta21 --out runs/demo
+	@echo "make demo: the pipeline end to end at a smoke-test budget, not a result. With 2 training"
+	@echo "weeks, DQN and DDQN never reach learning_starts and act as their untrained networks do,"
+	@echo "which is stay's row; REINFORCE's 2 weeks leave it worse than stay. The study's budgets:"
+	@echo "docs/experiments/"
 
 # both cores (pytest-xdist), and the 15 slowest tests printed at the end
 test: $(STAMP)

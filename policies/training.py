@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 import os
+import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -12,6 +14,7 @@ import numpy as np
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
+from savmarl.io import append_line
 from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.policies.checkpoint import (
     check_compatible,
@@ -91,12 +94,15 @@ def train(
     checkpoint: str | os.PathLike | None = None,
     on_week: Callable[[WeekRecord], None] | None = None,
     log: TrainingLog | None = None,
+    progress: str | os.PathLike | None = None,
 ) -> TrainResult:
     """Train for ``config.weeks`` weeks on the env ``env``; resume from ``checkpoint`` if it
     exists.
 
     ``log`` (a `TrainingLog`) is given each week's record and its learner's counters after
     the week's checkpoint: it reads what training computed and changes nothing of it.
+    ``progress`` is a text file that gets one line a week, appended (`progress_line`), for
+    people following the run with ``tail -f``; a resumed run says so there first.
 
     The checkpoint is rewritten atomically after every week, so an interrupted run resumes
     from its last completed week and ends with exactly the numbers of an uninterrupted one.
@@ -127,6 +133,9 @@ def train(
     testing = [evaluation_seed(index) for index in range(config.eval_weeks)]
     if log is not None:
         log.catch_up(records, evaluations, validations, learner.steps)
+    started = time.perf_counter()
+    if progress is not None and records and len(records) < config.weeks:
+        append_line(progress, f"resumed after week {len(records)} of {config.weeks}")
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
         hours: list[HourMetrics] = []
@@ -166,10 +175,26 @@ def train(
                 [r for r in evaluations if r.after_week == after],
                 [r for r in validations if r.after_week == after],
             )
+        if progress is not None:
+            append_line(progress, progress_line(record, config, learner, started))
         if on_week is not None:
             on_week(record)
     chosen = None if selected is None else selected["after_week"]
     return TrainResult(config, records, path, evaluations, validations, chosen)
+
+
+def progress_line(record: WeekRecord, config: LearnerConfig, learner: Any, started: float) -> str:
+    """A week's line of the progress log: its dollars first, the service, DQN's epsilon, the
+    loss and the updates so far, and the seconds since this process began training."""
+    updates = getattr(learner, "updates", None)
+    loss = "no update yet" if updates == 0 else f"{record.loss:.4g}"
+    return (
+        f"week {record.week + 1}/{config.weeks}  cost ${record.total_cost:,.0f}  "
+        f"study reward {record.paper_reward:.2f}  served {record.served}/{record.requests}  "
+        f"mean wait {record.mean_wait_min:.1f} min  "
+        + (f"epsilon {record.epsilon:.3g}  " if math.isfinite(record.epsilon) else "")
+        + f"loss {loss}  updates {updates}  {time.perf_counter() - started:.1f} s"
+    )
 
 
 def evaluate_learner(

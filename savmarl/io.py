@@ -279,6 +279,14 @@ def locked_folder(
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
+def append_line(path: str | os.PathLike, line: str) -> None:
+    """Add one line to the end of a text file, at once: an append-only log for people who
+    follow a run (``tail -f``), where the atomic writes replace a file whole. A line is whole
+    or absent in the file as long as it is under the system's pipe size (4 KiB)."""
+    with open(path, "a", encoding="utf-8") as handle:
+        handle.write(line.rstrip("\n") + "\n")  # closing flushes it to the system
+
+
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
     """Write ``data`` (text as UTF-8) to ``path`` atomically."""
     with atomic_output(path) as temporary:

@@ -31,6 +31,8 @@ if TYPE_CHECKING:  # the envs load numba's kernels: imported when training start
     from savmarl.policies.config import LearnerConfig
 
 
+PROGRESS = "progress.log"
+"""The run's append-only log in --out: one line a week, for ``tail -f``."""
 LABELS = [entry.label for entry in ALGORITHMS.values()]
 """The learners ``savmarl train`` trains, by their labels."""
 
@@ -44,7 +46,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         "when the same command runs again), weeks.csv (training weeks), evaluation.csv (the "
         "greedy policy on the fixed evaluation weeks, every eval_every weeks and at the end), "
         "validation.csv (with learner.validation_weeks: the weeks the reported network is "
-        "chosen on), config.json and tb/ (TensorBoard event files: tensorboard --logdir OUT). "
+        "chosen on), config.json, progress.log (one line a week, appended: tail -f it) and tb/ "
+        "(TensorBoard event files: tensorboard --logdir OUT). "
         "The empty .lock file stays: it is the folder's lock, held only while a run is in it.",
     )
     train.add_argument("algorithm", choices=ALGORITHM_NAMES)
@@ -168,7 +171,10 @@ def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path
 
     log = open_log(out / "tb", scenario, config, env) if args.tensorboard else None
     try:
-        result = train(scenario, config, env=env, checkpoint=checkpoint, on_week=on_week, log=log)
+        result = train(
+            scenario, config, env=env, checkpoint=checkpoint, on_week=on_week, log=log,
+            progress=out / PROGRESS,
+        )  # fmt: skip
     except BaseException:
         if log is not None:  # the weeks logged stay readable; a rerun appends after them
             log.close()
