@@ -29,6 +29,10 @@ def read_text(path: Path, what: str, limit: int | None = None) -> str:
     """A text file's contents (UTF-8, with or without a BOM; ``.gz`` files decompressed), at
     most ``limit`` bytes decompressed (default `text_limit`): a gzip bomb is refused as its
     output passes the limit, not after."""
+    why = (
+        "a quarter of the memory budget, SAVMARL_MEMORY_BUDGET" if limit is None
+        else "the limit for such a file"
+    )  # fmt: skip
     limit = text_limit() if limit is None else limit
     if not path.is_file():
         raise ScenarioError("file", str(path), f"the {what} file {path.name}", source=str(path))
@@ -43,8 +47,7 @@ def read_text(path: Path, what: str, limit: int | None = None) -> str:
         if len(data) > limit:
             raise ScenarioError(
                 "file", f"over {limit} bytes{' decompressed' if path.suffix == '.gz' else ''}",
-                f"a {what} file of at most {limit} bytes (a quarter of the memory budget, "
-                "SAVMARL_MEMORY_BUDGET)", source=str(path),
+                f"a {what} file of at most {limit} bytes ({why})", source=str(path),
             )  # fmt: skip
         return data.decode("utf-8-sig")  # spreadsheets often write a BOM
     except UnicodeDecodeError as error:
