@@ -125,3 +125,14 @@ def test_the_envconfig_snippet_runs_on_its_own():
     namespace: dict = {}
     exec(compile(snippet, str(DOC), "exec"), namespace)  # a fresh namespace: no imports given
     assert namespace["env"].config.reward == "total_cost"
+
+
+def test_the_learning_env_snippet_runs_on_its_own():
+    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)
+    snippet = next(block for block in blocks if "config=LEARNING_ENV" in block)
+    namespace: dict = {}
+    exec(compile(snippet, str(DOC), "exec"), namespace)
+    config = namespace["env"].config
+    assert (config.observation, config.reward, config.mask_mode) == (
+        "extended", "cost_per_vehicle", "info",
+    )  # fmt: skip
