@@ -223,6 +223,8 @@ COMMANDS: dict[str, Callable[[Path, Path], list[object]]] = {
     "fleet-size": fleet_size_checkpoint_args,
 }
 PREFIX = {"simulate": "simulate", "fleet-size": "experiment"}
+FIFO_REFUSAL = {"simulate": "not a regular file", "fleet-size": "an existing checkpoint file"}
+"""What each command says of a FIFO: fleet-size checks its option before the checkpoint's reader."""
 
 
 @pytest.mark.parametrize("command", COMMANDS)
@@ -231,7 +233,7 @@ def test_a_fifo_checkpoint_is_refused_without_blocking(command, trained, tmp_pat
     make_fifo(fifo)
     assert in_process(*COMMANDS[command](trained, fifo)) == 2
     line = one_line_error(capsys, PREFIX[command])
-    assert "ckpt.pt" in line
+    assert FIFO_REFUSAL[command] in line
 
 
 def deflated_zeros(blocks: int) -> tuple[bytes, int]:
