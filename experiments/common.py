@@ -14,7 +14,7 @@ from savmarl.policies import fixed_policies
 from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.scenario import list_scenarios
 from savmarl.validation import check_choice, check_integer
-from savmarl.vocabulary import BACKENDS
+from savmarl.vocabulary import BACKENDS, MATCHINGS, PATIENCES
 
 if TYPE_CHECKING:  # the runs and settings load the envs (numba): imported where they are used
     from savmarl.envs.core import EnvConfig
@@ -29,6 +29,8 @@ NAMES = {**{name: entry.label for name, entry in ALGORITHMS.items()}, "lp": "LP"
 """Display names: every learner's label (`savmarl.policies.algorithms`), and the LP's; a
 policy not listed is shown by its registered name."""
 ACTION_NAMES = {"all": "all zones", "nearest": "{k} nearest"}
+STEP_FIELDS = ("step_minutes", "episode_steps", "matching", "patience")
+"""The env options an experiment takes as its own options, by their `EnvConfig` names."""
 QUICK_BUDGET = {"weeks": 2, "seeds": 2}
 """``--quick``: the smallest budgets that still give every table (best of 2 needs 2 seeds)."""
 EXPERIMENT_OWNED = {
@@ -80,6 +82,19 @@ class ExperimentArgs:
     tuned: bool = False
     """Each learner starts from the tuned settings shipped for its algorithm on this scenario
     (SCENARIO-ALGORITHM, docs/learners.md), under --config and --set."""
+    step_minutes: int | None = field(default=None, metadata={"metavar": "MIN"})
+    """Minutes per decision step of every run, a divisor of 60 (none: 60, the study's hours)."""
+    episode_steps: int | None = None
+    """Decision steps per episode; a run's "week" is then one episode of this many steps."""
+    matching: str | None = field(default=None, metadata={"choices": MATCHINGS})
+    """Who serves a client: the nearest vehicle within the pick-up radius (radius), or only
+    a vehicle of the client's zone (zone)."""
+    patience: str | None = field(default=None, metadata={"choices": PATIENCES})
+    """How long a client waits: up to the scenario's limit (scenario), or one step (step)."""
+    protocol: str | None = field(default=None, metadata={"metavar": "NAME"})
+    """A benchmark's protocol preset for every run (rl4amod: the city's start hour and step,
+    20-step episodes, zone matching, one-step patience, the profit reward); an env option
+    given against it (by the options above, --config or --set) is an error."""
 
     def __post_init__(self) -> None:
         from savmarl.experiments.runs import SPEC_OWNED
@@ -105,6 +120,37 @@ class ExperimentArgs:
             if name in settings.env_values():
                 value = settings.env_values()[name]
                 raise ConfigError(f"env.{name}", value, EXPERIMENT_OWNED[name])
+        if self.protocol is not None or self.step_options():
+            self.learning_env()  # the env's own checks, before any run
+
+    def step_options(self) -> dict[str, Any]:
+        """The env options of `STEP_FIELDS` given (none: every run's env is the study's)."""
+        values = {name: getattr(self, name) for name in STEP_FIELDS}
+        return {name: value for name, value in values.items() if value is not None}
+
+    def env_budget(self) -> dict[str, Any]:
+        """The runs' env options that are not the study's hourly week (their step, episode,
+        matching, patience and reward), for a report's budget; none at the defaults."""
+        if self.protocol is None and not self.step_options():
+            return {}
+        env = self.baseline_env()
+        shown = (*STEP_FIELDS, "reward", "start_hour")
+        changed = {name: value for name, value in env.changed().items() if name in shown}
+        return {**({"protocol": self.protocol} if self.protocol else {}), **changed}
+
+    def env_note(self) -> str:
+        """`env_budget` as the report's line (empty at the defaults)."""
+        budget = self.env_budget()
+        if not budget:
+            return ""
+        env = self.baseline_env()
+        parts = [f"decision steps of {env.step_minutes} minutes"]
+        if env.episode_steps is not None:
+            parts.append(f'a "week" is one episode of {env.episode_steps} steps')
+        parts += [f"{name} {budget[name]}" for name in ("matching", "patience") if name in budget]
+        parts.append(f"reward {env.reward}")
+        head = f"Protocol {self.protocol}: " if self.protocol else "Env: "
+        return head + "; ".join(parts) + "."
 
     @functools.cached_property
     def settings(self) -> Settings:
@@ -123,9 +169,15 @@ class ExperimentArgs:
     def learning_env(self, algorithm: str | None = None, **options: Any) -> EnvConfig:
         """The env of ``algorithm``'s training runs: `LEARNING_ENV`, the settings, then the
         experiment's own ``options`` (its action space)."""
-        from savmarl.policies.settings import LEARNING_ENV
+        from savmarl.policies.settings import LEARNING_ENV, protocol_env
 
-        return self.settings_for(algorithm).env_config(LEARNING_ENV).replace(**options)
+        explicit = {**self.settings_for(algorithm).env_values(), **self.step_options(), **options}
+        scenario = None
+        if self.protocol is not None:
+            from savmarl.scenario import load_scenario
+
+            scenario = load_scenario(self.scenario)
+        return protocol_env(self.protocol, scenario, LEARNING_ENV, explicit)
 
     def baseline_env(self, **options: Any) -> EnvConfig:
         """The env of the baseline runs: the training runs' (the baselines read the study's
