@@ -21,7 +21,7 @@ import numpy as np
 
 from savmarl.csv_records import read_records
 from savmarl.experiments.runs import EVALUATION, WEEKS, Arm, read_done
-from savmarl.io import write_csv_atomic
+from savmarl.io import bounded_lines, write_csv_atomic
 from savmarl.policies.records import EVAL_COLUMNS as RECORD_EVAL_COLUMNS
 from savmarl.policies.records import (
     FARE_KPIS,
@@ -110,8 +110,11 @@ def written(columns: Sequence[str], fares: bool) -> list[str]:
 
 def has_fare_columns(path: str | os.PathLike) -> bool:
     """Whether the CSV at ``path`` holds the revenue and profit columns (`FARE_KPIS`)."""
-    with open(path, newline="", encoding="utf-8") as handle:
-        header = next(csv.reader(handle), [])
+    lines = bounded_lines(path, "records")  # a plain file, its header at most 16 MiB
+    try:
+        header = next(csv.reader(lines), [])
+    finally:
+        lines.close()
     return any(name in FARE_KPIS for name in header)
 
 
