@@ -109,9 +109,7 @@ def play(scenario: Any, policy_name: str, config: Any, seed: int) -> dict[str, f
     from savmarl.policies import PolicyContext, make_policy
 
     table = action_table(scenario, config.actions, config.k)
-    context = PolicyContext(
-        scenario, table, step_minutes=config.step_minutes, reward=config.reward
-    )
+    context = PolicyContext(scenario, table, step_minutes=config.step_minutes, reward=config.reward)
     run = run_policy(scenario, make_policy(policy_name, context), weeks=None, seed=seed,
                      config=config)  # fmt: skip
     summary = run.summary
@@ -194,9 +192,7 @@ def _maps(args: Args, out: Path) -> str | None:
     scenario = get_builtin(MAP_CITY)
     config = protocol_config(scenario, "zone")
     shown = [p for p in ("stay", "equal_distribution", "flow_oracle") if p in args.policies]
-    panels = [
-        (p, tally_flows(scenario, p, config, run_seeds(args.first_seed))) for p in shown
-    ]
+    panels = [(p, tally_flows(scenario, p, config, run_seeds(args.first_seed))) for p in shown]
     name = "flow_maps.png"
     plot_flow_maps(
         scenario, panels, out / name,
@@ -224,9 +220,7 @@ def _report(args: Args, summary: dict, figure: str | None) -> str:
                 + [_cell(cell["share_pct"][p]) for p in others]
                 + (["", ""] if upstream is None else [str(upstream[0]), str(upstream[1])])
             )
-        sections.append(
-            f"## {matching} matching\n\n{markdown_table(header, rows, left=2)}\n"
-        )
+        sections.append(f"## {matching} matching\n\n{markdown_table(header, rows, left=2)}\n")
     seeds = f"seeds {args.first_seed}-{args.first_seed + args.seeds - 1}"
     text = f"""# RL4AMOD's cities: the baselines as a share of the oracle's profit
 

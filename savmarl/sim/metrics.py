@@ -423,9 +423,10 @@ def hour_metrics(
 ) -> HourMetrics:
     """Build `HourMetrics` from the kernel's output vector."""
     values: dict[str, Any] = {"hour": hour, "hour_of_week": hour_of_week}
+    row = out.tolist()  # Python floats: the same values, read far faster than numpy scalars
     for name, kind, slot, derive in _HOUR_READERS:
         values[name] = kind(
-            out[slot] if derive is None else derive(out, fleet_size, energy_cost_per_km)
+            row[slot] if derive is None else derive(row, fleet_size, energy_cost_per_km)
         )
     return HourMetrics(**values)
 

@@ -189,6 +189,10 @@ class Simulator:
         then split into steps by their times, so which clients arrive depends only on the seed,
         whatever the step length.
         """
+        per_day = HOURS_PER_DAY * self._steps_per_hour
+        day = self._days.get(self.step_index // per_day)
+        if day is not None:  # drawn already: the common case, kept cheap at short steps
+            return day[self.step_index % per_day]
         return self.upcoming_requests(1)[0]
 
     def upcoming_requests(self, steps: int) -> list[Requests]:
@@ -331,10 +335,10 @@ class Simulator:
         if route.shape == (n,):
             if not np.issubdtype(route.dtype, np.integer):
                 raise ConfigError("route", route, f"{n} integer zone indices")
-            bad = np.flatnonzero((route < 0) | (route >= n))
-            if bad.size:
+            if route.min() < 0 or route.max() >= n:  # one pass each; the first bad one named
+                bad = np.flatnonzero((route < 0) | (route >= n))
                 raise ConfigError(f"route[{bad[0]}]", int(route[bad[0]]), f"a zone in 0..{n - 1}")
-            return route.astype(np.int64), self._no_cdf
+            return np.ascontiguousarray(route, dtype=np.int64), self._no_cdf
         if route.shape != (n, n) or not np.issubdtype(route.dtype, np.floating):
             raise ConfigError(
                 "route", route, f"{n} destination zones, or an ({n}, {n}) matrix of probabilities"
