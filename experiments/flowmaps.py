@@ -84,14 +84,10 @@ def tally_flows(
     ``config`` with the env's and the policy's ``seeds`` for ``hours`` hours (None: the
     config's own episode) and tally its flows."""
     from savmarl.envs.parallel import FleetPlannerParallelEnv
-    from savmarl.envs.planner import action_table
     from savmarl.envs.rollout import play_episode, policy_env_config
     from savmarl.policies import PolicyContext, make_policy
 
-    table = action_table(scenario, config.actions, config.k)
-    path = None if checkpoint is None else str(checkpoint)
-    context = PolicyContext(scenario, table, path, step_minutes=config.step_minutes)
-    policy = make_policy(policy_name, context)
+    policy = make_policy(policy_name, PolicyContext.of_env(scenario, config, checkpoint))
     env = FleetPlannerParallelEnv(scenario, policy_env_config(policy, config, hours))
     tally = FlowTally(scenario.n_zones)
 

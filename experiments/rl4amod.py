@@ -104,12 +104,10 @@ def protocol_config(scenario: Any, matching: str) -> Any:
 
 def play(scenario: Any, policy_name: str, config: Any, seed: int) -> dict[str, float]:
     """One episode of ``policy_name``: its profit and what makes it, per episode."""
-    from savmarl.envs.planner import action_table
     from savmarl.envs.rollout import run_policy
     from savmarl.policies import PolicyContext, make_policy
 
-    table = action_table(scenario, config.actions, config.k)
-    context = PolicyContext(scenario, table, step_minutes=config.step_minutes, reward=config.reward)
+    context = PolicyContext.of_env(scenario, config)
     run = run_policy(scenario, make_policy(policy_name, context), weeks=None, seed=seed,
                      config=config)  # fmt: skip
     summary = run.summary

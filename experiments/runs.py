@@ -39,7 +39,6 @@ import numpy as np
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetPlannerParallelEnv
-from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.io import (
@@ -423,10 +422,9 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
 
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
-    table = action_table(scenario, spec.env.actions, spec.env.k)
     step = spec.env.step_minutes
     fares = has_fares(scenario)
-    context = PolicyContext(scenario, table, spec.checkpoint, step_minutes=step)
+    context = PolicyContext.of_env(scenario, spec.env, spec.checkpoint)
     # an instance, not the class: a learned policy's observation is its checkpoint's
     # the spec's own episode: a week (its episode_hours stay the default), or its episode_steps
     config = policy_env_config(make_policy(spec.method, context), spec.env, None)

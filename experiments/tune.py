@@ -34,7 +34,6 @@ import numpy as np
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetPlannerParallelEnv
-from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError, error_cause
 from savmarl.experiments.common import scenario_key
@@ -200,8 +199,7 @@ def evaluation_cost(
     """
     from savmarl.policies import PolicyContext, make_policy
 
-    table = action_table(scenario, env.actions, env.k)
-    context = PolicyContext(scenario, table, str(checkpoint), step_minutes=env.step_minutes)
+    context = PolicyContext.of_env(scenario, env, checkpoint)
     policy = make_policy(algorithm, context)
     # the env's own episode: a week of its steps, or its episode_steps
     planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, env, None))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -69,9 +70,24 @@ class PolicyContext:
     step_minutes: int = MINUTES_PER_HOUR
     """Minutes per decision step, the env's ``step_minutes``: the baselines expect a step's
     share of the hourly demand rates and count their windows (given in hours) in steps."""
+    reward: str | None = None
+    """The env's reward (`EnvConfig.reward`): a planner with an objective of its own (the flow
+    LPs) optimises the one the env pays, profit where it is ``"profit"``; None: cost."""
 
     def __post_init__(self) -> None:
         check_step_minutes(self.step_minutes)
+
+    @classmethod
+    def of_env(
+        cls, scenario: Scenario, config: Any, checkpoint: str | os.PathLike | None = None
+    ) -> PolicyContext:
+        """The context of a policy that plays in the env of ``config`` (an `EnvConfig`): its
+        action table, step and reward."""
+        from savmarl.envs.planner import action_table
+
+        table = action_table(scenario, config.actions, config.k)
+        path = None if checkpoint is None else str(checkpoint)
+        return cls(scenario, table, path, step_minutes=config.step_minutes, reward=config.reward)
 
 
 def step_clock(info: Mapping[str, Any], step_minutes: int) -> tuple[int, int]:

@@ -60,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
     """Run ``savmarl simulate``."""
     # the envs load numba's kernels: only when a run starts, so that --help stays quick
     from savmarl.envs.core import EnvConfig
-    from savmarl.envs.planner import action_table
     from savmarl.envs.rollout import run_policy
     from savmarl.errors import ConfigError
     from savmarl.policies.records import FARE_KPIS, has_fares
@@ -75,8 +74,7 @@ def run(args: argparse.Namespace) -> int:
             "--weeks", args.weeks, f"left out: the run is one episode of {env.episode_steps} steps"
         )
     weeks = None if episode else (args.weeks or 1)
-    table = action_table(scenario, env.actions, env.k)
-    context = PolicyContext(scenario, table, args.checkpoint, step_minutes=env.step_minutes)
+    context = PolicyContext.of_env(scenario, env, args.checkpoint)
     policy = make_policy(args.policy, context)
     result = run_policy(scenario, policy, weeks=weeks, seed=args.seed, config=env)
     # the run's KPIs over its steps (per day and per hour by the step's length)
