@@ -22,6 +22,7 @@ closes half the gap between ``stay`` and ``oracle`` has earned half of the known
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -94,13 +95,16 @@ def run_headroom(
     k: int = 4,
     bound: bool = True,
     bound_step_min: int = 20,
+    **env: Any,
 ) -> dict:
     """Every policy on the same weeks; the figures `format_headroom` prints, as a dict.
 
     Seeds ``first_seed``, ``first_seed + 1``, ... ``first_seed + seeds - 1``. The baselines
     move along each zone's ``k`` nearest zones (every zone in a smaller city). ``bound``: also
     solve each seed's network bound in steps of ``bound_step_min`` minutes (minutes of CPU on
-    ``atlanta21``; far more on a city of ``manhattan61``'s size).
+    ``atlanta21``; far more on a city of ``manhattan61``'s size). ``env``: options of the
+    planner env every run shares (`savmarl.envs.core.EnvConfig` fields, such as its matching),
+    recorded in the report.
     """
     from savmarl.policies.flow import episode_bound
 
@@ -118,7 +122,7 @@ def run_headroom(
         per_seed = PolicyRun([], {c: [] for c in COMPONENTS}, [], [], [], [], [], [], [])
         for seed in seed_list:
             policy = make_policy(name, PolicyContext(scenario, table))
-            result = run_policy(scenario, policy, weeks=weeks, seed=seed, k=k)
+            result = run_policy(scenario, policy, weeks=weeks, seed=seed, k=k, **env)
             hours, summary = result.hours, result.summary
             per_seed.total_cost.append(summary.total_cost / weeks)
             for component in COMPONENTS:
@@ -138,10 +142,13 @@ def run_headroom(
     bounds = None
     if bound:
         bounds = [
-            episode_bound(scenario, seed, weeks=weeks, step_min=bound_step_min)
+            episode_bound(scenario, seed, weeks=weeks, step_min=bound_step_min, **env)
             for seed in seed_list
         ]
-    return _report(scenario, weeks, seed_list, runs, peak, bounds)
+    report = _report(scenario, weeks, seed_list, runs, peak, bounds)
+    if env:
+        report["env"] = dict(env)
+    return report
 
 
 def _gap_closed(stay: np.ndarray, cost: np.ndarray, reference: np.ndarray) -> list[float]:
