@@ -30,9 +30,7 @@ from savmarl.envs.decisions import quiet_highs
 from savmarl.errors import ConfigError, SavmarlError
 from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario
 from savmarl.sim import Requests, Simulator
-
-MATCHINGS = ("radius", "zone")  # TODO core names
-PATIENCES = ("scenario", "step")
+from savmarl.vocabulary import MATCHINGS, PATIENCES
 
 
 class _Builder:
@@ -364,11 +362,10 @@ def plan_lp(
     # matching); the pick-up leg's km, and its wait or its driving minutes
     vot_all = demand.vot[demand.vot > 0]
     mean_vot = float(vot_all.mean()) if vot_all.size else scenario.value_of_time.mean
+    within = ett <= scenario.max_pickup_min
     if rules.zone_matching:
-        reach_t, reach_z = np.nonzero(np.ones((steps, n), dtype=bool))
-        reach_o = reach_z
-    else:
-        reach_t, reach_z, reach_o = np.nonzero(ett <= scenario.max_pickup_min)
+        within &= np.eye(n, dtype=bool)  # a vehicle serves its own zone's clients only
+    reach_t, reach_z, reach_o = np.nonzero(within)
     leg = ett[reach_t, reach_z, reach_o]
     dispatch = b.columns(
         gas * km[reach_z, reach_o] + (per_min * leg if profit else mean_vot * leg / 60)
@@ -506,7 +503,8 @@ class Bound:
     """A lower bound on any policy's simulated cost of one episode."""
 
     value: float
-    """The bound, $: the LP's optimum plus the waits no policy can avoid."""
+    """The bound, $: the LP's optimum plus the waits no policy can avoid (under the profit
+    objective: the LP's optimum, the costs and the lost fares, less every client's fare)."""
     unavoidable_wait: float
     """Of which: every client's shortest possible wait, at their own value of time, $."""
     step_min: int
@@ -514,6 +512,9 @@ class Bound:
     rows: int
     seconds: float
     """The LP's build and solve time (process CPU seconds)."""
+    fares_at_most: float = 0.0
+    """Under the profit objective, every client's fare at most, $ (the bound is minus these
+    plus what the LP books); 0 under the cost objective."""
 
 
 def bound_lp(
@@ -574,12 +575,11 @@ def bound_lp(
     destination = np.concatenate([h.destination for h in hours])
     vot = np.concatenate([h.value_of_time for h in hours])
     radius = float(scenario.max_pickup_min)
+    reach = tt_min <= radius  # (z, o): a vehicle in z can ever pick up in o
+    reach_min = min(radius, float(ett_all.max()))  # the longest pick-up
     if rules.zone_matching:
-        reach = np.eye(n, dtype=bool)  # a vehicle picks up in its own zone only
-        reach_min = float(np.diagonal(ett_all, axis1=1, axis2=2).max())
-    else:
-        reach = tt_min <= radius  # (z, o): a vehicle in z can ever pick up in o
-        reach_min = min(radius, float(ett_all.max()))
+        reach &= np.eye(n, dtype=bool)  # a vehicle picks up in its own zone only
+        reach_min = min(radius, float(np.diagonal(ett_all, axis1=1, axis2=2).max()))
     tau_o = np.where(reach, tt_min, np.inf).min(axis=0)  # the shortest pick-up into o
     if rules.step_patience:  # lost at the end of the simulator's step they requested in
         s_min = float(rules.decision_min)
@@ -661,20 +661,16 @@ def bound_lp(
     o_s, d_s = c_o[ci], c_d[ci]
     arrivals = counts[st, o_s, d_s]
     balance = b.rows(arrivals, arrivals)  # w(t) - w(t-1) + S(t) + U(t) = A(t)
-    # the ride: after at least the shortest pick-up and the trip in any hour it may start in;
-    # under profit it earns at most the dearest fare of those hours
+    # the ride: after at least the shortest pick-up and the trip in any hour it may start in
     last_hour = ((start_hour * 60 + (st + 1) * dt + reach_min) // 60).astype(np.int64)
     ride = np.full(len(st), np.inf)
-    fare = np.full(len(st), -np.inf) if profit else np.zeros(len(st))
     for k in range(int((last_hour - (minute[st] // 60).astype(np.int64)).max()) + 1):
         h = (minute[st] // 60).astype(np.int64) + k
         ok = h <= last_hour
         ride = np.where(ok, np.minimum(ride, tt_all[h % HOURS_PER_DAY, o_s, d_s]), ride)
-        if profit:
-            fare = np.where(
-                ok, np.maximum(fare, scenario.fare_per_trip[h % HOURS_PER_DAY, o_s, d_s]), fare
-            )
-    serve = b.columns(-fare + driven(st, ride))
+    fare = _fares_at_most(scenario, rules, minute[st], dt, reach_min, o_s, d_s) if profit else 0.0
+    fares_at_most = float((arrivals * fare).sum()) if profit else 0.0
+    serve = b.columns(driven(st, ride))  # under profit the fare is booked at the request
     b.entries(balance, serve, 1.0)
     b.entries(pickup[st, o_s], serve, -1.0)
     arrive(serve, st + ((tau_o[o_s] + ride) // dt).astype(np.int64), d_s)
@@ -689,6 +685,8 @@ def bound_lp(
         s_min = float(rules.decision_min)
         last = (np.ceil((st + 1) * dt / s_min) * s_min - 1e-9) // dt
         carry_upper = np.where(last > st, np.inf, 0.0)
+    if profit:  # nobody still waits at the end: each client is served or gives up their fare
+        carry_upper = np.where(st < steps - 1, carry_upper, 0.0)
     queue = b.columns(carry_cost, carry_upper)
     b.entries(balance, queue, 1.0)
     b.entries(balance[1:][ci[1:] == ci[:-1]], queue[:-1][ci[1:] == ci[:-1]], -1.0)
@@ -698,7 +696,9 @@ def bound_lp(
     b.entries(k_row, k_col, 1.0)
     b.entries(k_row, queue[k_at], -1.0)
     u_at = np.flatnonzero(fresh_pair)
-    if rules.step_patience and not profit:
+    if profit:
+        u_cost = fare[u_at]  # a client never served costs their fare
+    elif rules.step_patience:
         # each cell's least loss beyond its clients' shortest wait: they wait to their step's end
         loss = vot * np.maximum(np.minimum(patience_of, t_end - time_) - shortest, 0.0) / 60.0
         cell = np.full(steps * n * n, np.inf)
@@ -716,10 +716,34 @@ def bound_lp(
     _, objective = b.solve(method="ipm", crossover=False, log_file=log_file)
     objective -= 1e-6 * abs(objective)
     return Bound(
-        value=objective + unavoidable,
+        value=objective + unavoidable - fares_at_most,
         unavoidable_wait=unavoidable,
         step_min=step_min,
         columns=b.n_cols,
         rows=b.n_rows,
         seconds=time.process_time() - started,
+        fares_at_most=fares_at_most,
     )
+
+
+def _fares_at_most(
+    scenario: Scenario,
+    rules: Rules,
+    start: np.ndarray,
+    dt: float,
+    longest_pickup: float,
+    origin: np.ndarray,
+    destination: np.ndarray,
+) -> np.ndarray:
+    """The dearest fare of the hours in which a client requesting in the network step that
+    starts at minute of week ``start`` can be picked up: up to the step's end plus their
+    patience (the simulator's step under ``patience="step"``) and the longest pick-up."""
+    patience = float(rules.decision_min) if rules.step_patience else scenario.max_wait_min
+    first = start // 60
+    span = np.minimum((start + dt + patience + longest_pickup) // 60 - first, HOURS_PER_DAY - 1)
+    fares = scenario.fare_per_trip
+    best = np.full(len(start), -np.inf)
+    for k in range(int(span.max(initial=0.0)) + 1):
+        hour = (first.astype(np.int64) + k) % HOURS_PER_DAY
+        best = np.where(k <= span, np.maximum(best, fares[hour, origin, destination]), best)
+    return best

@@ -14,10 +14,11 @@ from savmarl import ConfigError, fleet_v0
 from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config, run_seeds
-from savmarl.policies import PolicyContext, fixed_policies, make_policy
-from savmarl.policies.flow import episode_clients, plan_state
-from savmarl.policies.flownet import bound_lp, check_step, expected_demand, plan_lp
+from savmarl.policies import PolicyContext, fixed_policies, make_policy, policy_class
+from savmarl.policies.flow import episode_clients, network_step, plan_state
+from savmarl.policies.flownet import Rules, bound_lp, check_step, expected_demand, plan_lp
 from savmarl.scenario import load_scenario
+from savmarl.sim import Simulator
 from tests.cities import line_city
 
 EXAMPLES = __import__("pathlib").Path(__file__).resolve().parents[2] / "examples"
@@ -256,3 +257,193 @@ def test_savmarl_scenario_headroom_takes_a_first_seed_and_skips_the_bound(capsys
     assert {"flow_mpc", "flow_oracle", "oracle"} <= set(report["policies"])
     closed = report["policies"]["oracle"]["gap_closed_to_best_oracle"]["mean"]
     assert closed <= 1.0 + 1e-12  # the better oracle closes all of its own gap, no more
+
+
+# ---------------------------------------------------------------- the simulator's rules
+def with_fares(
+    scenario, fare: float = 6.0, per_km: float = 1.5, per_min: float = 0.05, surge: float = 0.5
+):
+    """``scenario`` with fares (a flag fall plus a price per km of the trip, ``surge`` dearer
+    in odd hours), a vehicle cost per minute, and empty legs a fifth quicker than the trips."""
+    surge = 1.0 + surge * (np.arange(24) % 2)
+    fares = surge[:, None, None] * (fare + per_km * scenario.distance_km)
+    return scenario.replace(
+        fare_per_trip=fares,
+        vehicle_cost_per_min=per_min,
+        empty_travel_time_min=np.ascontiguousarray(0.8 * scenario.travel_time_min),
+    )
+
+
+def simulate(scenario, seed: int, hours: int, rules: Rules, chooser) -> float:
+    """The simulated cost (minus the profit, under that objective) of ``hours`` hours under
+    ``rules``, the moves of each step chosen by ``chooser(sim)`` (None: no move)."""
+    sim = Simulator(scenario, step_minutes=rules.decision_min, matching=rules.matching,
+                    patience=rules.patience)  # fmt: skip
+    sim.reset(seed)
+    total = 0.0
+    for _ in range(hours * 60 // rules.decision_min):
+        metrics = sim.step(np.arange(scenario.n_zones), rebalance=chooser(sim))
+        total += -metrics.profit if rules.objective == "profit" else metrics.total_cost
+    return total
+
+
+def choosers(scenario, rules: Rules, seed: int) -> dict:
+    """Ways to choose each step's moves: none, random ones, and the two flow planners'."""
+    rng = np.random.default_rng(seed)
+    n = scenario.n_zones
+
+    def random_moves(sim):
+        moves = np.zeros((n, n), np.int64)
+        for i, parked in enumerate(sim.parked_per_zone()):
+            leave = rng.binomial(parked, 0.3)
+            np.add.at(moves[i], rng.choice(np.delete(np.arange(n), i), leave), 1)
+        return moves
+
+    def planner(name):
+        context = PolicyContext(scenario, action_table(scenario, "all"))
+        policy = policy_class(name)(context, objective=rules.objective)
+
+        def moves(sim):
+            policy.simulator = sim
+            policy.act(np.zeros(3 * n, np.float32), None, {})
+            return policy.last_moves
+
+        return moves
+
+    return {"stay": lambda sim: None, "random": random_moves,
+            "flow_mpc": planner("flow_mpc"), "flow_oracle": planner("flow_oracle")}  # fmt: skip
+
+
+RULES = {
+    "zone matching": Rules(60, "zone", "scenario", "cost"),
+    "15-minute steps, lost at the step's end": Rules(15, "radius", "step", "cost"),
+    "zone matching, 20-minute steps, lost at the step's end": Rules(20, "zone", "step", "cost"),
+    "profit, 30-minute steps": Rules(30, "radius", "scenario", "profit"),
+    "profit, zone matching, 15-minute steps, lost at the step's end": Rules(
+        15, "zone", "step", "profit"
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(RULES))
+def test_no_plan_costs_less_than_the_bound_under_the_simulators_rules(case):
+    rules = RULES[case]
+    scenario = with_fares(three_zones())
+    hours, seed = 12, 3
+    sim = Simulator(scenario, step_minutes=rules.decision_min, matching=rules.matching,
+                    patience=rules.patience)  # fmt: skip
+    sim.reset(seed)
+    clients = sim.upcoming_requests(hours * 60 // rules.decision_min)
+    bound = bound_lp(scenario, clients, step_min=10, rules=rules).value
+    costs = {
+        name: simulate(scenario, seed, hours, rules, chooser)
+        for name, chooser in choosers(scenario, rules, seed).items()
+    }
+    assert min(costs.values()) >= bound, (bound, costs)
+    if rules.objective == "profit":
+        assert bound < 0 < -costs["flow_oracle"]  # a profit: fares beyond the costs
+    else:
+        assert 0 < bound
+
+
+def test_zone_matching_serves_clients_only_from_their_own_zone():
+    # every vehicle is parked in zone 1, every client asks in zone 0 and nothing may move:
+    # under zone matching nobody can be served, and the plan pays only the parking
+    scenario = tidal()
+    env = fleet_v0.parallel_env(scenario=scenario, centralised=True, decision="rebalance",
+                                mask_mode="info", actions="all", episode_hours=2)  # fmt: skip
+    env.reset(seed=0)
+    state = plan_state(env.core.sim)
+    demand = expected_demand(scenario, 0, 3, 15)
+    no_moves = np.zeros(0, np.int64)
+    objective = {
+        matching: plan_lp(
+            scenario, state, demand, no_moves, no_moves, rules=Rules(matching=matching)
+        ).objective  # fmt: skip
+        for matching in ("radius", "zone")
+    }
+    assert objective["zone"] == pytest.approx(6 * 3 * 1.0)  # 6 vehicles x 3 h x $1/h
+    assert objective["radius"] < objective["zone"]  # zone 1 serves zone 0 within the radius
+
+
+@pytest.mark.parametrize("fare", [0.1, 20.0])
+def test_the_objective_decides_whether_a_move_pays(fare):
+    # zone matching; every vehicle in zone 1, every client asks in zone 0: only a relocation
+    # serves them. For cost it always pays (the waits); for profit only where the fare beats
+    # the relocation's driving minutes
+    scenario = with_fares(tidal(), fare=fare, per_km=0.0, per_min=1.0)
+    env = fleet_v0.parallel_env(scenario=scenario, centralised=True, decision="rebalance",
+                                mask_mode="info", actions="all", episode_hours=2)  # fmt: skip
+    env.reset(seed=0)
+    state = plan_state(env.core.sim)
+    demand = expected_demand(scenario, 0, 3, 15)
+    sources, targets = np.array([0, 1]), np.array([1, 0])
+    moves = {
+        objective: plan_lp(
+            scenario,
+            state,
+            demand,
+            sources,
+            targets,
+            rules=Rules(matching="zone", objective=objective),
+        ).moves  # fmt: skip
+        for objective in ("cost", "profit")
+    }
+    assert moves["cost"][1, 0] >= 1
+    assert (moves["profit"][1, 0] >= 1) == (fare > 10.0)
+    assert moves["cost"][0].sum() == moves["profit"][0].sum() == 0
+
+
+@pytest.mark.parametrize("matching", ["radius", "zone"])
+def test_the_bound_on_profit_is_tight_where_staying_is_optimal(matching):
+    # one busy zone, every client served at once, the same fares at every hour: nothing to
+    # move, and the bound on minus the profit sits just under stay's
+    rules = Rules(30, matching, "scenario", "profit")
+    scenario = with_fares(one_zone(), surge=0.0)
+    hours, step = 24, 5
+    sim = Simulator(scenario, step_minutes=30, matching=matching)
+    sim.reset(0)
+    clients = sim.upcoming_requests(hours * 2)
+    bound = bound_lp(scenario, clients, step_min=step, rules=rules)
+    stay = simulate(scenario, 0, hours, rules, lambda sim: None)
+    arrivals = sum(len(h.time) for h in clients) + scenario.fleet_size
+    # as above: two free steps unparked after each arrival, legs rounded down
+    slack = arrivals * 2 * step / 60 * 2.0 + arrivals * 4 / 60 * 2.0
+    assert stay - slack <= bound.value <= stay < 0
+    assert bound.unavoidable_wait == 0.0 and bound.fares_at_most > 0
+
+
+def test_the_networks_step_divides_the_simulators():
+    assert [network_step(s, 15) for s in (60, 30, 20, 15, 12, 5, 3, 1)] == [
+        15, 15, 10, 15, 12, 5, 3, 1
+    ]  # fmt: skip
+    scenario = tidal()
+    with pytest.raises(ConfigError, match="step_min"):
+        Rules(decision_min=20).check(scenario, 15)
+    with pytest.raises(ConfigError, match="no fares"):
+        Rules(objective="profit").check(scenario, 15)
+    with pytest.raises(ConfigError, match="objective"):
+        Rules(objective="dollars")
+    with pytest.raises(ConfigError, match="matching"):
+        Rules(matching="nearest")
+    context = PolicyContext(scenario, action_table(scenario, "all"))
+    with pytest.raises(ConfigError, match="no fares"):
+        policy_class("flow_mpc")(context, objective="profit")
+
+
+def test_the_flow_planners_move_vehicles_at_every_step_of_a_short_step():
+    # 15-minute steps: the plan's relocations leave at every step, not only on the hour
+    scenario = tidal(rate=2.0, initial=(3, 3))
+    rules = Rules(15, "radius", "scenario", "cost")
+    moved_at = []
+    chooser = choosers(scenario, rules, 0)["flow_oracle"]
+
+    def record(sim):
+        moves = chooser(sim)
+        if moves.sum():
+            moved_at.append(sim.step_index)
+        return moves
+
+    cost = simulate(scenario, 0, 12, rules, record)
+    assert any(step % 4 for step in moved_at)  # some moves off the hour
+    assert cost < simulate(scenario, 0, 12, rules, lambda sim: None)
