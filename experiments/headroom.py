@@ -21,7 +21,10 @@ closes half the gap between ``stay`` and ``oracle`` has earned half of the known
 
 from __future__ import annotations
 
+import io
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -291,6 +294,73 @@ def _seeds(seed_list: list[int]) -> str:
     return f"seeds {seed_list[0]}-{seed_list[-1]}"
 
 
+def plot_headroom_cells(
+    cells: dict[str, dict], path: str | os.PathLike, *, title: str = ""
+) -> Path:
+    """Reports of `run_headroom` side by side, one per cell (a matching and a pick-up radius,
+    say), named by the keys: each policy's weekly cost, and the share of ``stay``'s cost it
+    saves, with their 95% intervals over seeds."""
+    from savmarl.io import write_bytes_atomic
+
+    try:
+        import matplotlib
+    except ImportError:
+        raise ConfigError(
+            "figure", str(path), "matplotlib installed (a savmarl dependency)"
+        ) from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    names = list(cells)
+    policies = [p for p in next(iter(cells.values()))["policies"] if p != BOUND]
+    figure, (costs, saved) = plt.subplots(1, 2, figsize=(12.0, 4.4))
+    x = np.arange(len(names))
+    width = 0.8 / len(policies)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, policy in enumerate(policies):
+        rows = [cells[name]["policies"][policy] for name in names]
+        offset = x + (k - (len(policies) - 1) / 2) * width
+
+        def bars(ax, key, scale, rows=rows, offset=offset, policy=policy, k=k):
+            mean = [scale * _mean(r, key) for r in rows]
+            half = [scale * _half(r, key) for r in rows]
+            colour = colours[k % len(colours)]  # one colour a policy in both panels
+            ax.bar(offset, mean, width, yerr=half, capsize=2, label=policy, color=colour)
+
+        bars(costs, ("weekly_total_cost",), 1e-6)
+        if policy != "stay":
+            bars(saved, ("saving_share_of_stay", "total"), 100.0)
+    costs.set_yscale("log")
+    costs.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+    costs.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    costs.set_ylabel("weekly cost ($M, log scale)")
+    saved.set_ylabel("saves of stay's cost (%)")
+    saved.axhline(0.0, color="black", linewidth=0.8)
+    for ax in (costs, saved):
+        ax.set_xticks(x, names)
+        ax.legend(fontsize=8)
+    if title:
+        figure.suptitle(title)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
+    plt.close(figure)
+    return write_bytes_atomic(Path(path), buffer.getvalue())
+
+
+def _mean(row: dict, key: tuple[str, ...]) -> float:
+    for part in key:
+        row = row[part]
+    return row["mean"]
+
+
+def _half(row: dict, key: tuple[str, ...]) -> float:
+    for part in key:
+        row = row[part]
+    return row["ci95"] or 0.0
+
+
 __all__ = [
     "BOUND",
     "ORACLES",
@@ -298,5 +368,6 @@ __all__ = [
     "format_headroom",
     "intra_zone_floor",
     "peak_hours",
+    "plot_headroom_cells",
     "run_headroom",
 ]
