@@ -447,3 +447,28 @@ def test_the_flow_planners_move_vehicles_at_every_step_of_a_short_step():
     cost = simulate(scenario, 0, 12, rules, record)
     assert any(step % 4 for step in moved_at)  # some moves off the hour
     assert cost < simulate(scenario, 0, 12, rules, lambda sim: None)
+
+
+def test_headroom_runs_share_env_options_and_reports_side_by_side_draw(tmp_path):
+    from savmarl.experiments.headroom import plot_headroom_cells, run_headroom
+
+    scenario = tidal(rate=2.0, initial=(3, 3))
+    cells = {
+        "radius": run_headroom(scenario, seeds=2, policies=("stay", "lp"), bound=False),
+        "shorter radius": run_headroom(
+            scenario.replace(max_pickup_min=5.0),
+            seeds=2,
+            policies=("stay", "lp"),
+            bound=False,
+            reward="total_cost",
+        ),
+    }
+    assert "env" not in cells["radius"]  # the defaults' report is unchanged
+    assert cells["shorter radius"]["env"] == {"reward": "total_cost"}
+    # zone 1's vehicles no longer reach zone 0's clients: stay costs more
+    stay = {
+        name: cell["policies"]["stay"]["weekly_total_cost"]["mean"] for name, cell in cells.items()
+    }
+    assert stay["shorter radius"] > stay["radius"]
+    figure = plot_headroom_cells(cells, tmp_path / "cells.png", title="tidal")
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
