@@ -338,7 +338,7 @@ def plot_headroom_cells(
     saved.set_ylabel("saves of stay's cost (%)")
     saved.axhline(0.0, color="black", linewidth=0.8)
     for ax in (costs, saved):
-        ax.set_xticks(x, names)
+        ax.set_xticks(x, names, rotation=25, ha="right")
         ax.legend(fontsize=8)
     if title:
         figure.suptitle(title)
