@@ -42,10 +42,17 @@ from savmarl.envs.parallel import FleetPlannerParallelEnv
 from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config
 from savmarl.errors import ConfigError, SavmarlError
-from savmarl.io import locked_folder, make_folder, remove_stale_temporaries, write_json_atomic
+from savmarl.io import (
+    check_regular_file,
+    locked_folder,
+    make_folder,
+    read_json,
+    remove_stale_temporaries,
+    write_json_atomic,
+)
 from savmarl.policies import POLICIES, PolicyContext, make_policy
 from savmarl.policies.algorithms import ALGORITHM_NAMES
-from savmarl.scenario import HOURS_PER_WEEK, get_builtin, list_scenarios, load_scenario
+from savmarl.scenario import get_builtin, list_scenarios, load_scenario
 from savmarl.scenario.folder import FORMAT_FILES
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
@@ -260,7 +267,8 @@ def _cached_digest(path: str, signature: tuple) -> str:
 
 
 def file_sha256(path: str | os.PathLike) -> str:
-    """The hex digest of a file's bytes."""
+    """The hex digest of a plain file's bytes (a FIFO, which would block, is refused)."""
+    check_regular_file(path, "file")
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):
@@ -321,7 +329,7 @@ def _execute(
     on_week: Callable[[Any], None] | None,
     tensorboard: bool = True,
 ) -> None:
-    from savmarl.policies.records import write_evaluations_csv, write_weeks_csv
+    from savmarl.policies.records import has_fares, write_evaluations_csv, write_weeks_csv
 
     scenario = load_scenario(spec.scenario)
     if spec.scenario_sha256 is not None and scenario.content_digest() != spec.scenario_sha256:
@@ -342,10 +350,11 @@ def _execute(
     else:
         records, evaluations = _evaluate(spec, scenario, folder, on_week)
         reported_week = spec.weeks
-    write_weeks_csv(folder / WEEKS, records)
-    write_evaluations_csv(folder / EVALUATION, evaluations)
+    fares = has_fares(scenario)
+    write_weeks_csv(folder / WEEKS, records, fares=fares)
+    write_evaluations_csv(folder / EVALUATION, evaluations, fares=fares)
     if validations:
-        write_evaluations_csv(folder / VALIDATION, validations)
+        write_evaluations_csv(folder / VALIDATION, validations, fares=fares)
     done = {
         "run_id": spec.run_id,
         "weeks": len(records),
@@ -354,6 +363,8 @@ def _execute(
         "fleet_size": scenario.fleet_size,
         "spec": spec.as_dict(),
     }
+    if fares:  # the experiment's files then carry revenue and profit (`collect`)
+        done["fares"] = True
     write_json_atomic(folder / DONE, done)
 
 
@@ -362,7 +373,7 @@ def _train(
 ) -> Any:  # a TrainResult
     from savmarl.policies.checkpoint import load_checkpoint
     from savmarl.policies.eventlog import TrainingLog
-    from savmarl.policies.records import WeekRecord, write_weeks_csv
+    from savmarl.policies.records import WeekRecord, has_fares, write_weeks_csv
     from savmarl.policies.training import train
 
     config = spec.learner_config()
@@ -375,7 +386,7 @@ def _train(
             records[:] = [WeekRecord(**r) for r in saved[: record.week]]
         records.append(record)
         # the checkpoint is what resumes; weeks.csv is for people watching the run
-        write_weeks_csv(folder / WEEKS, records)
+        write_weeks_csv(folder / WEEKS, records, fares=has_fares(scenario))
         if on_week is not None:
             on_week(record)
 
@@ -401,15 +412,24 @@ def _train(
 def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, list]:
     """Simulate the policy for each week on the training weeks' env seeds, then on the
     evaluation weeks every learner is evaluated on."""
-    from savmarl.policies.records import EvalRecord, WeekRecord, read_weeks_csv, write_weeks_csv
+    from savmarl.policies.records import (
+        EvalRecord,
+        WeekRecord,
+        has_fares,
+        read_weeks_csv,
+        write_weeks_csv,
+    )
     from savmarl.policies.seeds import evaluation_seed, week_seed
 
     records = read_weeks_csv(folder / WEEKS) if (folder / WEEKS).exists() else []
     records = records[: spec.weeks]
     table = action_table(scenario, spec.env.actions, spec.env.k)
-    context = PolicyContext(scenario, table, spec.checkpoint)
+    step = spec.env.step_minutes
+    fares = has_fares(scenario)
+    context = PolicyContext(scenario, table, spec.checkpoint, step_minutes=step)
     # an instance, not the class: a learned policy's observation is its checkpoint's
-    config = policy_env_config(make_policy(spec.method, context), spec.env, HOURS_PER_WEEK)
+    # the spec's own episode: a week (its episode_hours stay the default), or its episode_steps
+    config = policy_env_config(make_policy(spec.method, context), spec.env, None)
     env = FleetPlannerParallelEnv(scenario, config)
     for week in range(len(records), spec.weeks):
         # a fresh policy every week: each week depends on its seeds only, so resuming is exact
@@ -417,10 +437,10 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
         episode = play_episode(
             env, policy, week_seed(spec.seed, week), policy_seed(spec.seed, week)
         )
-        summary = summarize(episode.hours, scenario.fleet_size)
-        record = WeekRecord.from_summary(week, episode.reward, summary)
+        summary = summarize(episode.hours, scenario.fleet_size, step)
+        record = WeekRecord.from_summary(week, episode.reward, summary, fares=fares)
         records.append(record)
-        write_weeks_csv(folder / WEEKS, records)
+        write_weeks_csv(folder / WEEKS, records, fares=fares)
         if on_week is not None:
             on_week(record)
     evaluations = []
@@ -429,8 +449,10 @@ def _evaluate(spec: RunSpec, scenario, folder: Path, on_week) -> tuple[list, lis
         episode = play_episode(
             env, policy, evaluation_seed(index), evaluation_policy_seed(spec.seed, index)
         )
-        summary = summarize(episode.hours, scenario.fleet_size)
-        evaluations.append(EvalRecord.from_summary(spec.weeks, index, episode.reward, summary))
+        summary = summarize(episode.hours, scenario.fleet_size, step)
+        evaluations.append(
+            EvalRecord.from_summary(spec.weeks, index, episode.reward, summary, fares=fares)
+        )
     return records, evaluations
 
 
@@ -438,6 +460,6 @@ def read_done(spec: RunSpec, run_dir: str | os.PathLike) -> dict[str, Any]:
     """The ``done.json`` of a complete run."""
     path = Path(run_dir) / spec.run_id / DONE
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return read_json(path, "run record")
     except FileNotFoundError:
         raise SavmarlError(f"run {spec.run_id}: not complete (no {path})") from None

@@ -40,6 +40,7 @@ from savmarl.errors import ConfigError, SavmarlError, error_cause
 from savmarl.experiments.common import scenario_key
 from savmarl.io import (
     atomic_output,
+    bounded_lines,
     check_regular_file,
     locked_folder,
     make_folder,
@@ -49,7 +50,7 @@ from savmarl.io import (
 )
 from savmarl.policies.algorithms import ALGORITHM_NAMES, ALGORITHMS, check_supported
 from savmarl.policies.settings import LEARNING_ENV
-from savmarl.scenario import HOURS_PER_WEEK, Scenario, load_scenario
+from savmarl.scenario import Scenario, load_scenario
 from savmarl.sim import summarize
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import (
@@ -200,12 +201,15 @@ def evaluation_cost(
     from savmarl.policies import PolicyContext, make_policy
 
     table = action_table(scenario, env.actions, env.k)
-    policy = make_policy(algorithm, PolicyContext(scenario, table, str(checkpoint)))
-    planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, env, HOURS_PER_WEEK))
+    context = PolicyContext(scenario, table, str(checkpoint), step_minutes=env.step_minutes)
+    policy = make_policy(algorithm, context)
+    # the env's own episode: a week of its steps, or its episode_steps
+    planner = FleetPlannerParallelEnv(scenario, policy_env_config(policy, env, None))
     costs = []
     for seed in seeds:
         episode = play_episode(planner, policy, seed, 0)  # greedy: its own seed is unused
-        costs.append(summarize(episode.hours, scenario.fleet_size).total_cost)
+        summary = summarize(episode.hours, scenario.fleet_size, env.step_minutes)
+        costs.append(summary.total_cost)
     return float(np.mean(costs))
 
 
@@ -249,7 +253,7 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
     optuna = _optuna()
     from savmarl.policies.eventlog import TrainingLog
     from savmarl.policies.learning import TrainingError
-    from savmarl.policies.records import write_weeks_csv
+    from savmarl.policies.records import has_fares, write_weeks_csv
     from savmarl.policies.seeds import training_seeds, validation_seeds
     from savmarl.policies.training import train
 
@@ -274,7 +278,7 @@ def make_objective(args: TuneArgs, out: Path) -> Callable:
 
         def on_week(record) -> None:
             records.append(record)
-            write_weeks_csv(folder / "weeks.csv", records)
+            write_weeks_csv(folder / "weeks.csv", records, fares=has_fares(scenario))
             week = record.week + 1
             if week % args.eval_every == 0 or week == args.weeks:
                 cost = evaluation_cost(scenario, args.algorithm, checkpoint, args.env, seeds)
@@ -548,6 +552,8 @@ def plot_trials(trials: list, optuna, path: Path) -> Path:
 
 
 def read_trials_csv(path: str | os.PathLike) -> list[dict[str, str]]:
-    """The rows of a ``trials.csv``."""
-    with open(path, newline="", encoding="utf-8") as handle:
-        return list(csv.DictReader(handle))
+    """The rows of a ``trials.csv``, read as bounded lines (`savmarl.io.bounded_lines`)."""
+    try:
+        return list(csv.DictReader(bounded_lines(path, "trials")))
+    except csv.Error as error:  # its messages never quote the file
+        raise SavmarlError(f"trials {path}: not a CSV savmarl reads ({error})") from None

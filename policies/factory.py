@@ -85,7 +85,10 @@ def learner_for_env(
     """A fresh learner sized for ``fleet_env``: its zones, actions, state width, stays and
     decision (and its scenario, for the graph network)."""
     core = fleet_env.core
-    return make_learner(
+    learner = make_learner(
         core.n_zones, core.n_actions, config, int(np.prod(fleet_env.state_space.shape)),
         stay_actions(core.table), decision=fleet_env.config.decision, scenario=core.scenario,
     )  # fmt: skip
+    # an episode ("week") of the env's steps: exploration schedules span the run's steps
+    learner.episode_steps = fleet_env.config.steps_per_episode
+    return learner

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 import os
+import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -12,6 +14,7 @@ import numpy as np
 
 from savmarl.envs.core import EnvConfig
 from savmarl.envs.parallel import FleetParallelEnv, FleetPlannerParallelEnv
+from savmarl.io import append_line
 from savmarl.policies.algorithms import ALGORITHMS
 from savmarl.policies.checkpoint import (
     check_compatible,
@@ -27,21 +30,24 @@ from savmarl.policies.config import LearnerConfig
 from savmarl.policies.eventlog import TrainingLog, learner_stats
 from savmarl.policies.factory import learner_for_env, make_env
 from savmarl.policies.learning import check_finite
-from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, mean_cost
+from savmarl.policies.records import EvalRecord, TrainResult, WeekRecord, has_fares, mean_cost
 from savmarl.policies.seeds import evaluation_seed, training_seeds, validation_seeds, week_seed
 from savmarl.scenario import Scenario
 from savmarl.sim import HourMetrics, summarize
 
 
-def warn_if_never_updates(config: LearnerConfig) -> None:
+def warn_if_never_updates(config: LearnerConfig, episode_steps: int | None = None) -> None:
     """Warn (once, a `UserWarning`) when the run's ``learning_starts`` exceeds its env steps:
-    a learner that waits for it would end as it started."""
-    total = config.weeks * config.episode_hours
+    a learner that waits for it would end as it started. ``episode_steps``: the env's steps
+    per episode (default ``config.episode_hours``, the hourly steps of a week)."""
+    hourly = episode_steps is None or episode_steps == config.episode_hours
+    per_episode = config.episode_hours if episode_steps is None else episode_steps
+    total = config.weeks * per_episode
     if "learning_starts" in ALGORITHMS[config.algorithm].section and config.learning_starts > total:
+        length = f"{config.episode_hours} hours" if hourly else f"{per_episode} steps"
         warnings.warn(
             f"learner.learning_starts={config.learning_starts} exceeds the run's {total} env "
-            f"steps ({config.weeks} weeks of {config.episode_hours} hours): the learner never "
-            "updates its network",
+            f"steps ({config.weeks} weeks of {length}): the learner never updates its network",
             stacklevel=3,
         )
 
@@ -91,12 +97,15 @@ def train(
     checkpoint: str | os.PathLike | None = None,
     on_week: Callable[[WeekRecord], None] | None = None,
     log: TrainingLog | None = None,
+    progress: str | os.PathLike | None = None,
 ) -> TrainResult:
     """Train for ``config.weeks`` weeks on the env ``env``; resume from ``checkpoint`` if it
     exists.
 
     ``log`` (a `TrainingLog`) is given each week's record and its learner's counters after
     the week's checkpoint: it reads what training computed and changes nothing of it.
+    ``progress`` is a text file that gets one line a week, appended (`progress_line`), for
+    people following the run with ``tail -f``; a resumed run says so there first.
 
     The checkpoint is rewritten atomically after every week, so an interrupted run resumes
     from its last completed week and ends with exactly the numbers of an uninterrupted one.
@@ -104,8 +113,9 @@ def train(
     fleet_env = make_env(scenario, config, env)
     view = _PlannerView(fleet_env)
     learner = learner_for_env(fleet_env, config)
-    warn_if_never_updates(config)
+    warn_if_never_updates(config, fleet_env.config.steps_per_episode)
     meta = run_meta(scenario, fleet_env.config)
+    fares = has_fares(scenario)  # the records carry revenue and profit only with fares
     records: list[WeekRecord] = []
     evaluations: list[EvalRecord] = []
     validations: list[EvalRecord] = []
@@ -127,6 +137,9 @@ def train(
     testing = [evaluation_seed(index) for index in range(config.eval_weeks)]
     if log is not None:
         log.catch_up(records, evaluations, validations, learner.steps)
+    started = time.perf_counter()
+    if progress is not None and records and len(records) < config.weeks:
+        append_line(progress, f"resumed after week {len(records)} of {config.weeks}")
     for week in range(len(records), config.weeks):
         state, mask = view.reset(week_seed(config.seed, week))
         hours: list[HourMetrics] = []
@@ -140,9 +153,9 @@ def train(
             hours.append(fleet_env.core.last_metrics)  # the info's metrics, not rebuilt
             total += hour_reward
             state, mask = next_state, next_mask
-        summary = summarize(hours, scenario.fleet_size)
+        summary = summarize(hours, scenario.fleet_size, fleet_env.config.step_minutes)
         record = WeekRecord.from_summary(
-            week, total, summary, learner.exploration(), learner.last_loss
+            week, total, summary, learner.exploration(), learner.last_loss, fares=fares
         )
         records.append(record)
         if evaluation_due(week + 1, config):
@@ -166,10 +179,26 @@ def train(
                 [r for r in evaluations if r.after_week == after],
                 [r for r in validations if r.after_week == after],
             )
+        if progress is not None:
+            append_line(progress, progress_line(record, config, learner, started))
         if on_week is not None:
             on_week(record)
     chosen = None if selected is None else selected["after_week"]
     return TrainResult(config, records, path, evaluations, validations, chosen)
+
+
+def progress_line(record: WeekRecord, config: LearnerConfig, learner: Any, started: float) -> str:
+    """A week's line of the progress log: its dollars first, the service, DQN's epsilon, the
+    loss and the updates so far, and the seconds since this process began training."""
+    updates = getattr(learner, "updates", None)
+    loss = "no update yet" if updates == 0 else f"{record.loss:.4g}"
+    return (
+        f"week {record.week + 1}/{config.weeks}  cost ${record.total_cost:,.0f}  "
+        f"study reward {record.paper_reward:.2f}  served {record.served}/{record.requests}  "
+        f"mean wait {record.mean_wait_min:.1f} min  "
+        + (f"epsilon {record.epsilon:.3g}  " if math.isfinite(record.epsilon) else "")
+        + f"loss {loss}  updates {updates}  {time.perf_counter() - started:.1f} s"
+    )
 
 
 def evaluate_learner(
@@ -191,8 +220,10 @@ def evaluate_learner(
             state, mask, hour_reward, over, _ = view.step(learner.greedy(state, mask))
             hours.append(view.env.core.last_metrics)
             total += hour_reward
-        summary = summarize(hours, scenario.fleet_size)
-        rows.append(EvalRecord.from_summary(after_week, index, total, summary))
+        summary = summarize(hours, scenario.fleet_size, view.env.config.step_minutes)
+        rows.append(
+            EvalRecord.from_summary(after_week, index, total, summary, fares=has_fares(scenario))
+        )
     return rows
 
 

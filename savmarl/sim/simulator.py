@@ -4,13 +4,14 @@ under per-zone decisions."""
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
 import numpy as np
 
 from savmarl.errors import ConfigError
 from savmarl.scenario import HOURS_PER_DAY, HOURS_PER_WEEK, Scenario
 from savmarl.sim import metrics as m
-from savmarl.sim.demand import Requests, sample_hours, split_into_steps
+from savmarl.sim.demand import Requests, StepBlocks, sample_hours
 from savmarl.sim.kernel import advance_step
 from savmarl.sim.state import (
     CLIENT_ORIGIN,
@@ -131,7 +132,7 @@ class Simulator:
         """(n, n) relocation legs the last step started from zone i to zone j: its decided
         rebalancing and the freed vehicles routed elsewhere (parking searches excluded)."""
         self.totals = dict.fromkeys(("requests", "served", "abandoned"), 0)
-        self._days: dict[int, list[Requests]] = {}  # drawn day blocks' steps, by episode day
+        self._days: dict[int, Sequence[Requests]] = {}  # drawn days' steps, by episode day
 
     @property
     def n_zones(self) -> int:
@@ -188,6 +189,10 @@ class Simulator:
         then split into steps by their times, so which clients arrive depends only on the seed,
         whatever the step length.
         """
+        per_day = HOURS_PER_DAY * self._steps_per_hour
+        day = self._days.get(self.step_index // per_day)
+        if day is not None:  # drawn already: the common case, kept cheap at short steps
+            return day[self.step_index % per_day]
         return self.upcoming_requests(1)[0]
 
     def upcoming_requests(self, steps: int) -> list[Requests]:
@@ -214,7 +219,10 @@ class Simulator:
                 60.0 * start,
                 self.scenario.value_of_time,
             )
-            self._days[day] = split_into_steps(hours, 60.0 * start, self.step_minutes)
+            if self.step_minutes == 60:
+                self._days[day] = hours
+            else:
+                self._days[day] = StepBlocks.of(hours, 60.0 * start, self.step_minutes)
         return [
             self._days[k // per_day][k % per_day]
             for k in range(self.step_index, self.step_index + steps)
@@ -327,10 +335,10 @@ class Simulator:
         if route.shape == (n,):
             if not np.issubdtype(route.dtype, np.integer):
                 raise ConfigError("route", route, f"{n} integer zone indices")
-            bad = np.flatnonzero((route < 0) | (route >= n))
-            if bad.size:
+            if route.min() < 0 or route.max() >= n:  # one pass each; the first bad one named
+                bad = np.flatnonzero((route < 0) | (route >= n))
                 raise ConfigError(f"route[{bad[0]}]", int(route[bad[0]]), f"a zone in 0..{n - 1}")
-            return route.astype(np.int64), self._no_cdf
+            return np.ascontiguousarray(route, dtype=np.int64), self._no_cdf
         if route.shape != (n, n) or not np.issubdtype(route.dtype, np.floating):
             raise ConfigError(
                 "route", route, f"{n} destination zones, or an ({n}, {n}) matrix of probabilities"
