@@ -472,3 +472,19 @@ def test_headroom_runs_share_env_options_and_reports_side_by_side_draw(tmp_path)
     assert stay["shorter radius"] > stay["radius"]
     figure = plot_headroom_cells(cells, tmp_path / "cells.png", title="tidal")
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_episodes_bound_follows_the_runs_env_options():
+    # the bound of a run with 15-minute steps, zone matching and clients lost at the step's
+    # end: no policy run under those options costs less
+    from savmarl.envs.rollout import run_policy
+    from savmarl.policies.flow import episode_bound
+
+    scenario = tidal(rate=2.0, initial=(3, 3))
+    env = {"step_minutes": 15, "matching": "zone", "patience": "step"}
+    bound = episode_bound(scenario, 2, step_min=15, **env)
+    for name in ("stay", "flow_oracle"):
+        policy = make_policy(name, PolicyContext(scenario, action_table(scenario, "all")))
+        run = run_policy(scenario, policy, seed=2, actions="all", **env)
+        assert len(run.hours) == 168 * 4
+        assert run.summary.total_cost >= bound.value > 0, name
