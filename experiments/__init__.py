@@ -1,7 +1,7 @@
-"""The study's experiments and ours, one flat module each: `exp1`, `exp2`, `decentral` and
-`fleet_size`. They share `runs` (what a run is and how it executes), `backends` (local pool or
-Ray), `stats` (intervals, best of seeds, improvements) and `report` (tables and figures read
-from saved results). See docs/experiments/README.md.
+"""The study's experiments and ours, one flat module each: `exp1`, `exp2`, `decentral`,
+`fleet_size` and `rl4amod` (RL4AMOD's benchmark). They share `runs` (what a run is and how it
+executes), `backends` (local pool or Ray), `stats` (intervals, best of seeds, improvements)
+and `report` (tables and figures read from saved results). See docs/experiments/README.md.
 
 Each experiment module defines ``Args`` (its typed options, from which ``savmarl experiment
 NAME`` is generated), ``QUICK`` (the ``--quick`` budgets), ``HELP`` and ``DESCRIPTION`` (its
@@ -16,6 +16,7 @@ EXPERIMENTS = MappingProxyType(
         "exp2": "savmarl.experiments.exp2",
         "decentral": "savmarl.experiments.decentral",
         "fleet-size": "savmarl.experiments.fleet_size",
+        "rl4amod": "savmarl.experiments.rl4amod",
     }
 )
 """Command name -> module of each experiment."""

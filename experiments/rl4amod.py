@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from savmarl.errors import ConfigError
-from savmarl.io import write_json_atomic, write_text_atomic
+from savmarl.io import read_json, write_json_atomic, write_text_atomic
 from savmarl.policies import POLICIES, fixed_policies
 from savmarl.validation import check_choice, check_integer
 from savmarl.vocabulary import MATCHINGS
@@ -44,6 +44,8 @@ UPSTREAM = {
 """RL4AMOD's own figures, with its own dynamics: no rebalancing and equal distribution as a
 share of its oracle's profit (%)."""
 PROTOCOL = "rl4amod"
+CITY_FOLDER = "cities"
+"""Where each city's played figures are kept, one JSON file a city."""
 MAP_CITY = "nyc_brooklyn"
 """The city whose flow maps the report draws."""
 
@@ -66,12 +68,12 @@ class Args:
     cities: tuple[str, ...] = CITIES
     """The cities (built-in scenario names)."""
     seeds: int = 5
-    """Episodes per policy: seeds first_seed, first_seed + 1, ..."""
+    """Episodes per policy, of seeds first_seed onwards."""
     first_seed: int = 0
     """The first episode's seed."""
     policies: tuple[str, ...] = POLICIES_PLAYED
-    """The fixed policies played (flow_oracle, the reference, is always among them)."""
-    matchings: tuple[str, ...] = MATCHINGS
+    """The fixed policies played, a perfect-information reference (flow_oracle) among them."""
+    matchings: tuple[str, ...] = ("zone", "radius")
     """The matchings compared: zone (RL4AMOD's) and radius (savmarl's)."""
     progress: bool = True
     """One line per city on stderr."""
@@ -155,21 +157,32 @@ def main(args: Args) -> Path:
     from savmarl.scenario import get_builtin
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    (out / CITY_FOLDER).mkdir(parents=True, exist_ok=True)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     rows, summary = [], {}
     for city in args.cities:
         scenario = get_builtin(city)
-        for matching in args.matchings:
-            config = protocol_config(scenario, matching)
-            mine = [
-                {"city": city, "matching": matching, "policy": policy, "seed": seed,
-                 **play(scenario, policy, config, seed)}
-                for policy in args.policies
-                for seed in seeds
-            ]  # fmt: skip
-            rows += mine
-            summary.setdefault(city, {})[matching] = shares(mine, args.policies)
+        # a city's figures are kept once played: a rerun resumes at the first city missing,
+        # and a changed city, policy list or seed range is played again
+        key = {"scenario": scenario.content_digest(), "policies": list(args.policies),
+               "seeds": list(seeds), "matchings": list(args.matchings)}  # fmt: skip
+        path = out / CITY_FOLDER / f"{city}.json"
+        kept = read_json(path, "the kept figures of a city") if path.is_file() else None
+        if kept is None or kept.get("key") != key:
+            kept = {"key": key, "rows": [], "summary": {}}
+            for matching in args.matchings:
+                config = protocol_config(scenario, matching)
+                mine = [
+                    {"city": city, "matching": matching, "policy": policy, "seed": seed,
+                     **play(scenario, policy, config, seed)}
+                    for policy in args.policies
+                    for seed in seeds
+                ]  # fmt: skip
+                kept["rows"] += mine
+                kept["summary"][matching] = shares(mine, args.policies)
+            write_json_atomic(path, kept)
+        rows += kept["rows"]
+        summary[city] = kept["summary"]
         if args.progress:
             print(f"rl4amod: {city} done", file=sys.stderr)
     write_json_atomic(out / "results.json", {"rows": rows})

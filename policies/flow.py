@@ -31,6 +31,7 @@ from savmarl.policies.base import PolicyContext
 from savmarl.policies.flownet import (
     COST,
     OBJECTIVES,
+    PROFIT,
     Bound,
     Demand,
     Plan,
@@ -119,16 +120,19 @@ class FlowMPCPolicy(_CountPolicy):
         *,
         horizon: int = 3,
         step_min: int = 15,
-        objective: str = COST,
+        objective: str | None = None,
     ) -> None:
         super().__init__(context)
+        if objective is None:  # the env's: profit where it pays profit, else cost
+            objective = PROFIT if context.reward == PROFIT else COST
         self.horizon = check_integer("horizon", horizon, 1)
         """Hours planned ahead."""
         self.step_min = check_step(step_min)
         """The longest network step, minutes (`network_step`)."""
         self.objective = check_choice("objective", objective, OBJECTIVES)
         """``"cost"`` (the simulator's total cost) or ``"profit"`` (its profit; the scenario
-        needs fares): what the plans optimise. Choose the one the env rewards."""
+        needs fares): what the plans optimise. By default the one the env rewards
+        (`PolicyContext.reward`)."""
         Rules(objective=self.objective).check(context.scenario, self.step_min)
         self.last_plan: Plan | None = None
         """The plan of the last decision."""
@@ -228,7 +232,8 @@ def episode_bound(
     return bound_lp(
         scenario,
         clients,
-        start_hour=start_hour,
+        start_hour=sim.start_hour,  # the hour of week the episode starts: the env's offset
+        # from the scenario's own start hour, added to it
         step_min=step_min,
         rules=Rules.of(sim, check_choice("objective", objective, OBJECTIVES)),
         episode_min=weeks * HOURS_PER_WEEK * 60,

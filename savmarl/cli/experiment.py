@@ -1,4 +1,4 @@
-"""``savmarl experiment ...``: exp1, exp2, decentral and fleet-size.
+"""``savmarl experiment ...``: exp1, exp2, decentral, fleet-size and rl4amod.
 
 Each command is generated from its experiment's typed ``Args`` dataclass: one option per
 field, documented by the field's docstring, so a field added to an experiment is an option at
@@ -77,9 +77,11 @@ def _module(name: str) -> ModuleType:
 
 
 def _quick_text(quick: dict) -> str:
-    parts = [f"{quick['weeks']} week(s)", f"{quick['seeds']} seed(s)"]
-    if "fleets" in quick:
-        parts.append("fleets " + ",".join(quick["fleets"]))
+    parts = [f"{quick['weeks']} week(s)"] if "weeks" in quick else []
+    parts.append(f"{quick['seeds']} seed(s)")
+    for name in ("fleets", "cities", "policies"):
+        if name in quick:
+            parts.append(f"{name} " + ",".join(quick[name]))
     return " x ".join(parts)
 
 
