@@ -231,7 +231,7 @@ def _report(args: Args, summary: dict, figure: str | None) -> str:
                 + [_cell(cell["share_pct"][p]) for p in others]
                 + (["", ""] if upstream is None else [str(upstream[0]), str(upstream[1])])
             )
-        sections.append(f"## {matching} matching\n\n{markdown_table(header, rows, left=2)}\n")
+        sections.append(f"## {matching} matching\n\n{markdown_table(header, rows, left=2)}\n\n")
     seeds = f"seeds {args.first_seed}-{args.first_seed + args.seeds - 1}"
     text = f"""# RL4AMOD's cities: the baselines as a share of the oracle's profit
 
