@@ -36,66 +36,77 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     render.add_argument("--k", type=positive_int, default=4, help="zones per nearest action")
     render.add_argument("--fps", type=positive_int, default=4, help="frames a second (4)")
     render.add_argument("--size", type=positive_int, default=640, help="frame width, pixels")
-    render.add_argument("--out", required=True, help="the GIF to write (FILE.gif)")
+    render.add_argument("--out", default=None, help="the GIF to write (FILE.gif)")
+    render.add_argument(
+        "--map",
+        default=None,
+        help="also (or only) write the flow map of the hours played (FILE.png): relocations "
+        "between zones and waiting clients, by time-of-day band",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``savmarl render``."""
     if args.hours > MAX_HOURS:
         raise ConfigError("--hours", args.hours, f"at most {MAX_HOURS} (four weeks)")
-    if Path(args.out).suffix.lower() != ".gif":
+    if args.out is None and args.map is None:
+        raise ConfigError("--out", None, "a GIF to write (FILE.gif), or a flow map (--map)")
+    if args.out is not None and Path(args.out).suffix.lower() != ".gif":
         raise ConfigError("--out", args.out, "a file name ending in .gif")
+    if args.map is not None and Path(args.map).suffix.lower() != ".png":
+        raise ConfigError("--map", args.map, "a file name ending in .png")
     if not 120 <= args.size <= 2000:
         raise ConfigError("--size", args.size, "120..2000 pixels")
     # the envs load numba's kernels and matplotlib: only when a film is made
-    import numpy as np
-
-    from savmarl.envs.core import EnvConfig
+    from savmarl.envs.core import EnvConfig, FleetCore
     from savmarl.envs.parallel import FleetPlannerParallelEnv
-    from savmarl.envs.planner import action_table
     from savmarl.envs.render import Renderer, moves_of, save_gif
-    from savmarl.envs.rollout import policy_env_config, run_seeds
+    from savmarl.envs.rollout import play_episode, policy_env_config, run_seeds
+    from savmarl.experiments.flowmaps import FlowTally, plot_flow_maps
 
     started = time.perf_counter()
     scenario = load_scenario(args.scenario)
     env_config = EnvConfig(actions=args.actions, k=args.k)
-    table = action_table(scenario, env_config.actions, env_config.k)
-    policy = make_policy(args.policy, PolicyContext(scenario, table, args.checkpoint))
-    config = policy_env_config(policy, env_config, args.hours)
-    env = FleetPlannerParallelEnv(scenario, config)
-    env_seed, policy_seed = run_seeds(args.seed)
-    observations, infos = env.reset(seed=env_seed)
-    policy.reset(policy_seed)
-    if getattr(policy, "needs_what_if", False):
-        policy.what_if = env.core.what_if
-    renderer = Renderer(scenario, "rgb_array", size_px=args.size)
+    policy = make_policy(args.policy, PolicyContext.of_env(scenario, env_config, args.checkpoint))
+    env = FleetPlannerParallelEnv(scenario, policy_env_config(policy, env_config, args.hours))
+    renderer = Renderer(scenario, "rgb_array", size_px=args.size) if args.out else None
+    tally = FlowTally(scenario.n_zones)
     frames = []
     totals = {"served": 0, "abandoned": 0, "relocations": 0, "cost": 0.0, "wait": 0.0}
+
+    def draw(core: FleetCore) -> None:
+        hour = core.last_metrics
+        tally.observe(core.sim, hour.hour_of_week)
+        if renderer is None:
+            return
+        totals["served"] += hour.served
+        totals["abandoned"] += hour.abandoned
+        totals["relocations"] += hour.relocations
+        totals["cost"] += hour.total_cost
+        totals["wait"] += hour.mean_wait_min * hour.served
+        mean_wait = totals["wait"] / totals["served"] if totals["served"] else 0.0
+        caption = (
+            f"{args.policy}  hour {hour.hour + 1}/{args.hours}  served {totals['served']:,}"
+            f"  abandoned {totals['abandoned']:,}  mean wait {mean_wait:.1f} min  "
+            f"relocations {totals['relocations']:,}  cost ${totals['cost']:,.0f}"
+        )
+        moves = moves_of(core.last_plan, scenario.n_zones)
+        frames.append(renderer.draw(core.sim, hour, moves, caption))
+
     try:
-        while env.agents:
-            info = infos["planner"]
-            action = policy.act(observations["planner"], np.stack(info[env.core.mask_key]), info)
-            observations, _, _, _, infos = env.step({"planner": action})
-            hour = env.core.last_metrics
-            totals["served"] += hour.served
-            totals["abandoned"] += hour.abandoned
-            totals["relocations"] += hour.relocations
-            totals["cost"] += hour.wait_cost + hour.empty_cost + hour.parking_cost
-            totals["wait"] += hour.mean_wait_min * hour.served
-            mean_wait = totals["wait"] / totals["served"] if totals["served"] else 0.0
-            caption = (
-                f"{args.policy}  hour {hour.hour + 1}/{args.hours}  served {totals['served']:,}"
-                f"  abandoned {totals['abandoned']:,}  mean wait {mean_wait:.1f} min  "
-                f"relocations {totals['relocations']:,}  cost ${totals['cost']:,.0f}"
-            )
-            moves = moves_of(env.core.last_plan, scenario.n_zones)
-            frames.append(renderer.draw(env.core.sim, hour, moves, caption))
+        play_episode(env, policy, *run_seeds(args.seed), on_step=draw)
     finally:
-        renderer.close()
-    path = save_gif(frames, args.out, fps=args.fps)
+        if renderer is not None:
+            renderer.close()
+    written = []
+    if args.out is not None:
+        written.append(str(save_gif(frames, args.out, fps=args.fps)))
+    if args.map is not None:
+        title = f"{scenario.name}, {args.hours} hours from seed {args.seed}"
+        written.append(str(plot_flow_maps(scenario, [(args.policy, tally)], args.map, title=title)))
     print(
-        f"rendered {len(frames)} hours of {scenario.name} under {args.policy} in "
-        f"{time.perf_counter() - started:.1f} s: {path}",
+        f"rendered {args.hours} hours of {scenario.name} under {args.policy} in "
+        f"{time.perf_counter() - started:.1f} s: {', '.join(written)}",
         file=sys.stderr,
     )
     return 0

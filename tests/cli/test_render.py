@@ -20,9 +20,23 @@ def test_render_writes_one_frame_an_hour(tmp_path, capsys):
         assert film.n_frames == 3 and film.size == (200, 200)
 
 
+def test_render_draws_the_flow_map_of_the_hours_it_plays(tmp_path, capsys):
+    # flow_mpc reads the simulator: the render hands it over as every run does
+    film, drawn = tmp_path / "film.gif", tmp_path / "map.png"
+    argv = ["render", "--policy", "flow_mpc", "--hours", "2", "--size", "200", "--map",
+            str(drawn)]  # fmt: skip
+    assert main([*argv, "--out", str(film)]) == 0
+    assert drawn.read_bytes().startswith(b"\x89PNG") and film.exists()
+    assert f"{film}, {drawn}" in capsys.readouterr().err
+    alone = tmp_path / "alone.png"
+    assert main([*argv[:-1], str(alone)]) == 0  # the map alone, no film
+    assert alone.read_bytes() == drawn.read_bytes()  # the same hours draw the same map
+
+
 @pytest.mark.parametrize(
     ("options", "expected"),
     [
+        (["--map", "map.jpg"], "--map"),
         (["--hours", "0"], "--hours"),
         (["--hours", "100000"], "--hours"),
         (["--out", "film.mp4"], "--out"),
