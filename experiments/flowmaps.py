@@ -186,7 +186,7 @@ def plot_flow_maps(
     most_wait = waits.max() or 1.0
     rows, columns = len(BANDS), len(panels)
     figure, axes = plt.subplots(
-        rows, columns, figsize=(2.6 * columns + 0.4, 2.5 * rows + 0.8), squeeze=False
+        rows, columns, figsize=(max(2.6 * columns + 0.4, 5.4), 2.5 * rows + 0.8), squeeze=False
     )
     for c, (label, tally) in enumerate(panels):
         for b, (band, _, _) in enumerate(BANDS):

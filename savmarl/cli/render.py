@@ -24,8 +24,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         help="play a policy on a scenario and write a GIF of its hours",
         description="Play a policy (a baseline, or trained weights with --checkpoint) on a "
         "scenario hour by hour and write one GIF frame an hour: the vehicles by state, the "
-        "waiting clients, the hour's moves as arrows between zone centroids (width by count) "
-        "and the KPIs so far.",
+        "waiting clients, the hour's relocations as arrows between zone centroids (width by "
+        "count) and the KPIs so far; --map draws the flow map of the hours played.",
     )
     add_scenario_option(render)
     render.add_argument("--policy", default="mpc", choices=list_policies())
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     # the envs load numba's kernels and matplotlib: only when a film is made
     from savmarl.envs.core import EnvConfig, FleetCore
     from savmarl.envs.parallel import FleetPlannerParallelEnv
-    from savmarl.envs.render import Renderer, moves_of, save_gif
+    from savmarl.envs.render import Renderer, save_gif
     from savmarl.envs.rollout import play_episode, policy_env_config, run_seeds
     from savmarl.experiments.flowmaps import FlowTally, plot_flow_maps
 
@@ -90,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
             f"  abandoned {totals['abandoned']:,}  mean wait {mean_wait:.1f} min  "
             f"relocations {totals['relocations']:,}  cost ${totals['cost']:,.0f}"
         )
-        moves = moves_of(core.last_plan, scenario.n_zones)
-        frames.append(renderer.draw(core.sim, hour, moves, caption))
+        # the relocation legs the step started, by pair: its moves and its routed drop-offs
+        frames.append(renderer.draw(core.sim, hour, core.sim.last_relocations, caption))
 
     try:
         play_episode(env, policy, *run_seeds(args.seed), on_step=draw)
