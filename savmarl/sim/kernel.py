@@ -609,6 +609,7 @@ def advance_step(
     guarantees the queue can take every new request.
     """
     out[:] = 0.0
+    out[m.STEP_HOURS] = (t_end - t_start) / 60.0
     relocations[:, :] = 0
     hd = hour_of_day
     hour = step

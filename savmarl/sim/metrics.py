@@ -66,7 +66,8 @@ CRUISES = 17
 REVENUE = 18
 VEHICLE_TIME_COST = 19
 EMPTY_VEHICLE_HOURS = 20
-N_SLOTS = 21
+STEP_HOURS = 21  # the step's length in hours: 1 at the default hourly steps
+N_SLOTS = 22
 
 # How a run aggregates the hourly values of a KPI (`Kpi.run`).
 SUM = "sum"
@@ -113,7 +114,7 @@ class Kpi:
     slot: int | None = None
     """The slot of the kernel's output vector that holds the hour's value."""
     derive: HourFormula | None = None
-    """The hour's value as a formula on the output vector (`per_served`, `per_vehicle`...)."""
+    """The hour's value as a formula on the output vector (`per_served`, `per_vehicle_hour`...)."""
     of_hour: Callable[[Any], float] | None = None
     """The hour's value as a formula on its `HourMetrics` (a property, not a field)."""
     run: str | RunFormula | None = SUM
@@ -172,9 +173,10 @@ def per_served(slot: int) -> HourFormula:
     )
 
 
-def per_vehicle(slot: int) -> HourFormula:
-    """``out[slot]`` per vehicle of the fleet."""
-    return lambda out, fleet_size, energy_cost_per_km: out[slot] / fleet_size
+def per_vehicle_hour(slot: int) -> HourFormula:
+    """``out[slot]`` per vehicle of the fleet and hour of the step (a share of the fleet's
+    time, for a slot of vehicle-hours)."""
+    return lambda out, fleet_size, energy_cost_per_km: out[slot] / (fleet_size * out[STEP_HOURS])
 
 
 def energy_cost(slot: int) -> HourFormula:
@@ -274,7 +276,7 @@ KPIS: tuple[Kpi, ...] = (
         run=lambda hours, run, fleet_size: -run["total_cost"]),
     Kpi("utilisation", float, "share",
         "Share of the fleet's time spent with a client on board (a run's: the mean hour's).",
-        derive=per_vehicle(IN_SERVICE_VEHICLE_HOURS), run=MEAN, records=_ALL,
+        derive=per_vehicle_hour(IN_SERVICE_VEHICLE_HOURS), run=MEAN, records=_ALL,
         shown=("utilisation", "{utilisation:.1%}")),
     Kpi("n_waiting_clients", int, "clients", "|W|: clients who waited during the hour.",
         slot=N_WAITING_CLIENTS, run=None),

@@ -30,7 +30,7 @@ def _explicit_hour(out, hour, hour_of_week, fleet_size, energy_cost_per_km) -> d
         parking_cost=float(out[m.PARKING_COST]),
         empty_cost=float(out[m.EMPTY_KM] * energy_cost_per_km),
         wait_cost=float(out[m.WAIT_COST]),
-        utilisation=float(out[m.IN_SERVICE_VEHICLE_HOURS] / fleet_size),
+        utilisation=float(out[m.IN_SERVICE_VEHICLE_HOURS] / (fleet_size * out[m.STEP_HOURS])),
         n_waiting_clients=int(out[m.N_WAITING_CLIENTS]),
         n_empty_vehicles=int(out[m.N_EMPTY_VEHICLES]),
         n_parked_vehicles=int(out[m.N_PARKED_VEHICLES]), relocations=int(out[m.RELOCATIONS]),

@@ -73,6 +73,8 @@ def test_a_step_books_up_to_its_own_end_and_looks_one_step_ahead():
     assert sim.time_min == 10.0 and sim.hour_of_week == 0
     second = sim.step(STAY, requests())
     assert second.served == 1 and second.wait_cost == pytest.approx(VOT * 6 / 60)
+    # in service from 16: 4 of the step's 10 minutes, the fleet's one vehicle
+    assert second.utilisation == pytest.approx(0.4)
     # in service 16-26: due within the coming step (20-30) in zone 0, not within 10-20
     assert sim.movable_vehicles(parked=False).tolist() == [1, 0]
     with pytest.raises(ConfigError, match="requests.time"):
