@@ -222,7 +222,9 @@ def _report(scenario, weeks, seed_list, runs, peak, bounds=None) -> dict:
     }
 
 
-def _interval(e: dict | None, scale: float = 1.0, digits: int = 3) -> str:
+def ci_text(e: dict | None, scale: float = 1.0, digits: int = 3) -> str:
+    """``mean ± ci95`` of an estimate's dict (`Estimate.as_dict`), times ``scale``; the mean
+    alone for one value, and ``-`` for none."""
     if e is None or e["mean"] is None:
         return "-"
     if e["ci95"] is None:
@@ -242,12 +244,12 @@ def format_headroom(report: dict) -> str:
     ]
     for name, row in report["policies"].items():
         if name == BOUND:
-            lines.append(f"{name:<11} {_interval(row['weekly_total_cost'], 1e-6):>18}")
+            lines.append(f"{name:<11} {ci_text(row['weekly_total_cost'], 1e-6):>18}")
             continue
         saved = row["saving_share_of_stay"]["total"]
         lines.append(
-            f"{name:<11} {_interval(row['weekly_total_cost'], 1e-6):>18} "
-            f"{_interval(saved, 100, 1) + '%':>16} {_interval(row['mean_wait_min'], 1, 2):>14} "
+            f"{name:<11} {ci_text(row['weekly_total_cost'], 1e-6):>18} "
+            f"{ci_text(saved, 100, 1) + '%':>16} {ci_text(row['mean_wait_min'], 1, 2):>14} "
             f"{row['served_share']['mean']:>8.2%} {row['weekly_empty_km']['mean']:>15,.0f} "
             f"{row['weekly_relocations']['mean']:>10,.0f}"
         )
@@ -259,9 +261,9 @@ def format_headroom(report: dict) -> str:
     ]
     for name, row in report["policies"].items():
         lines.append(
-            f"{name:<11} {_interval(row['cost_share_of_stay'], 100, 1):>16} "
-            f"{_interval(row.get('gap_closed_to_best_oracle'), 100, 1):>16} "
-            f"{_interval(row.get('gap_closed_to_bound'), 100, 1):>16}"
+            f"{name:<11} {ci_text(row['cost_share_of_stay'], 100, 1):>16} "
+            f"{ci_text(row.get('gap_closed_to_best_oracle'), 100, 1):>16} "
+            f"{ci_text(row.get('gap_closed_to_bound'), 100, 1):>16}"
         )
     if BOUND in report["policies"]:
         row = report["policies"][BOUND]
@@ -277,12 +279,12 @@ def format_headroom(report: dict) -> str:
         if name in ("stay", BOUND):
             continue
         saved = row["saving_share_of_stay"]
-        lines.append(f"{name:<11} " + " ".join(f"{_interval(saved[p], 100, 2):>16}" for p in parts))
+        lines.append(f"{name:<11} " + " ".join(f"{ci_text(saved[p], 100, 2):>16}" for p in parts))
     lines += [
         "",
         f"peak hours: the {report['peak_hours_per_week']} hours a week whose expected requests "
         "are above the week's upper quartile",
-        f"off-peak: stay waits {_interval(report['offpeak_wait_min_stay'], 1, 2)} min; a pick-up "
+        f"off-peak: stay waits {ci_text(report['offpeak_wait_min_stay'], 1, 2)} min; a pick-up "
         f"inside the client's zone takes {report['offpeak_intra_zone_floor_min']:.2f} min",
     ]
     return "\n".join(lines)

@@ -142,14 +142,6 @@ def shares(rows: list[dict], policies: tuple[str, ...]) -> dict[str, Any]:
     return out
 
 
-def _cell(value: dict | None, digits: int = 0) -> str:
-    if value is None or value["mean"] is None:
-        return "n/a"
-    if value["ci95"] is None:
-        return f"{value['mean']:.{digits}f}"
-    return f"{value['mean']:.{digits}f} ± {value['ci95']:.{digits}f}"
-
-
 def main(args: Args) -> Path:
     """Run the benchmark into ``args.out`` and return the path of its report."""
     import sys
@@ -213,7 +205,11 @@ def _maps(args: Args, out: Path) -> str | None:
 
 
 def _report(args: Args, summary: dict, figure: str | None) -> str:
+    from savmarl.experiments.headroom import ci_text
     from savmarl.experiments.tables import markdown_table
+
+    def _cell(value: dict | None) -> str:
+        return ci_text(value, digits=0)
 
     others = [p for p in args.policies if not POLICIES[p].perfect_information]
     sections = []

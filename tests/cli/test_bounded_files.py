@@ -29,6 +29,7 @@ from savmarl.experiments.tune import read_trials_csv
 from savmarl.io import MAX_LINE_BYTES, MAX_NESTING, MAX_TEXT_BYTES, nesting_depth, read_json
 from savmarl.policies.eventlog import TrainingLog
 from savmarl.policies.records import read_weeks_csv
+from tests.cli.test_bounded_input import simulate_args
 from tests.commands import in_process, one_line_error
 from tests.memory_limit import assert_one_line_refusal, run_limited
 
@@ -191,25 +192,6 @@ def test_read_json_takes_values_nested_to_the_limit(tmp_path):
 
 
 # --- checkpoints: a FIFO, a compression bomb, a huge declared layer --------------------------
-
-
-def train_args(folder: Path) -> list[object]:
-    return ["train", "dqn", "--scenario", folder / "tiny3", "--k", "2", "--weeks", "1",
-            "--quiet", "--no-tensorboard", "--out", folder / "o"]  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    """A folder holding tiny3 and a one-week DQN run of it in ``o``."""
-    folder = tmp_path_factory.mktemp("trained")
-    shutil.copytree(TINY3, folder / "tiny3")
-    assert in_process(*train_args(folder)) == 0
-    return folder
-
-
-def simulate_args(folder: Path, checkpoint: Path) -> list[object]:
-    return ["simulate", "--scenario", folder / "tiny3", "--policy", "dqn", "--k", "2",
-            "--checkpoint", checkpoint, "--weeks", "1"]  # fmt: skip
 
 
 def fleet_size_checkpoint_args(folder: Path, checkpoint: Path) -> list[object]:

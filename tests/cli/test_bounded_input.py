@@ -38,15 +38,6 @@ def city(tmp_path) -> Path:
     return tmp_path
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    """A folder holding tiny3 and a one-week DQN run of it in ``o``."""
-    folder = tmp_path_factory.mktemp("trained")
-    shutil.copytree(TINY3, folder / "tiny3")
-    assert in_process(*train_args(folder)) == 0
-    return folder
-
-
 def simulate_args(folder: Path, checkpoint: Path) -> list[object]:
     return ["simulate", "--scenario", folder / "tiny3", "--policy", "dqn", "--k", "2",
             "--checkpoint", checkpoint, "--weeks", "1"]  # fmt: skip
