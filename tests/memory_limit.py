@@ -8,6 +8,8 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 from pathlib import Path
 
 _LIMITED = """
@@ -66,3 +68,16 @@ def assert_one_line_refusal(result: Limited, *, peak_below: int = 10**9) -> str:
     assert len(lines) == 1, result.stderr[-2000:]
     assert result.peak_bytes < peak_below, f"peak {result.peak_bytes / 1e6:.0f} MB: {lines[0]}"
     return lines[0]
+
+
+def unblock_later(fifo: Path) -> None:
+    """Where a reader blocks on ``fifo``, end it after 3 s, so a regression fails quickly."""
+
+    def unblock() -> None:
+        time.sleep(3)
+        try:
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        except OSError:  # no reader: nothing blocks
+            pass
+
+    threading.Thread(target=unblock, daemon=True).start()

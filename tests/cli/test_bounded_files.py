@@ -14,7 +14,6 @@ import gzip
 import os
 import shutil
 import struct
-import threading
 import time
 import zipfile
 import zlib
@@ -31,26 +30,13 @@ from savmarl.policies.eventlog import TrainingLog
 from savmarl.policies.records import read_weeks_csv
 from tests.cli.test_bounded_input import simulate_args
 from tests.commands import in_process, one_line_error
-from tests.memory_limit import assert_one_line_refusal, run_limited
+from tests.memory_limit import assert_one_line_refusal, run_limited, unblock_later
 
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
 DEEP = "[" * 100_000 + "]" * 100_000
 FOREIGN = "root:x:0:0:root:/root:/bin/bash\n"
 GB_12 = 1200
 """1 MiB blocks in a 1.2 GB bomb."""
-
-
-def unblock_later(fifo: Path) -> None:
-    """Where a reader blocks on ``fifo``, end it after 3 s, so a regression fails quickly."""
-
-    def unblock() -> None:
-        time.sleep(3)
-        try:
-            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
-        except OSError:  # no reader: nothing blocks
-            pass
-
-    threading.Thread(target=unblock, daemon=True).start()
 
 
 def make_fifo(path: Path) -> None:

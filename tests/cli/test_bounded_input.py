@@ -12,8 +12,6 @@ import os
 import shutil
 import subprocess
 import sys
-import threading
-import time
 import zipfile
 from pathlib import Path
 
@@ -21,6 +19,7 @@ import pytest
 import torch
 
 from tests.commands import in_process, one_line_error
+from tests.memory_limit import unblock_later
 
 TINY3 = Path(__file__).resolve().parents[2] / "examples" / "tiny3"
 DEEP = "[" * 50_000 + "]" * 50_000
@@ -206,15 +205,7 @@ def test_a_checkpoint_with_weeks_out_of_order_is_refused(trained, tmp_path, caps
 def test_a_fifo_as_the_checkpoint_is_refused_without_blocking(trained, tmp_path, capsys):
     fifo = tmp_path / "ckpt.pt"
     os.mkfifo(fifo)
-
-    def unblock() -> None:  # where a reader blocks on the FIFO, end it, so a failure is quick
-        time.sleep(3)
-        try:
-            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
-        except OSError:  # no reader: nothing blocks
-            pass
-
-    threading.Thread(target=unblock, daemon=True).start()
+    unblock_later(fifo)
     assert in_process(*simulate_args(trained, fifo)) == 2
     assert "not a regular file" in one_line_error(capsys, "simulate")
 
