@@ -170,7 +170,8 @@ def plot_flow_maps(
 ) -> Path:
     """Draw each ``(label, tally)`` as a column, one row per time-of-day band: arrows between
     the zones for the relocations (width by count) and a disc per zone for the mean waiting
-    clients (area by count). Every panel shares one scale. Writes a byte-identical PNG."""
+    clients (area by count). Every panel shares one scale; bands no run reached are left
+    out. Writes a byte-identical PNG."""
     if not panels:
         raise ConfigError("panels", panels, "at least one (label, tally) to draw")
     n = scenario.n_zones
@@ -184,13 +185,17 @@ def plot_flow_maps(
     waits = np.stack([tally.mean_waiting() for _, tally in panels])
     most_flow = flows.max() or 1.0
     most_wait = waits.max() or 1.0
-    rows, columns = len(BANDS), len(panels)
+    # the bands a run reached (a short episode lies in one or two): the others stay out
+    bands = [b for b in range(len(BANDS)) if any(t.steps[b] for _, t in panels)]
+    bands = bands or list(range(len(BANDS)))
+    rows, columns = len(bands), len(panels)
     figure, axes = plt.subplots(
         rows, columns, figsize=(max(2.6 * columns + 0.4, 5.4), 2.5 * rows + 0.8), squeeze=False
     )
     for c, (label, tally) in enumerate(panels):
-        for b, (band, _, _) in enumerate(BANDS):
-            ax = axes[b, c]
+        for row, b in enumerate(bands):
+            band = BANDS[b][0]
+            ax = axes[row, c]
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
@@ -214,7 +219,7 @@ def plot_flow_maps(
             ax.set_xlabel(note, fontsize=7)
             ax.set_xlim(xy[:, 0].min() - 0.08 * span, xy[:, 0].max() + 0.08 * span)
             ax.set_ylim(xy[:, 1].min() - 0.08 * span, xy[:, 1].max() + 0.08 * span)
-            if b == 0:
+            if row == 0:
                 ax.set_title(label, fontsize=9)
             if c == 0:
                 ax.set_ylabel(band, fontsize=8)

@@ -216,15 +216,18 @@ def _report(args: Args, summary: dict, figure: str | None) -> str:
     for matching in args.matchings:
         header = ["city", "reference", "reference's profit ($/episode)"]
         header += [f"{p} (% of it)" for p in others]
-        header += ["RL4AMOD: no rebalancing (%)", "RL4AMOD: equal distribution (%)"]
+        header += ["best played", "RL4AMOD: no rebalancing (%)", "RL4AMOD: equal distribution (%)"]
         rows = []
         for city in args.cities:
             cell = summary[city][matching]
             reference = cell["reference"]
             upstream = UPSTREAM.get(city)
+            # the reference is no optimum: where a baseline earns more, the table says so
+            top = max(args.policies, key=lambda p: cell["profit"][p]["mean"])
             rows.append(
                 [city, reference, _cell(cell["profit"][reference])]
                 + [_cell(cell["share_pct"][p]) for p in others]
+                + [top]
                 + (["", ""] if upstream is None else [str(upstream[0]), str(upstream[1])])
             )
         sections.append(f"## {matching} matching\n\n{markdown_table(header, rows, left=2)}\n\n")
@@ -235,7 +238,8 @@ Each city under RL4AMOD's protocol (20 steps of its reference length from its st
 step of patience, the profit reward: fares less vehicle time), {seeds}, every policy on the
 same clients. A policy's share is its episode profit over the reference's on the same seed,
 then mean ± 95% interval over seeds. The reference is the best perfect-information planner
-played. RL4AMOD's columns are its own figures with its own dynamics, for comparison.
+played; it is no optimum, and "best played" names the policy with the highest mean profit.
+RL4AMOD's columns are its own figures with its own dynamics, for comparison.
 
 {"".join(sections)}"""
     if figure:
