@@ -111,8 +111,10 @@ class Simulator:
         self._fee = np.ascontiguousarray(scenario.parking_fee_per_hour)
         n = scenario.n_zones
         fares = scenario.fare_per_trip
-        no_fares = fares is None
-        self._fare = np.zeros((HOURS_PER_DAY, n, n)) if no_fares else np.ascontiguousarray(fares)
+        if fares is None:
+            fares = np.zeros((HOURS_PER_DAY, n, n))
+            fares.setflags(write=False)  # read-only as a scenario's: one compiled kernel for both
+        self._fare = np.ascontiguousarray(fares)
         self._vehicle_cost = float(scenario.vehicle_cost_per_min)
         # zones by empty travel time to each origin (matching) and from each zone (parking)
         self._order_to = np.ascontiguousarray(
