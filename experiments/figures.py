@@ -28,7 +28,9 @@ COMPONENTS = [
 """The parts of the weekly cost, as the stacked bars show them."""
 
 
-def _figure_bytes(figure) -> bytes:
+def figure_bytes(figure) -> bytes:
+    """A matplotlib figure as PNG bytes, without metadata (the same figure, the same bytes),
+    and closed."""
     buffer = io.BytesIO()
     # no metadata: the same results draw byte-identical files
     figure.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
@@ -38,7 +40,8 @@ def _figure_bytes(figure) -> bytes:
     return buffer.getvalue()
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend, imported only when a figure is drawn."""
     try:
         import matplotlib
     except ImportError:
@@ -60,7 +63,7 @@ def plot_learning_curves(
 ) -> Path:
     """One panel per group of arms: the mean weekly reward over seeds with its 95% band, and
     the study's best-of-``best_seeds`` curve dashed."""
-    plt = _pyplot()
+    plt = pyplot()
     columns = min(len(panels), 3)
     rows = math.ceil(len(panels) / columns)
     width = 5.2 if columns == 3 else 6.4
@@ -100,7 +103,7 @@ def plot_learning_curves(
     if title:
         figure.suptitle(title)
     figure.tight_layout()
-    return write_bytes_atomic(path, _figure_bytes(figure))
+    return write_bytes_atomic(path, figure_bytes(figure))
 
 
 def plot_component_costs(
@@ -115,7 +118,7 @@ def plot_component_costs(
     """Stacked bars of the weekly waiting, empty-driving and parking costs of each arm,
     averaged over its last ``tail`` weeks and its seeds; the whisker is the total's 95%
     interval over seeds."""
-    plt = _pyplot()
+    plt = pyplot()
     figure, ax = plt.subplots(figsize=(max(5.0, 1.1 * len(arms) + 2), 4.2))
     x = np.arange(len(arms))
     bottom = np.zeros(len(arms))
@@ -133,7 +136,7 @@ def plot_component_costs(
     if title:
         ax.set_title(title)
     figure.tight_layout()
-    return write_bytes_atomic(path, _figure_bytes(figure))
+    return write_bytes_atomic(path, figure_bytes(figure))
 
 
 def plot_fleet_kpis(
@@ -146,7 +149,7 @@ def plot_fleet_kpis(
 ) -> Path:
     """One panel per KPI against the fleet size, with 95% intervals over seeds and the
     service targets as horizontal lines."""
-    plt = _pyplot()
+    plt = pyplot()
     columns = 2
     rows = math.ceil(len(kpis) / columns)
     figure, axes = plt.subplots(rows, columns, figsize=(9.5, 3.3 * rows), squeeze=False)
@@ -167,4 +170,4 @@ def plot_fleet_kpis(
     if title:
         figure.suptitle(title)
     figure.tight_layout()
-    return write_bytes_atomic(path, _figure_bytes(figure))
+    return write_bytes_atomic(path, figure_bytes(figure))

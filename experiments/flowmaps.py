@@ -22,7 +22,7 @@ import numpy as np
 
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError
-from savmarl.experiments.figures import _figure_bytes, _pyplot
+from savmarl.experiments.figures import figure_bytes, pyplot
 from savmarl.io import write_bytes_atomic
 from savmarl.scenario import HOURS_PER_DAY, Scenario
 
@@ -178,7 +178,7 @@ def plot_flow_maps(
     for label, tally in panels:
         if tally.n_zones != n:
             raise ConfigError(f"panels[{label!r}]", tally.n_zones, f"a tally of {n} zones")
-    plt = _pyplot()
+    plt = pyplot()
     xy = zone_layout(scenario)
     span = float(np.ptp(xy, axis=0).max()) or 1.0
     flows = np.stack([tally.relocations for _, tally in panels]).astype(float)
@@ -230,4 +230,4 @@ def plot_flow_maps(
         fontsize=9,
     )
     figure.tight_layout()
-    return write_bytes_atomic(path, _figure_bytes(figure))
+    return write_bytes_atomic(path, figure_bytes(figure))
