@@ -1,5 +1,6 @@
 """The study's experiments and ours, one flat module each: `exp1`, `exp2`, `decentral`,
-`fleet_size` and `rl4amod` (RL4AMOD's benchmark). They share `runs` (what a run is and how it
+`fleet_size`, `rl4amod` (RL4AMOD's benchmark) and `benchmark` (every learner and
+baseline on both). They share `runs` (what a run is and how it
 executes), `backends` (local pool or Ray), `stats` (intervals, best of seeds, improvements)
 and `report` (tables and figures read from saved results). See docs/experiments/README.md.
 
@@ -17,6 +18,7 @@ EXPERIMENTS = MappingProxyType(
         "decentral": "savmarl.experiments.decentral",
         "fleet-size": "savmarl.experiments.fleet_size",
         "rl4amod": "savmarl.experiments.rl4amod",
+        "benchmark": "savmarl.experiments.benchmark",
     }
 )
 """Command name -> module of each experiment."""
