@@ -67,9 +67,11 @@ decision step (RL4AMOD's 3 to 5 minutes) is the bound's step itself."""
 BOUND_SCENARIOS = tuple(name for name in SCENARIOS if name != "manhattan61")
 """The scenarios whose bound is solved by default. ``manhattan61``'s weekly LP has about 8
 times the columns of ``atlanta21``'s (whose week takes about 7 minutes of CPU a seed)."""
-WEEKS = 20
-"""Training episodes per learner by default: a smoke budget that shows each learner's
-standing, not a trained learner (the study trains 100 weeks; docs/learners.md)."""
+WEEKS = 30
+"""Training episodes per learner by default: a small budget that shows where each learner
+stands early, not a trained learner (the study trains 100 weeks; docs/learners.md). Under
+RL4AMOD's 20-step episodes it is 600 steps, past the 500 that DQN's replay fills before its
+first update (``learning_starts``)."""
 COST, PROFIT = "cost", "profit"
 """The two objectives: the study's weekly cost (lower is better) and RL4AMOD's profit."""
 FOLDER_BOUNDS = "bounds"
@@ -113,7 +115,7 @@ class Args:
     """The baselines, a perfect-information reference (flow_oracle) among them; stay is
     always played."""
     bound: bool = True
-    """Solve the LP bound of every held-out episode of --bound-scenarios."""
+    """LP bounds of the held-out episodes of --bound-scenarios."""
     bound_scenarios: tuple[str, ...] = field(
         default=BOUND_SCENARIOS, metadata={"choices": tuple(SCENARIOS)}
     )
@@ -136,8 +138,9 @@ class Args:
             object.__setattr__(self, name, tuple(dict.fromkeys(getattr(self, name))))
         if not self.scenarios:
             raise ConfigError("scenarios", "", f"at least one of {tuple(SCENARIOS)}")
-        for name in self.scenarios + self.bound_scenarios:
-            check_choice("scenarios", name, tuple(SCENARIOS))
+        for option in ("scenarios", "bound_scenarios"):
+            for name in getattr(self, option):
+                check_choice(option, name, tuple(SCENARIOS))
         for algorithm in self.algorithms:
             check_choice("algorithms", algorithm, ALGORITHM_NAMES)
         fixed = fixed_policies()
