@@ -77,6 +77,9 @@ COST, PROFIT = "cost", "profit"
 FOLDER_BOUNDS = "bounds"
 """Where each held-out episode's bound is kept, one JSON file an episode."""
 FIGURE = "benchmark.png"
+COLOURS = {"baseline": "tab:blue", "reference": "tab:green", "learner": "tab:orange",
+           BOUND: "tab:gray"}  # fmt: skip
+"""The figure's bar colour of each kind of row (stay's is grey, as the bound's)."""
 
 QUICK = {"seeds": 2, "weeks": 2, "scenarios": ("nyc_brooklyn",), "policies": (
     "stay", "equal_distribution", "flow_oracle")}  # fmt: skip
@@ -400,6 +403,7 @@ def main(args: Args) -> Path:
         references = [e.policy for e in mine if e.kind == "reference"]
         cell = shares(values, objective, bound, references)
         cell["protocol"] = SCENARIOS[scenario]
+        cell["kinds"] = {e.policy: e.kind for e in mine}
         summary[scenario] = cell
         for entry in mine:
             for seed, value in enumerate(values[entry.policy]):
@@ -454,7 +458,8 @@ def plot_shares(summary: dict[str, Any], path: Path) -> Path:
         y = np.arange(len(shown))
         ax.barh(
             y, [e["mean"] for _, e in shown], xerr=[e["ci95"] or 0.0 for _, e in shown],
-            capsize=2, color=["tab:gray" if p in (STAY, BOUND) else "tab:blue" for p, _ in shown],
+            capsize=2, color=[COLOURS.get(cell["kinds"].get(p, BOUND), "tab:gray") if p != STAY
+                              else "tab:gray" for p, _ in shown],
         )  # fmt: skip
         ax.set_yticks(y, [p for p, _ in shown], fontsize=7)
         ax.invert_yaxis()
@@ -463,7 +468,15 @@ def plot_shares(summary: dict[str, Any], path: Path) -> Path:
         reading = "gap to it closed" if cell["objective"] == COST else "profit"
         ax.set_title(f"{name}: % of {cell['reference']} ({reading})", fontsize=8)
         ax.tick_params(axis="x", labelsize=7)
-    figure.tight_layout()
+    from matplotlib.patches import Patch
+
+    keys = [("learner", "learners"), ("baseline", "baselines"), ("reference", "references"),
+            (BOUND, "stay, the bound")]  # fmt: skip
+    figure.legend(
+        [Patch(color=COLOURS[k]) for k, _ in keys], [t for _, t in keys], fontsize=7,
+        loc="lower center", ncol=len(keys), frameon=False,
+    )  # fmt: skip
+    figure.tight_layout(rect=(0.0, 0.5 / (height * rows), 1.0, 1.0))  # room for the legend
     return write_bytes_atomic(path, figure_bytes(figure))
 
 
