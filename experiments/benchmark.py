@@ -176,7 +176,9 @@ class Entry:
     specs: tuple[RunSpec, ...]
     """A learner's runs, one a seed; a baseline's one run, which plays every held-out episode."""
     decision: str
+    """The env decision it plays (`savmarl.envs.decisions`)."""
     network: str = ""
+    """A learner's network (`savmarl.vocabulary.NETWORKS`); empty for a baseline."""
 
 
 def scenario_args(args: Args, scenario: str) -> ExperimentArgs:
@@ -211,7 +213,7 @@ def plan(args: Args) -> list[Entry]:
     from savmarl.policies import policy_class
     from savmarl.policies.config import LearnerConfig
 
-    default_network = LearnerConfig().network
+    default_network = LearnerConfig().network  # set only where it differs: the same run ids
     entries = []
     for scenario in args.scenarios:
         options = scenario_args(args, scenario)
