@@ -371,8 +371,15 @@ def plan_lp(
         gas * km[reach_z, reach_o] + (per_min * leg if profit else mean_vot * leg / 60)
     )
     b.entries(node[reach_t, reach_z], dispatch, -1.0)
-    pickup = b.rows(np.zeros(steps * n), 0.0).reshape(steps, n)  # dispatched = served, (t, o)
-    b.entries(pickup[reach_t, reach_o], dispatch, 1.0)
+    # a vehicle from another zone is busy for its longer leg: it frees at the destination
+    # `late` steps after one from the client's own zone would (0 wherever the leg is shorter
+    # than half a step beyond the own zone's, as at hourly steps)
+    own_leg = ett[reach_t, reach_o, reach_o]
+    late = np.maximum(np.rint((leg - own_leg) / step_min), 0).astype(np.int64)
+    lates = int(late.max()) + 1 if late.size else 1
+    # dispatched = served, by (t, o, steps late)
+    pickup = b.rows(np.zeros(steps * n * lates), 0.0).reshape(steps, n, lates)
+    b.entries(pickup[reach_t, reach_o, late], dispatch, 1.0)
 
     # cohorts of clients: those queued now, and each step's new ones, by origin
     cohorts = _cohorts(scenario, state, demand, step_min, rules)
@@ -386,6 +393,9 @@ def plan_lp(
     width = c_last - c_first + 1
     ci = np.repeat(np.arange(len(c_first)), width)
     st = c_first[ci] + _ranges(width)
+    # one serve column per cohort, step and lateness of the vehicle that serves it
+    ci, st = np.repeat(ci, lates), np.repeat(st, lates)
+    lag = np.tile(np.arange(lates), len(st) // lates)
     o_s = c_origin[ci]
     frac = c_mix[ci]
     if profit:
@@ -397,11 +407,11 @@ def plan_lp(
         serve = b.columns(-c_vot[ci] * dt_h * (c_last[ci] - st + 1))
     size_rows = b.rows(np.full(len(c_first), -np.inf), c_size)
     b.entries(size_rows[ci], serve, 1.0)
-    b.entries(pickup[st, o_s], serve, -1.0)
+    b.entries(pickup[st, o_s, lag], serve, -1.0)
     # the served ride to their destinations: each cohort's destination mix
     dests = np.arange(n)
     ride = np.rint((ett[st, o_s, o_s][:, None] + tt[st[:, None], o_s[:, None], dests]) / step_min)
-    arrive = st[:, None] + np.maximum(ride.astype(np.int64), 1)
+    arrive = st[:, None] + lag[:, None] + np.maximum(ride.astype(np.int64), 1)
     keep = (arrive < steps) & (frac > 0)
     s_idx = np.broadcast_to(serve[:, None], frac.shape)
     b.entries(node[arrive[keep], np.broadcast_to(dests, frac.shape)[keep]], s_idx[keep], frac[keep])

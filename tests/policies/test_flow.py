@@ -16,7 +16,15 @@ from savmarl.envs.planner import action_table
 from savmarl.envs.rollout import play_episode, policy_env_config, run_seeds
 from savmarl.policies import PolicyContext, fixed_policies, make_policy, policy_class
 from savmarl.policies.flow import episode_clients, network_step, plan_state
-from savmarl.policies.flownet import Rules, bound_lp, check_step, expected_demand, plan_lp
+from savmarl.policies.flownet import (
+    Demand,
+    PlanState,
+    Rules,
+    bound_lp,
+    check_step,
+    expected_demand,
+    plan_lp,
+)
 from savmarl.scenario import load_scenario
 from savmarl.sim import Simulator
 from tests.cities import line_city
@@ -488,3 +496,29 @@ def test_the_episodes_bound_follows_the_runs_env_options():
         run = run_policy(scenario, policy, seed=2, actions="all", **env)
         assert len(run.hours) == 168 * 4
         assert run.summary.total_cost >= bound.value > 0, name
+
+
+@pytest.mark.parametrize(("initial", "served"), [((1, 0), 1), ((0, 1), 2)])
+def test_a_pick_up_from_another_zone_keeps_the_vehicle_busy_for_its_leg(initial, served):
+    # one vehicle; two clients in zone 1, in successive 4-minute steps, each lost at the end
+    # of their step. From zone 1 itself the vehicle serves both (2 min to pick up, 2 min of
+    # trip); from zone 0 its 10-minute leg keeps it busy past the second client's step
+    fare = 10.0
+    scenario = line_city(spaces=(1, 1), initial=initial).replace(
+        fare_per_trip=np.full((24, 2, 2), fare), vehicle_cost_per_min=0.0, max_pickup_min=15.0
+    )
+    state = PlanState(
+        hour_of_week=0, parked=np.array(initial, float), free_zone=np.zeros(0, np.int64),
+        free_at=np.zeros(0), queued_origin=np.zeros(0, np.int64),
+        queued_destination=np.zeros(0, np.int64), queued_vot=np.zeros(0),
+        queued_waited=np.zeros(0),
+    )  # fmt: skip
+    counts = np.zeros((6, 2, 2))
+    counts[0, 1, 1] = counts[1, 1, 1] = 1.0
+    no_moves = np.zeros(0, np.int64)
+    plan = plan_lp(
+        scenario, state, Demand(counts, np.zeros((6, 2))), no_moves, no_moves, step_min=4,
+        rules=Rules(decision_min=4, patience="step", objective="profit"),
+    )  # fmt: skip
+    profit = -plan.objective
+    assert served * fare - 5.0 < profit < served * fare  # the fares less the empty km
