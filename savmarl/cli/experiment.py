@@ -12,6 +12,7 @@ import functools
 import importlib
 import math
 import time
+from pathlib import Path
 from types import ModuleType
 
 from savmarl.cli.args import (
@@ -132,10 +133,15 @@ def run(args: argparse.Namespace) -> int:
     """Run one ``savmarl experiment`` command."""
     options = build_args(args)
     started = time.perf_counter()
-    report = _module(args.experiment_command).main(options)
+    report = Path(_module(args.experiment_command).main(options))
+    # name what this experiment wrote beside its report, as experiments write different files
+    beside = sorted(
+        p.name for p in report.parent.iterdir()
+        if p.is_file() and p != report and not p.name.startswith(".")
+    )  # fmt: skip
     print(
         f"savmarl experiment {args.experiment_command}: done in "
-        f"{time.perf_counter() - started:.1f} s; report: {report} (results.csv, summary.json "
-        f"and figures beside it)"
+        f"{time.perf_counter() - started:.1f} s; report: {report}"
+        + (f" (beside it: {', '.join(beside)})" if beside else "")
     )
     return 0

@@ -360,3 +360,15 @@ def test_the_gzip_bomb_expands_to_1_2_gb(tmp_path):
     assert gzip.decompress(member) == block
     small = gzip_bomb(tmp_path / "small.gz", b"x", block, blocks=3)
     assert gzip.decompress(small.read_bytes()) == b"x" + block * 3
+
+
+def test_the_closing_line_names_the_files_the_experiment_wrote(rerun, capsys):
+    # fleet-size writes results.csv; rl4amod writes results.json: the line names what is there
+    city, out = rerun
+    assert in_process(*fleet_size_args(city, out)) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    written = sorted(p.name for p in out.iterdir() if p.is_file())
+    assert "report.md" in written and "results.csv" in written
+    for name in written:
+        if not name.startswith("."):
+            assert name in last, (name, last)
