@@ -49,6 +49,7 @@ DQN_SPACE: SearchSpace = MappingProxyType(
 PPO_SECTION = (
     *("rollout_hours", "ppo_epochs", "minibatch_size", "clip_range", "gae_lambda"),
     *("entropy_coef", "value_coef", "network", "graph_layers", "graph_neighbours"),
+    "simplex_head",
 )
 """The `LearnerConfig` fields of PPO."""
 

@@ -105,6 +105,10 @@ class LearnerConfig:
     """PPO with ``network="graph"``: graph convolutions, each ``hidden[0]`` wide."""
     graph_neighbours: int = 4
     """PPO with ``network="graph"``: a zone's edges go to its nearest zones by travel time."""
+    simplex_head: str = "dirichlet"
+    """PPO under ``distribution`` and ``rebalance``: how a simplex (a zone's weights, the idle
+    fleet's shares) is drawn: ``"dirichlet"`` (softplus concentrations) or
+    ``"logistic_normal"`` (Gaussian logits through a softmax, one learnt spread)."""
 
     def __post_init__(self) -> None:
         check_choice("algorithm", self.algorithm, ALGORITHM_NAMES)
@@ -146,6 +150,7 @@ class LearnerConfig:
         check_number("entropy_coef", self.entropy_coef, 0.0)
         check_number("value_coef", self.value_coef, 0.0, open_low=True)
         check_choice("network", self.network, NETWORKS)
+        check_choice("simplex_head", self.simplex_head, SIMPLEX_HEADS)
         check_supported(self.algorithm, network=self.network)
         if self.network == "graph":
             if self.sharing == "independent":
@@ -178,6 +183,9 @@ class LearnerConfig:
             values["hidden"] = tuple(values["hidden"])
         return cls(**values)
 
+
+SIMPLEX_HEADS = ("dirichlet", "logistic_normal")
+"""PPO's heads for the decisions whose action is a simplex (`LearnerConfig.simplex_head`)."""
 
 MAX_WEEKS = 10_000
 """Training, evaluation and validation weeks at most (as ``--weeks``): a run keeps every week's
@@ -219,6 +227,6 @@ def check_network_size(
     check_memory("hidden", config.hidden, 16.0 * weights, "network", error=error)
 
 
-ADDED_LATER = {"validation_weeks": 0}
+ADDED_LATER = {"validation_weeks": 0, "simplex_head": "dirichlet"}
 """Fields that came after runs were stored, with their defaults: `LearnerConfig.as_dict`
 leaves them out at their default, as every run made before them had it."""

@@ -13,6 +13,14 @@ error and an entropy bonus (Schulman et al. 2017). The actor has one head per zo
   desired distribution of the idle fleet (after Gammelli et al. 2021). The learner hands the
   env the normalised shares.
 
+Under ``simplex_head="logistic_normal"`` the two simplex decisions draw from a logistic normal
+instead: each allowed entry's output is the mean of a Gaussian logit, every logit has the same
+learnt standard deviation (one state-independent parameter, as PPO's Gaussian policies have),
+and the drawn logits go through a softmax over the group's allowed entries. The policy's mode
+is the softmax of the means. A Dirichlet moves its mean only as fast as its concentrations
+grow or shrink, and a concentration floored at 0.1 caps how close to a corner it gets; the
+logistic normal's mean moves by its logits' differences, its spread apart.
+
 Zones draw independently given the state, so the joint log-probability of an hour is the sum
 over zones (over zone groups for the Dirichlet). The critic is one value of the global state
 (a centralised critic: all zones share the hour's reward). ``sharing`` picks the actor's
@@ -52,6 +60,11 @@ yet spread enough to explore."""
 STAY_SHARE = 0.9
 """Under ``start_from_stay``, the probability (``destination``) or the mean weight
 (``distribution``) an untrained zone puts on staying."""
+
+
+INITIAL_SPREAD = 1.0
+"""The logistic normal's initial standard deviation of every logit: an untrained zone's
+weights (two choices) are the logistic of N(0, 2), spread over most of the simplex."""
 
 
 def _inverse_softplus(concentration: float) -> float:
@@ -163,6 +176,71 @@ def sample_dirichlet(alpha: np.ndarray, masks: np.ndarray, rng: np.random.Genera
     return np.where(totals > 0, draws / np.where(totals > 0, totals, 1.0), means)
 
 
+def _centred_log_ratios(
+    means: torch.Tensor, masks: torch.Tensor, weights: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``log w - mean`` less its mean over each group's allowed entries (0 elsewhere), and
+    each group's count of allowed entries, K (float64)."""
+    allowed = masks == 1
+    zero = torch.zeros_like(means, dtype=torch.float64)
+    logs = torch.log(torch.clamp(weights.double(), min=1e-300))
+    residual = torch.where(allowed, logs - means.double(), zero)
+    count = allowed.sum(dim=2).double()
+    centre = residual.sum(dim=2, keepdim=True) / torch.clamp(count, min=1.0).unsqueeze(2)
+    return torch.where(allowed, residual - centre, zero), count
+
+
+def logistic_normal_log_prob(
+    means: torch.Tensor, log_std: torch.Tensor, masks: torch.Tensor, weights: torch.Tensor
+) -> torch.Tensor:
+    """(B,) the summed log-densities of G logistic normals (B, G, K) over allowed entries.
+
+    The weights are ``softmax(z)`` over a group's K allowed entries, with independent logits
+    ``z ~ N(means, std^2)``; the density is that of their additive log-ratios
+    ``y_i = log(w_i / w_K)``, a Gaussian of mean ``means_i - means_K`` and covariance
+    ``std^2 (I + 1 1^T)`` (Aitchison's logistic normal, less its Jacobian ``1 / prod w``,
+    which no parameter moves and which cancels in PPO's ratio). Its quadratic form is the
+    sum of the squared centred log-ratios over ``std^2``, whichever entry is the reference.
+    A group with one allowed entry has density 1 (log 0).
+    """
+    centred, count = _centred_log_ratios(means, masks, weights)
+    log_std = log_std.double()
+    per_group = -0.5 * (
+        centred.square().sum(dim=2) * torch.exp(-2.0 * log_std)
+        + (count - 1.0) * (2.0 * log_std + np.log(2.0 * np.pi))
+        + torch.log(torch.clamp(count, min=1.0))
+    )
+    return per_group.sum(dim=1)
+
+
+def logistic_normal_entropy(log_std: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """(B,) the summed entropies of G logistic normals' log-ratios (B, G, K), allowed entries
+    only: ``0.5 log det(2 pi e std^2 (I + 1 1^T))`` per group of K, which is
+    ``(K - 1)(0.5 log(2 pi e) + log std) + 0.5 log K``."""
+    count = (masks == 1).sum(dim=2).double()
+    log_std = log_std.double()
+    per_group = (count - 1.0) * (0.5 * np.log(2.0 * np.pi * np.e) + log_std) + 0.5 * torch.log(
+        torch.clamp(count, min=1.0)
+    )
+    return per_group.sum(dim=1)
+
+
+def masked_softmax(logits: np.ndarray, masks: np.ndarray) -> np.ndarray:
+    """(G, K) the softmax of each group's logits over its allowed entries (0 elsewhere)."""
+    allowed = masks == 1
+    top = np.where(allowed, logits, -np.inf).max(axis=1, keepdims=True)
+    exponents = np.where(allowed, np.exp(np.where(allowed, logits - top, 0.0)), 0.0)
+    return exponents / exponents.sum(axis=1, keepdims=True)
+
+
+def sample_logistic_normal(
+    means: np.ndarray, std: float, masks: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """(G, K) weights: the softmax over each group's allowed entries of ``means + std * N(0, 1)``
+    (a draw for every entry, allowed or not, so the generator moves the same at any mask)."""
+    return masked_softmax(means + std * rng.standard_normal(means.shape), masks)
+
+
 # ---------------------------------------------------------------- networks
 class ActorCritic(nn.Module):
     """Per-zone outputs (B, n, width) and values (B,) from global states (B, S), fully connected.
@@ -245,6 +323,13 @@ class PPOLearner(TorchLearner):
         self.decision = decision
         self.mode = decision_mode(decision)
         """The decision's object: the form of the actor's outputs and of the action."""
+        self.logistic = config.simplex_head == "logistic_normal"
+        """Whether the simplex decisions draw from a logistic normal, not a Dirichlet."""
+        if self.logistic and self.mode.discrete:
+            raise ConfigError(
+                "simplex_head", config.simplex_head,
+                f"'dirichlet' under the decision {decision!r}, whose head is a categorical",
+            )  # fmt: skip
         width = self.mode.zone_width(n_actions)
         if config.network == "graph":
             from savmarl.policies.graph import GraphActorCritic
@@ -260,11 +345,18 @@ class PPOLearner(TorchLearner):
             )
         # a small last actor layer starts every zone near its uniform policy; a Dirichlet
         # starts at concentrations of INITIAL_CONCENTRATION
-        start = 0.0 if self.mode.discrete else _inverse_softplus(INITIAL_CONCENTRATION)
+        dirichlet = not self.mode.discrete and not self.logistic
+        start = _inverse_softplus(INITIAL_CONCENTRATION) if dirichlet else 0.0
         with torch.no_grad():
             for layer in network.output_layers():
                 layer.weight.mul_(0.01)
                 layer.bias.fill_(start)
+        if self.logistic:
+            # one spread for every logit of every zone, learnt as an actor weight (its name
+            # is not the critic's); the Dirichlet's networks keep the keys they always had
+            network.register_parameter(
+                "log_std", nn.Parameter(torch.tensor(float(np.log(INITIAL_SPREAD))))
+            )
         self.set_network(network)
         stay = np.zeros(n_zones, np.int64) if stay is None else np.asarray(stay, np.int64)
         self.stay_offset = self._tensor(self._initial_offset(width, stay))
@@ -311,7 +403,7 @@ class PPOLearner(TorchLearner):
         if not self.config.start_from_stay or not self.mode.has_stay or width < 2:
             return offset
         zones = np.arange(self.n_zones)
-        if self.mode.discrete:
+        if self.mode.discrete or self.logistic:  # logits: the softmax's margin for "stay"
             offset[zones, stay] = np.log(STAY_SHARE * (width - 1) / (1.0 - STAY_SHARE))
             return offset
         total = INITIAL_CONCENTRATION * width
@@ -343,16 +435,26 @@ class PPOLearner(TorchLearner):
             draws = self.rng.random((self.n_zones, 1)) * cumulative[:, -1:]
             chosen = (draws < cumulative).argmax(axis=1)
             return np.where(mask[np.arange(self.n_zones), chosen] == 1, chosen, mask.argmax(1))
-        alpha = concentrations(outputs).cpu().numpy().reshape(self._groups(mask).shape)
-        weights = sample_dirichlet(alpha, self._groups(mask), self.rng)
+        groups = self._groups(mask)
+        if self.logistic:
+            means = outputs.double().cpu().numpy().reshape(groups.shape)
+            std = float(torch.exp(self.network.log_std.detach().double()))
+            weights = sample_logistic_normal(means, std, groups, self.rng)
+        else:
+            alpha = concentrations(outputs).cpu().numpy().reshape(groups.shape)
+            weights = sample_dirichlet(alpha, groups, self.rng)
         return weights.reshape(-1) if self.mode.simplex_over_zones else weights
 
     def greedy(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """The mode of each zone's categorical, or each Dirichlet's mean."""
+        """The mode of each zone's categorical, each Dirichlet's mean, or each logistic
+        normal's mode (the softmax of its means)."""
         outputs = self._outputs(state)
         if self.mode.discrete:
             return masked(outputs, self._tensor(mask, torch.int8)).argmax(dim=1).cpu().numpy()
         groups = self._groups(mask)
+        if self.logistic:
+            weights = masked_softmax(outputs.double().cpu().numpy().reshape(groups.shape), groups)
+            return weights.reshape(-1) if self.mode.simplex_over_zones else weights
         alpha = concentrations(outputs).cpu().numpy().reshape(groups.shape)
         alpha = np.where(groups == 1, alpha, 0.0)
         weights = alpha / alpha.sum(axis=1, keepdims=True)
@@ -386,6 +488,10 @@ class PPOLearner(TorchLearner):
         if self.mode.discrete:
             log_probs = categorical_log_prob(outputs, masks, actions)
             return log_probs, categorical_entropy(outputs, masks), values
+        if self.logistic:
+            means, log_std = outputs.reshape(masks.shape), self.network.log_std
+            log_probs = logistic_normal_log_prob(means, log_std, masks, actions)
+            return log_probs, logistic_normal_entropy(log_std, masks), values
         alpha = concentrations(outputs).reshape(masks.shape)
         return dirichlet_log_prob(alpha, masks, actions), dirichlet_entropy(alpha, masks), values
 

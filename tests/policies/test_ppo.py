@@ -25,7 +25,11 @@ from savmarl.policies.ppo import (
     dirichlet_entropy,
     dirichlet_log_prob,
     gae,
+    logistic_normal_entropy,
+    logistic_normal_log_prob,
+    masked_softmax,
     sample_dirichlet,
+    sample_logistic_normal,
 )
 from savmarl.policies.training import train
 from savmarl.policies.vdn import joint_values, vdn_targets
@@ -101,6 +105,57 @@ def test_dirichlet_draws_sum_to_one_on_the_allowed_entries():
     assert (draws[masks == 0] == 0).all() and draws[1, 1] == 1.0
 
 
+def _log_ratio_gaussian(means: torch.Tensor, std: float) -> torch.distributions.Distribution:
+    """The Gaussian of ``log(w_i / w_K)`` when ``w = softmax(means + std * N(0, I))``."""
+    size = len(means) - 1
+    covariance = std**2 * (torch.eye(size, dtype=torch.float64) + 1.0)
+    return torch.distributions.MultivariateNormal(means[:-1] - means[-1], covariance)
+
+
+def test_masked_logistic_normal_matches_torch_on_the_log_ratios():
+    means = torch.tensor([[[0.3, -1.0, 2.0], [1.0, 0.0, 5.0]]], dtype=torch.float64)
+    masks = torch.tensor([[[1, 1, 1], [1, 0, 1]]], dtype=torch.int8)
+    weights = torch.tensor([[[0.2, 0.3, 0.5], [0.6, 0.0, 0.4]]], dtype=torch.float64)
+    std = 0.7
+    log_std = torch.tensor(math.log(std))
+    full = _log_ratio_gaussian(means[0, 0], std)
+    part = _log_ratio_gaussian(means[0, 1, [0, 2]], std)
+    ratios = [torch.log(w[:-1] / w[-1]) for w in (weights[0, 0], weights[0, 1, [0, 2]])]
+    expected = full.log_prob(ratios[0]) + part.log_prob(ratios[1])
+    log_prob = logistic_normal_log_prob(means, log_std, masks, weights)
+    assert float(log_prob) == pytest.approx(float(expected))
+    entropy = float(full.entropy() + part.entropy())
+    assert float(logistic_normal_entropy(log_std, masks)) == pytest.approx(entropy)
+    # whichever entry is the reference of the log-ratios, the density is the same
+    first = _log_ratio_gaussian(means[0, 0].flip(0), std)
+    flipped = first.log_prob(torch.log(weights[0, 0].flip(0)[:-1] / weights[0, 0, 0]))
+    assert float(flipped) == pytest.approx(float(full.log_prob(ratios[0])))
+    # a group with one allowed entry is certain: density 1, entropy 0
+    single = torch.tensor([[[1, 0, 0]]], dtype=torch.int8)
+    one = torch.tensor([[[1.0, 0.0, 0.0]]], dtype=torch.float64)
+    assert float(logistic_normal_log_prob(means[:, :1], log_std, single, one)) == 0.0
+    assert float(logistic_normal_entropy(log_std, single)) == 0.0
+    # the spread's gradient is finite through the masked entries
+    log_std.requires_grad_(True)
+    logistic_normal_log_prob(means, log_std, masks, weights).backward()
+    assert torch.isfinite(log_std.grad)
+
+
+def test_logistic_normal_draws_are_softmaxes_of_the_drawn_logits():
+    means = np.array([[0.5, 9.0, -1.0], [2.0, 0.0, 0.0]])
+    masks = np.array([[1, 0, 1], [0, 1, 0]])
+    draws = sample_logistic_normal(means, 0.3, masks, np.random.default_rng(0))
+    noise = np.random.default_rng(0).standard_normal((2, 3))
+    logits = means[0, [0, 2]] + 0.3 * noise[0, [0, 2]]
+    assert draws[0, [0, 2]] == pytest.approx(np.exp(logits) / np.exp(logits).sum())
+    assert (draws[masks == 0] == 0).all() and draws[1, 1] == 1.0
+    # the mode: the means' softmax over the allowed entries
+    mode = masked_softmax(means, masks)
+    assert mode[0].tolist() == pytest.approx(
+        [1 / (1 + math.exp(-1.5)), 0.0, 1 / (1 + math.exp(1.5))]
+    )
+
+
 def test_vdn_sums_the_zones_values_by_hand():
     q = torch.tensor([[[1.0, 4.0], [2.0, -1.0]]])  # (B=1, n=2, A=2)
     assert joint_values(q, torch.tensor([[1, 0]])).tolist() == [6.0]
@@ -161,12 +216,22 @@ def test_messages_pass_only_along_edges():
         ("sharing", "independent", {"algorithm": "ppo", "network": "graph"}),
         ("graph_layers", 0, {}),
         ("graph_neighbours", 0, {}),
+        ("simplex_head", "beta", {}),
     ],
 )
 def test_invalid_ppo_settings_are_config_errors(field, value, extra):
     with pytest.raises(ConfigError) as error:
         LearnerConfig(**{**extra, field: value})
     assert error.value.field == field
+
+
+def test_the_logistic_normal_head_is_refused_where_the_head_is_a_categorical():
+    config = LearnerConfig(
+        algorithm="ppo", simplex_head="logistic_normal", weeks=1, episode_hours=2
+    )
+    with pytest.raises(ConfigError) as error:
+        train(one_way_city(), config, env=EnvConfig(actions="all"))
+    assert error.value.field == "simplex_head" and "'destination'" in str(error.value)
 
 
 def test_the_other_learners_still_refuse_the_box_decisions():
@@ -182,6 +247,7 @@ def test_the_other_learners_still_refuse_the_box_decisions():
         ("ppo", "destination", {"sharing": "shared"}),
         ("ppo", "distribution", {}),
         ("ppo", "rebalance", {"network": "graph", "hidden": (16, 16)}),
+        ("ppo", "distribution", {"sharing": "shared", "simplex_head": "logistic_normal"}),
         ("vdn", "destination", {"sharing": "independent", "learning_starts": 10}),
     ],
 )
@@ -258,6 +324,26 @@ def test_ppo_starts_from_stay_and_its_checkpoint_keeps_the_start(tmp_path, decis
     if decision == "distribution":
         weights = uniform.greedy(np.zeros(9, np.float32), np.ones((3, 3), np.int8))
         assert weights == pytest.approx(np.full((3, 3), 1 / 3), abs=0.01)
+
+
+def test_the_logistic_normal_head_starts_from_stay_and_leaves_old_run_ids_alone(tmp_path):
+    scenario = line_city(spaces=(5, 5, 5), initial=(2, 2, 2), fees=(1.0, 1.0, 1.0))
+    table = action_table(scenario, "all")  # zone z stays by action z
+    config = LearnerConfig(
+        algorithm="ppo", sharing="shared", simplex_head="logistic_normal", weeks=1,
+        episode_hours=1,
+    )  # fmt: skip
+    checkpoint = tmp_path / "ppo.pt"
+    env = EnvConfig(actions="all", decision="distribution")
+    train(scenario, config, env=env, checkpoint=checkpoint)
+    policy = make_policy("ppo", PolicyContext(scenario, table, str(checkpoint)))
+    assert "log_std" in policy.learner.network.state_dict()
+    action = policy.act(np.zeros(9, np.float32), np.ones((3, 3), np.int8), {})
+    assert np.diag(action) == pytest.approx([0.9] * 3, abs=0.02)  # the mode of the prior
+    # a run of the Dirichlet (the default) writes its config as before the head's choice came
+    assert "simplex_head" not in LearnerConfig().as_dict()
+    assert LearnerConfig.from_dict(config.as_dict()) == config
+    assert LearnerConfig.from_dict(LearnerConfig().as_dict()) == LearnerConfig()
 
 
 # ---------------------------------------------------------------- learning the one-way city
