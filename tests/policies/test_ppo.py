@@ -17,8 +17,11 @@ from savmarl.envs.rollout import run_policy
 from savmarl.policies import PolicyContext, make_policy
 from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
+from savmarl.policies.factory import make_learner
 from savmarl.policies.graph import GraphActorCritic, node_features, zone_adjacency
 from savmarl.policies.ppo import (
+    FINAL_SPREAD,
+    INITIAL_SPREAD,
     categorical_entropy,
     categorical_log_prob,
     clipped_surrogate,
@@ -317,7 +320,6 @@ def test_ppo_starts_from_stay_and_its_checkpoint_keeps_the_start(tmp_path, decis
         assert np.diag(action) == pytest.approx([0.9] * 3, abs=0.02)
     fresh = make_policy("ppo", PolicyContext(scenario, table, str(checkpoint)))
     unbiased = LearnerConfig(algorithm="ppo", start_from_stay=False)
-    from savmarl.policies.factory import make_learner
 
     uniform = make_learner(3, 3, unbiased, 9, np.arange(3), decision=decision)
     assert np.array_equal(fresh.act(np.zeros(9, np.float32), np.ones((3, 3), np.int8), {}), action)
@@ -337,9 +339,12 @@ def test_the_logistic_normal_head_starts_from_stay_and_leaves_old_run_ids_alone(
     env = EnvConfig(actions="all", decision="distribution")
     train(scenario, config, env=env, checkpoint=checkpoint)
     policy = make_policy("ppo", PolicyContext(scenario, table, str(checkpoint)))
-    assert "log_std" in policy.learner.network.state_dict()
+    # the spread has decayed from its start to its end over the run's one step
+    assert policy.learner.spread() == pytest.approx(FINAL_SPREAD)
     action = policy.act(np.zeros(9, np.float32), np.ones((3, 3), np.int8), {})
     assert np.diag(action) == pytest.approx([0.9] * 3, abs=0.02)  # the mode of the prior
+    fresh = make_learner(3, 3, config, 9, np.arange(3), decision="distribution")
+    assert fresh.spread() == INITIAL_SPREAD
     # a run of the Dirichlet (the default) writes its config as before the head's choice came
     assert "simplex_head" not in LearnerConfig().as_dict()
     assert LearnerConfig.from_dict(config.as_dict()) == config
