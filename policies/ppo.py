@@ -66,7 +66,7 @@ INITIAL_SPREAD = 1.0
 """The logistic normal's standard deviation of every logit at a run's first step: an untrained
 zone's weights (two choices) are the logistic of N(0, 2), spread over most of the simplex."""
 
-FINAL_SPREAD = 0.2
+FINAL_SPREAD = 0.1
 """The logistic normal's standard deviation at a run's last step; it decays geometrically from
 `INITIAL_SPREAD`, as DQN's epsilon decays, so the policy trained on ends close to its mode."""
 

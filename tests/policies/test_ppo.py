@@ -397,25 +397,17 @@ REFERENCES = {
 # measures: from the stay prior (0.9 of each zone's weight on staying, the worst choice here)
 # 100 weeks reached -1,106 against uniform's -1,014 and the optimum's -817
 DIRICHLET = {"learning_rate": 1e-3, "start_from_stay": False}
-SHORT = "known shortfall (docs/learners.md): about {} of the way from uniform at this budget"
+# the logistic normal at the test's 3e-3, from uniform too; where the Dirichlet fell short of
+# the bar (docs/learners.md): shared zones under "distribution", the graph under "rebalance"
+LOGISTIC = {"simplex_head": "logistic_normal", "start_from_stay": False}
 PPO_CASES = [
     ("destination", {"sharing": "centralised"}, 40),
     ("destination", {"sharing": "shared"}, 40),
     ("distribution", {"sharing": "centralised", **DIRICHLET}, 100),
-    pytest.param(
-        "distribution",
-        {"sharing": "shared", **DIRICHLET},
-        100,
-        marks=pytest.mark.xfail(reason=SHORT.format("70%"), strict=False),
-    ),
+    ("distribution", {"sharing": "shared", **LOGISTIC}, 100),
     ("rebalance", {"sharing": "centralised", **DIRICHLET}, 100),
     ("rebalance", {"sharing": "shared", **DIRICHLET}, 100),
-    pytest.param(
-        "rebalance",
-        {"network": "graph", "hidden": (32, 32), **DIRICHLET},
-        100,
-        marks=pytest.mark.xfail(reason=SHORT.format("50%"), strict=False),
-    ),
+    ("rebalance", {"network": "graph", "hidden": (32, 32), **LOGISTIC}, 100),
 ]
 
 
