@@ -17,9 +17,10 @@ Under ``simplex_head="logistic_normal"`` the two simplex decisions draw from a l
 instead: each allowed entry's output is the mean of a Gaussian logit, every logit has the same
 standard deviation (`PPOLearner.spread`: scheduled, not learnt), and the drawn logits go
 through a softmax over the group's allowed entries. The policy's mode is the softmax of the
-means. A Dirichlet moves its mean only as fast as its concentrations
-grow or shrink, and a concentration floored at 0.1 caps how close to a corner it gets; the
-logistic normal's mean moves by its logits' differences, its spread apart.
+means. A Dirichlet's mean nears a corner only as its small concentration nears the floor,
+where the softplus is flat, or as its large one grows, which narrows it too: its mean and its
+spread are tied. The logistic normal's mode moves with its logits' differences, and its spread
+apart.
 
 Zones draw independently given the state, so the joint log-probability of an hour is the sum
 over zones (over zone groups for the Dirichlet). The critic is one value of the global state
