@@ -15,12 +15,12 @@ error and an entropy bonus (Schulman et al. 2017). The actor has one head per zo
 
 Under ``simplex_head="logistic_normal"`` the two simplex decisions draw from a logistic normal
 instead: each allowed entry's output is the mean of a Gaussian logit, every logit has the same
-standard deviation (`PPOLearner.spread`: scheduled, not learnt), and the drawn logits go
-through a softmax over the group's allowed entries. The policy's mode is the softmax of the
-means. A Dirichlet's mean nears a corner only as its small concentration nears the floor,
-where the softplus is flat, or as its large one grows, which narrows it too: its mean and its
-spread are tied. The logistic normal's mode moves with its logits' differences, and its spread
-apart.
+learnt standard deviation (one state-independent parameter, as PPO's Gaussian policies have),
+and the drawn logits go through a softmax over the group's allowed entries. The policy's mode
+is the softmax of the means. A Dirichlet's mean nears a corner only as its small
+concentration nears the floor, where the softplus is flat, or as its large one grows, which
+narrows it too: its mean and its spread are tied. The logistic normal's mode moves with its
+logits' differences, and its spread apart.
 
 Zones draw independently given the state, so the joint log-probability of an hour is the sum
 over zones (over zone groups for the Dirichlet). The critic is one value of the global state
@@ -64,12 +64,8 @@ STAY_SHARE = 0.9
 
 
 INITIAL_SPREAD = 1.0
-"""The logistic normal's standard deviation of every logit at a run's first step: an untrained
-zone's weights (two choices) are the logistic of N(0, 2), spread over most of the simplex."""
-
-FINAL_SPREAD = 0.1
-"""The logistic normal's standard deviation at a run's last step; it decays geometrically from
-`INITIAL_SPREAD`, as DQN's epsilon decays, so the policy trained on ends close to its mode."""
+"""The logistic normal's initial standard deviation of every logit: an untrained zone's
+weights (two choices) are the logistic of N(0, 2), spread over most of the simplex."""
 
 
 def _inverse_softplus(concentration: float) -> float:
@@ -356,6 +352,12 @@ class PPOLearner(TorchLearner):
             for layer in network.output_layers():
                 layer.weight.mul_(0.01)
                 layer.bias.fill_(start)
+        if self.logistic:
+            # one spread for every logit of every zone, learnt as an actor weight (its name
+            # is not the critic's); the Dirichlet's networks keep the keys they always had
+            network.register_parameter(
+                "log_std", nn.Parameter(torch.tensor(float(np.log(INITIAL_SPREAD))))
+            )
         self.set_network(network)
         stay = np.zeros(n_zones, np.int64) if stay is None else np.asarray(stay, np.int64)
         self.stay_offset = self._tensor(self._initial_offset(width, stay))
@@ -413,23 +415,6 @@ class PPOLearner(TorchLearner):
         )
         return offset
 
-    def spread(self) -> float:
-        """The logistic normal's standard deviation of every logit over the running rollout:
-        `INITIAL_SPREAD` at the run's first step, decaying geometrically to `FINAL_SPREAD` at
-        its last (``weeks`` episodes of ``episode_steps``). It is the value at the rollout's
-        first step, so the actions and the update that learns from them share one spread, and
-        it follows from the step count alone, so a resumed run has the same.
-
-        A learnt spread barely moved here: on the one-way city the entropy bonus outweighed
-        the policy gradient's noisy pull on it, and the sampled policy stayed far from its
-        mode."""
-        total = max(1, self.config.weeks * self.episode_steps)
-        progress = min(1.0, (self.steps - len(self._rollout)) / total)
-        return INITIAL_SPREAD * (FINAL_SPREAD / INITIAL_SPREAD) ** progress
-
-    def _log_spread(self) -> torch.Tensor:
-        return self._tensor(np.log(self.spread()), torch.float64)
-
     # --- acting
     def _outputs(self, state: np.ndarray) -> torch.Tensor:
         with torch.no_grad():
@@ -454,7 +439,8 @@ class PPOLearner(TorchLearner):
         groups = self._groups(mask)
         if self.logistic:
             means = outputs.double().cpu().numpy().reshape(groups.shape)
-            weights = sample_logistic_normal(means, self.spread(), groups, self.rng)
+            std = float(torch.exp(self.network.log_std.detach().double()))
+            weights = sample_logistic_normal(means, std, groups, self.rng)
         else:
             alpha = concentrations(outputs).cpu().numpy().reshape(groups.shape)
             weights = sample_dirichlet(alpha, groups, self.rng)
@@ -504,7 +490,7 @@ class PPOLearner(TorchLearner):
             log_probs = categorical_log_prob(outputs, masks, actions)
             return log_probs, categorical_entropy(outputs, masks), values
         if self.logistic:
-            means, log_std = outputs.reshape(masks.shape), self._log_spread()
+            means, log_std = outputs.reshape(masks.shape), self.network.log_std
             log_probs = logistic_normal_log_prob(means, log_std, masks, actions)
             return log_probs, logistic_normal_entropy(log_std, masks), values
         alpha = concentrations(outputs).reshape(masks.shape)

@@ -20,7 +20,6 @@ from savmarl.policies.config import LearnerConfig
 from savmarl.policies.factory import make_learner
 from savmarl.policies.graph import GraphActorCritic, node_features, zone_adjacency
 from savmarl.policies.ppo import (
-    FINAL_SPREAD,
     INITIAL_SPREAD,
     categorical_entropy,
     categorical_log_prob,
@@ -339,12 +338,16 @@ def test_the_logistic_normal_head_starts_from_stay_and_leaves_old_run_ids_alone(
     env = EnvConfig(actions="all", decision="distribution")
     train(scenario, config, env=env, checkpoint=checkpoint)
     policy = make_policy("ppo", PolicyContext(scenario, table, str(checkpoint)))
-    # the spread has decayed from its start to its end over the run's one step
-    assert policy.learner.spread() == pytest.approx(FINAL_SPREAD)
+    # the spread is an actor weight of the network, saved and restored with it
+    log_std = policy.learner.network.state_dict()["log_std"]
+    assert float(log_std) == pytest.approx(math.log(INITIAL_SPREAD), abs=0.05)
     action = policy.act(np.zeros(9, np.float32), np.ones((3, 3), np.int8), {})
     assert np.diag(action) == pytest.approx([0.9] * 3, abs=0.02)  # the mode of the prior
     fresh = make_learner(3, 3, config, 9, np.arange(3), decision="distribution")
-    assert fresh.spread() == INITIAL_SPREAD
+    assert float(fresh.network.log_std) == math.log(INITIAL_SPREAD)
+    assert any(p is fresh.network.log_std for p in fresh.actor_parameters)
+    assert "log_std" not in make_learner(3, 3, LearnerConfig(algorithm="ppo"), 9,
+                                         decision="distribution").network.state_dict()  # fmt: skip
     # a run of the Dirichlet (the default) writes its config as before the head's choice came
     assert "simplex_head" not in LearnerConfig().as_dict()
     assert LearnerConfig.from_dict(config.as_dict()) == config
