@@ -401,13 +401,15 @@ REFERENCES = {
 # 100 weeks reached -1,106 against uniform's -1,014 and the optimum's -817
 DIRICHLET = {"learning_rate": 1e-3, "start_from_stay": False}
 # the logistic normal at the test's 3e-3, from uniform too; where the Dirichlet fell short of
-# the bar (docs/learners.md): shared zones under "distribution", the graph under "rebalance"
+# the bar (docs/learners.md): shared zones under "distribution", the graph under "rebalance".
+# The shared zones take 4 passes over each day's rollout: with 10 they reached the optimum at
+# seeds 0 and 2 but 54% at seed 1; with 4, 93% or more at seeds 0-2 (the Dirichlet: 71%)
 LOGISTIC = {"simplex_head": "logistic_normal", "start_from_stay": False}
 PPO_CASES = [
     ("destination", {"sharing": "centralised"}, 40),
     ("destination", {"sharing": "shared"}, 40),
     ("distribution", {"sharing": "centralised", **DIRICHLET}, 100),
-    ("distribution", {"sharing": "shared", **LOGISTIC}, 100),
+    ("distribution", {"sharing": "shared", "ppo_epochs": 4, **LOGISTIC}, 100),
     ("rebalance", {"sharing": "centralised", **DIRICHLET}, 100),
     ("rebalance", {"sharing": "shared", **DIRICHLET}, 100),
     ("rebalance", {"network": "graph", "hidden": (32, 32), **LOGISTIC}, 100),
