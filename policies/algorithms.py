@@ -51,6 +51,22 @@ PPO_SECTION = (
     *("entropy_coef", "value_coef", "network", "graph_layers", "graph_neighbours"),
 )
 """The `LearnerConfig` fields of PPO."""
+A2C_SECTION = (
+    *("rollout_hours", "gae_lambda", "entropy_coef", "value_coef", "network", "graph_layers"),
+)
+"""The `LearnerConfig` fields of A2C."""
+SAC_SECTION = (
+    *("buffer_size", "batch_size", "learning_starts", "train_every", "network", "graph_layers"),
+    *("tau", "initial_alpha", "learn_alpha", "target_entropy", "critic_learning_rate"),
+)
+"""The `LearnerConfig` fields of SAC."""
+GRAPH_DIRICHLET = {
+    "decisions": ("rebalance",),
+    "sharing": ("centralised", "shared"),
+    "networks": ("graph",),
+}
+"""A2C's and SAC's support: the idle fleet's desired distribution, on the allowed-move graph,
+one actor for the planner or shared by the zones."""
 
 
 @dataclass(frozen=True)
@@ -146,13 +162,48 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
             section=DQN_SECTION,
             search_space=DQN_SPACE,
         ),
+        "a2c": Algorithm(
+            label="A2C",
+            learner="savmarl.policies.a2c:A2CLearner",
+            summary="a trained A2C graph actor of the idle fleet's desired distribution",
+            section=A2C_SECTION,
+            search_space=MappingProxyType(
+                {
+                    **COMMON_SPACE,
+                    "rollout_hours": ("categorical", (5, 10, 20)),
+                    "gae_lambda": ("float", 0.8, 1.0, False),
+                    "entropy_coef": ("float", 1e-4, 0.05, True),
+                    "value_coef": ("float", 0.25, 1.0, False),
+                }
+            ),
+            **GRAPH_DIRICHLET,
+            week_cost_s=1.0,
+        ),
+        "sac": Algorithm(
+            label="SAC",
+            learner="savmarl.policies.sac:SACLearner",
+            summary="a trained SAC graph actor of the idle fleet's desired distribution",
+            section=SAC_SECTION,
+            search_space=MappingProxyType(
+                {
+                    **COMMON_SPACE,
+                    "batch_size": ("categorical", (32, 64, 128)),
+                    "critic_learning_rate": ("float", 1e-4, 1e-2, True),
+                    "tau": ("float", 1e-3, 0.05, True),
+                    "target_entropy": ("float", -3.0, 0.0, False),
+                }
+            ),
+            **GRAPH_DIRICHLET,
+            week_cost_s=20.0,
+        ),
     }
 )
 """Registered name -> `Algorithm`, in the order commands list them."""
 
 ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
-"""Every learner: the study's, PPO (clipped actor-critic) and VDN (the DQN whose per-zone values
-sum to the joint value)."""
+"""Every learner: the study's, PPO (clipped actor-critic), VDN (the DQN whose per-zone values
+sum to the joint value), and A2C and SAC (graph actor-critics of the idle fleet's desired
+distribution)."""
 STUDY_ALGORITHMS: tuple[str, ...] = tuple(n for n, a in ALGORITHMS.items() if a.in_study)
 """The study's learners: DQN, Double DQN and REINFORCE."""
 

@@ -32,7 +32,7 @@ class LearnerConfig:
 
     algorithm: str = "dqn"
     """A registered algorithm (`savmarl.policies.algorithms.ALGORITHMS`): ``"dqn"``,
-    ``"ddqn"`` (Double DQN), ``"reinforce"``, ``"ppo"`` or ``"vdn"``."""
+    ``"ddqn"`` (Double DQN), ``"reinforce"``, ``"ppo"``, ``"vdn"``, ``"a2c"`` or ``"sac"``."""
     sharing: str = "centralised"
     """``"centralised"`` (the study's planner), ``"shared"`` or ``"independent"`` per zone."""
     weeks: int = 100
@@ -105,6 +105,18 @@ class LearnerConfig:
     """PPO with ``network="graph"``: graph convolutions, each ``hidden[0]`` wide."""
     graph_neighbours: int = 4
     """PPO with ``network="graph"``: a zone's edges go to its nearest zones by travel time."""
+    # SAC over Dirichlet desired distributions (savmarl.policies.sac); docs/learners.md
+    tau: float = 0.005
+    """SAC: the target critics' Polyak step per update, ``target <- (1 - tau) target + tau
+    online``."""
+    initial_alpha: float = 0.1
+    """SAC: the entropy temperature alpha at the start (all along with ``learn_alpha=false``)."""
+    learn_alpha: bool = True
+    """SAC: tune alpha against ``target_entropy`` (automatic entropy tuning)."""
+    target_entropy: float = -1.0
+    """SAC: the Dirichlet's target entropy per dimension of the simplex (n - 1 for n zones)."""
+    critic_learning_rate: float = 1e-3
+    """SAC: the twin critics' step size (``learning_rate`` is the actor's and alpha's)."""
 
     def __post_init__(self) -> None:
         check_choice("algorithm", self.algorithm, ALGORITHM_NAMES)
@@ -138,6 +150,7 @@ class LearnerConfig:
         check_flag("start_from_stay", self.start_from_stay)
         check_choice("baseline", self.baseline, REINFORCE_BASELINES)
         self._check_beyond_the_study()
+        self._check_soft_actor_critic()
 
     def _check_beyond_the_study(self) -> None:
         """The fields of PPO, its graph network and VDN."""
@@ -153,6 +166,14 @@ class LearnerConfig:
                     "sharing", self.sharing, "'centralised' or 'shared' with network='graph' "
                     "(one set of weights for every zone)",
                 )  # fmt: skip
+
+    def _check_soft_actor_critic(self) -> None:
+        """The fields of SAC."""
+        check_number("tau", self.tau, 0.0, 1.0, open_low=True)
+        check_number("initial_alpha", self.initial_alpha, 0.0, open_low=True)
+        check_flag("learn_alpha", self.learn_alpha)
+        check_number("target_entropy", self.target_entropy)
+        check_number("critic_learning_rate", self.critic_learning_rate, 0.0, open_low=True)
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready copy. A field of `ADDED_LATER` appears only where it differs from its
@@ -219,6 +240,10 @@ def check_network_size(
     check_memory("hidden", config.hidden, 16.0 * weights, "network", error=error)
 
 
-ADDED_LATER = {"validation_weeks": 0}
+ADDED_LATER = {
+    "validation_weeks": 0,
+    **{"tau": 0.005, "initial_alpha": 0.1, "learn_alpha": True, "target_entropy": -1.0},
+    "critic_learning_rate": 1e-3,
+}
 """Fields that came after runs were stored, with their defaults: `LearnerConfig.as_dict`
 leaves them out at their default, as every run made before them had it."""
