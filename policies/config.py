@@ -114,7 +114,8 @@ class LearnerConfig:
     learn_alpha: bool = True
     """SAC: tune alpha against ``target_entropy`` (automatic entropy tuning)."""
     target_entropy: float = -1.0
-    """SAC: the Dirichlet's target entropy per dimension of the simplex (n - 1 for n zones)."""
+    """SAC: the Dirichlet's target entropy per dimension of the simplex (n - 1 for n zones),
+    below the uniform Dirichlet's (the most there is, so at most 0)."""
     critic_learning_rate: float = 1e-3
     """SAC: the twin critics' step size (``learning_rate`` is the actor's and alpha's)."""
 
@@ -172,7 +173,7 @@ class LearnerConfig:
         check_number("tau", self.tau, 0.0, 1.0, open_low=True)
         check_number("initial_alpha", self.initial_alpha, 0.0, open_low=True)
         check_flag("learn_alpha", self.learn_alpha)
-        check_number("target_entropy", self.target_entropy)
+        check_number("target_entropy", self.target_entropy, high=0.0)
         check_number("critic_learning_rate", self.critic_learning_rate, 0.0, open_low=True)
 
     def as_dict(self) -> dict[str, Any]:

@@ -83,9 +83,7 @@ def scenario_move_graph(scenario: Scenario, n_actions: int) -> tuple[np.ndarray,
     return move_graph(action_table(scenario, "nearest", int(n_actions)))
 
 
-def edge_features(
-    scenario: Scenario, senders: np.ndarray, receivers: np.ndarray
-) -> np.ndarray:
+def edge_features(scenario: Scenario, senders: np.ndarray, receivers: np.ndarray) -> np.ndarray:
     """(E, 2) float32: each edge's mean travel time (sender to receiver) and distance, over
     their largest values among all zone pairs (0 where a city has none above 0)."""
     travel = scenario.travel_time_min.mean(axis=0)
@@ -124,10 +122,13 @@ class EdgeMessagePassing(nn.Module):
         average: torch.Tensor,
     ) -> torch.Tensor:
         """``hidden`` (B, n, W), ``senders`` (E,), ``edges`` (E, d), ``average`` (n, E)."""
-        batch = hidden.shape[0]
-        sent = hidden[:, senders]  # (B, E, W): h_j of each edge j -> i
-        edge_terms = edges.unsqueeze(0).expand(batch, *edges.shape)
-        messages = torch.relu(self.message(torch.cat([sent, edge_terms], dim=2)))
+        # W [h_j, e_ij] + b as W_h h_j + b (once per node) plus W_e e_ij (once per edge, the
+        # same for the whole batch): the same layer, without an (B, E, W + d) input
+        width = hidden.shape[2]
+        weight = self.message.weight
+        per_node = torch.nn.functional.linear(hidden, weight[:, :width], self.message.bias)
+        per_edge = torch.nn.functional.linear(edges, weight[:, width:])
+        messages = torch.relu(per_node[:, senders] + per_edge)  # (B, E, W): edges j -> i
         pooled = torch.matmul(average, messages)  # (B, n, W): the mean over i's neighbours
         return torch.relu(self.update(torch.cat([hidden, pooled], dim=2)))
 
@@ -248,9 +249,7 @@ class GraphCritic(GraphBase):
         return self.head(nodes.mean(dim=1)).squeeze(1)
 
 
-def graph_tensors(
-    scenario: Scenario, n_actions: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def graph_tensors(scenario: Scenario, n_actions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(senders, receivers, edge features) of an env's allowed-move graph."""
     senders, receivers = scenario_move_graph(scenario, n_actions)
     return senders, receivers, edge_features(scenario, senders, receivers)
@@ -319,9 +318,7 @@ class GraphDirichletLearner(TorchLearner):
         if scenario.n_zones != n_zones:
             raise ConfigError("scenario", scenario.name, f"a scenario of {n_zones} zones")
         graph = graph_tensors(scenario, n_actions)
-        return cls(
-            n_zones, n_actions, config, state_dim=state_dim, graph=graph, decision=decision
-        )
+        return cls(n_zones, n_actions, config, state_dim=state_dim, graph=graph, decision=decision)
 
     # --- acting
     def alphas(self, states: torch.Tensor) -> torch.Tensor:

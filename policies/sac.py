@@ -14,9 +14,13 @@ a min-cost flow. Off-policy, from a replay buffer of (state, shares, reward, nex
   draw into the concentrations.
 * **Temperature.** ``log alpha`` is learnt against a target entropy (automatic entropy tuning,
   Haarnoja et al. 2018): ``-log alpha (log pi(a~ | s) + H_target)``. The Dirichlet lives on
-  an (n - 1)-dimensional simplex, and ``H_target = target_entropy x (n - 1)``: the default
-  -1 per dimension is SAC's usual "minus the action's dimensions". ``learn_alpha=false``
-  keeps alpha at ``initial_alpha`` (RL4AMOD's fixed temperature).
+  an (n - 1)-dimensional simplex, where no distribution has more entropy than the uniform
+  one, ``-log((n - 1)!)`` (-22.6 for 14 zones): SAC's usual target, minus the action's
+  dimensions, would be out of reach and alpha would grow without end. So
+  ``H_target = -log((n - 1)!) + target_entropy x (n - 1)``: the default -1 per dimension
+  below the uniform Dirichlet is reached by concentrations of about 15 per zone whatever the
+  city's size (each zone's share then spread by about a fifth of itself at 14 zones).
+  ``learn_alpha=false`` keeps alpha at ``initial_alpha`` (RL4AMOD's fixed temperature).
 
 The draws of an update come from a torch generator state of the learner's own (kept in the
 checkpoint), the replay's batches and `act`'s draws from its numpy generator: a resumed run
@@ -43,6 +47,12 @@ _ARRAYS = ("states", "shares", "rewards", "next_states")
 
 
 # ---------------------------------------------------------------- losses
+def uniform_entropy(n_zones: int) -> float:
+    """The entropy of the uniform Dirichlet over ``n_zones`` zones, ``-log((n - 1)!)``: the
+    most any Dirichlet over them has (its density is (n - 1)! on the simplex)."""
+    return -math.lgamma(n_zones)
+
+
 def soft_targets(
     rewards: torch.Tensor,
     next_q1: torch.Tensor,
@@ -180,8 +190,9 @@ class SACLearner(GraphDirichletLearner):
             requires_grad=True,
         )  # fmt: skip
         self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=c.learning_rate)
-        self.target_entropy = c.target_entropy * (n_zones - 1)
-        """The Dirichlet's target entropy: ``target_entropy`` per dimension of the simplex."""
+        self.target_entropy = uniform_entropy(n_zones) + c.target_entropy * (n_zones - 1)
+        """The Dirichlet's target entropy: the uniform one's plus ``target_entropy`` per
+        dimension of the simplex."""
         self.replay = ShareReplay(c.buffer_size, self.state_dim, n_zones)
         self._draws = self._seeded_draws(c.seed)
         self.last_critic_loss = float("nan")

@@ -129,6 +129,7 @@ def resolve_run(
     named_env.update(step_values(args))
     named = Settings(tuple(named_learner.items()), tuple(named_env.items()))
     settings = from_file.merged(named).merged(read_settings(None, args.set or ()))
+    settings = Settings(*only_choices(args.algorithm, settings)).merged(settings)
     if settings.learner_values().get("algorithm", args.algorithm) != args.algorithm:
         raise ConfigError(
             "learner.algorithm", settings.learner_values()["algorithm"],
@@ -137,6 +138,18 @@ def resolve_run(
     config = settings.learner_config(algorithm=args.algorithm)
     protocol = getattr(args, "protocol", None)
     return config, protocol_env(protocol, scenario, base_env, settings.env_values())
+
+
+def only_choices(algorithm: str, given) -> tuple[tuple, tuple]:
+    """(learner, env) settings of the network and the decision an algorithm learns with where
+    its registry entry allows one only and ``given`` (a `Settings`) names none: ``savmarl
+    train sac`` learns the ``rebalance`` decision on the ``graph`` network unasked."""
+    entry = ALGORITHMS[algorithm]
+    learner = [] if "network" in given.learner_values() or len(entry.networks) > 1 else [
+        ("network", entry.networks[0])]  # fmt: skip
+    env = [] if "decision" in given.env_values() or len(entry.decisions) > 1 else [
+        ("decision", entry.decisions[0])]  # fmt: skip
+    return tuple(learner), tuple(env)
 
 
 def _train(args: argparse.Namespace, scenario, config, env: EnvConfig, out: Path) -> int:

@@ -48,7 +48,10 @@ def test_every_search_space_draws_valid_configurations(algorithm):
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
     for _ in range(20):
         trial = study.ask()
-        LearnerConfig(algorithm=algorithm, **suggest(trial, ALGORITHMS[algorithm].search_space))
+        entry = ALGORITHMS[algorithm]
+        LearnerConfig(
+            algorithm=algorithm, network=entry.networks[0], **suggest(trial, entry.search_space)
+        )
         study.tell(trial, 0.0)
 
 
@@ -145,7 +148,7 @@ def test_an_interrupted_trial_is_retried_with_its_parameters(tmp_path, city):
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("algorithm", "sac"), ("trials", 0), ("eval_weeks", 0), ("decision", "teleport"),
+    [("algorithm", "td3"), ("trials", 0), ("eval_weeks", 0), ("decision", "teleport"),
      ("workers", 2)],
 )  # fmt: skip
 def test_bad_tune_options_are_config_errors(tmp_path, field, value):

@@ -36,15 +36,18 @@ CONFIG_FIELDS = {f.name for f in dataclasses.fields(LearnerConfig)}
 
 
 def test_the_registry_names_the_study_s_learners_first():
-    assert ALGORITHM_NAMES == ("dqn", "ddqn", "reinforce", "ppo", "vdn")
+    assert ALGORITHM_NAMES == ("dqn", "ddqn", "reinforce", "ppo", "vdn", "a2c", "sac")
     assert STUDY_ALGORITHMS == ("dqn", "ddqn", "reinforce")
 
 
 @pytest.mark.parametrize("name", ALGORITHM_NAMES)
 def test_each_entry_s_learner_is_built_and_offers_the_interface(name):
     entry = ALGORITHMS[name]
-    config = LearnerConfig(algorithm=name, weeks=1, episode_hours=2)
-    learner = make_learner(2, 2, config, 6, np.zeros(2, np.int64), scenario=one_way_city())
+    config = LearnerConfig(algorithm=name, weeks=1, episode_hours=2, network=entry.networks[0])
+    learner = make_learner(
+        2, 2, config, 6, np.zeros(2, np.int64), decision=entry.decisions[0],
+        scenario=one_way_city(),
+    )  # fmt: skip
     assert type(learner) is entry.learner_class()
     assert isinstance(learner, Learner) and isinstance(learner, TorchLearner)
     state = np.zeros(6, np.float32)
@@ -97,8 +100,8 @@ def test_what_an_algorithm_does_not_learn_is_refused_naming_the_option():
 
 
 def test_an_unknown_algorithm_is_one_clear_error():
-    with pytest.raises(ConfigError, match="algorithm: got 'sac'"):
-        LearnerConfig(algorithm="sac")
+    with pytest.raises(ConfigError, match="algorithm: got 'td3'"):
+        LearnerConfig(algorithm="td3")
 
 
 # ---------------------------------------------------------------- no algorithm names outside
