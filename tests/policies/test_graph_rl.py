@@ -181,7 +181,7 @@ def test_the_temperature_follows_the_entropy_against_its_target():
 
 
 def test_an_update_leaves_torch_s_global_generator_alone_and_moves_the_targets():
-    learner = _learner("sac", learning_starts=1, batch_size=2, tau=0.5)
+    learner = _learner("sac", learning_starts=1, batch_size=2, tau=0.25)
     state, mask = np.full(6, 0.5, np.float32), np.ones((2, 2), np.int8)
     torch.manual_seed(123)
     before = torch.get_rng_state()
@@ -190,9 +190,9 @@ def test_an_update_leaves_torch_s_global_generator_alone_and_moves_the_targets()
     assert torch.equal(torch.get_rng_state(), before)
     online = list(learner.critics.parameters())
     moved = list(learner.targets.parameters())
-    # Polyak: halfway from the old target to the updated critic
+    # Polyak: a quarter of the way from the old target to the updated critic
     for old, new, critic in zip(target, moved, online, strict=True):
-        torch.testing.assert_close(new, 0.5 * old + 0.5 * critic)
+        torch.testing.assert_close(new, 0.75 * old + 0.25 * critic)
 
 
 def test_greedy_is_the_dirichlet_mean_and_act_draws_from_the_learner_s_generator():
