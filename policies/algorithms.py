@@ -194,7 +194,7 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
                 }
             ),
             **GRAPH_DIRICHLET,
-            week_cost_s=20.0,
+            week_cost_s=8.0,
         ),
     }
 )
