@@ -189,8 +189,13 @@ class ExperimentArgs:
         return self.settings.learner_config(algorithm="dqn").eval_weeks
 
     def learner_settings(self, algorithm: str) -> tuple[tuple[str, Any], ...]:
-        """The learner settings of ``algorithm``'s training runs (`RunSpec.learner`)."""
-        return self.settings_for(algorithm).learner
+        """The learner settings of ``algorithm``'s training runs (`RunSpec.learner`): the
+        commands' learning defaults (`LEARNING_LEARNER`: checkpoints chosen on validation
+        weeks), then `settings_for`. A setting of a later field at its old default is left
+        out, so ``--set learner.validation_weeks=0`` gives the runs made before, ids and all."""
+        from savmarl.policies.settings import LEARNING_LEARNER, without_added_defaults
+
+        return without_added_defaults(LEARNING_LEARNER.merged(self.settings_for(algorithm))).learner
 
     @property
     def run_dir(self) -> Path:

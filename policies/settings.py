@@ -32,7 +32,7 @@ from typing import Any
 from savmarl.envs.core import EnvConfig
 from savmarl.errors import ConfigError, SavmarlError, short_text
 from savmarl.io import parse_toml, read_bounded
-from savmarl.policies.config import LearnerConfig
+from savmarl.policies.config import ADDED_LATER, LearnerConfig
 
 LEARNING_ENV = EnvConfig(observation="extended", reward="cost_per_vehicle")
 """The env a learner trains on unless told otherwise: the extended observation (the clock,
@@ -116,6 +116,23 @@ class Settings:
         }
 
 
+LEARNING_LEARNER = Settings(learner=(("validation_weeks", 5),))
+"""The learner settings the commands train with unless told otherwise (`savmarl train` and the
+experiments' training runs): each evaluation also plays 5 validation weeks and the run reports,
+and acts with, the network they chose (docs/learners.md). `LearnerConfig()` itself, and so the
+library's `train`, keeps ``validation_weeks=0``: the last network, as the study reported."""
+
+
+def without_added_defaults(settings: Settings) -> Settings:
+    """``settings`` less the learner settings of fields that came later (`ADDED_LATER`) at
+    their old defaults: a run that sets ``validation_weeks=0`` is the run made before the field
+    came, and keeps that run's id."""
+    kept = tuple(
+        (k, v) for k, v in settings.learner if not (k in ADDED_LATER and v == ADDED_LATER[k])
+    )
+    return Settings(kept, settings.env)
+
+
 def resolve_key(key: str, source: str) -> tuple[str, str]:
     """(section, field) of a setting key; an unknown or ambiguous key is a `ConfigError`."""
     if "." in key:
@@ -192,6 +209,18 @@ arm) and the tuned settings ``--config atlanta21-dqn`` and the like (docs/learne
 def shipped_configs() -> list[str]:
     """The names ``--config`` reads from `SHIPPED`."""
     return sorted(path.stem for path in SHIPPED.glob("*.toml"))
+
+
+BEST_PREFIX = "best-"
+"""``best-ALGORITHM`` names the shipped configuration of an algorithm's best verified way to
+learn (docs/learners.md): ``savmarl train ALGORITHM`` reads it where no ``--config`` is given."""
+
+
+def best_config(algorithm: str) -> str | None:
+    """The shipped configuration ``savmarl train algorithm`` starts from when given no
+    ``--config`` (None where none is shipped: the `LearnerConfig` defaults)."""
+    name = f"{BEST_PREFIX}{algorithm}"
+    return name if name in shipped_configs() else None
 
 
 def config_path(config: str | Path) -> Path:

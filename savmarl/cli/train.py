@@ -56,7 +56,8 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--sharing",
         choices=SHARING,
-        help="one planner network (default), one network shared by the zones, or one per zone",
+        help="one planner network, one network shared by the zones, or one per zone (default: "
+        "the algorithm's best-ALGORITHM configuration where one is shipped, else centralised)",
     )
     add_scenario_option(train)
     train.add_argument("--actions", choices=ACTION_KINDS, help="default nearest")
@@ -109,13 +110,22 @@ def resolve_run(
 ) -> tuple[LearnerConfig, EnvConfig]:
     """The learner config and env of a ``train`` command line.
 
-    Precedence, lowest first: the learning defaults (``base_env``), ``--protocol``'s preset
-    for ``scenario``, the ``--config`` file, the named options (``--weeks``, ``--reward``,
-    ``--step-minutes``, ...), then each ``--set`` in order.
+    Precedence, lowest first: the learning defaults (``base_env``, and `LEARNING_LEARNER`'s
+    checkpoint choice on validation weeks), ``--protocol``'s preset for ``scenario``, the
+    ``--config`` file (none given: the algorithm's shipped ``best-ALGORITHM`` configuration,
+    where there is one), the named options (``--weeks``, ``--reward``, ``--step-minutes``,
+    ...), then each ``--set`` in order.
     """
-    from savmarl.policies.settings import Settings, protocol_env, read_settings
+    from savmarl.policies.settings import (
+        LEARNING_LEARNER,
+        Settings,
+        best_config,
+        protocol_env,
+        read_settings,
+    )
 
-    from_file = read_settings(args.config)
+    config_file = args.config if args.config is not None else best_config(args.algorithm)
+    from_file = LEARNING_LEARNER.merged(read_settings(config_file))
     named_learner = {
         name: getattr(args, name)
         for name in ("sharing", "weeks", "seed", "device", "network")

@@ -117,7 +117,8 @@ def test_train_takes_a_config_and_sets(tmp_path, capsys):
     path = tmp_path / "run.toml"
     path.write_text("[learner]\nhidden = [8]\nlearning_starts = 10\n", "utf-8")
     out = tmp_path / "run"
-    argv = ["train", "dqn", "--weeks", "1", "--out", str(out), "--quiet", "--config", str(path)]
+    argv = ["train", "dqn", "--weeks", "1", "--out", str(out), "--quiet", "--config", str(path),
+            "--set", "learner.validation_weeks=0"]  # fmt: skip
     assert main([*argv, "--set", "env.observation=study", "--set", "gamma=0.3"]) == 0
     config = (out / "config.json").read_text("utf-8")
     assert '"gamma": 0.3' in config and '"hidden": [\n      8\n    ]' in config
