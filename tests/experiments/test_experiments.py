@@ -577,7 +577,8 @@ def test_tuned_runs_take_their_algorithms_shipped_settings_under_the_experiments
     shipped = dict(read_settings("atlanta21-dqn").learner)
     args = exp2.Args(out=str(tmp_path), algorithms=("dqn",), tuned=True, set=("gamma=0.5",))
     dqn = next(arm.spec for arm in exp2.build_arms(args) if arm.spec.kind == "train")
-    assert dict(dqn.learner) == {**shipped, "gamma": 0.5}  # --set over the tuned file
+    # --set over the tuned file, over the experiments' choice on validation weeks
+    assert dict(dqn.learner) == {"validation_weeks": 5, **shipped, "gamma": 0.5}
     assert dqn.learner_config().learning_rate == shipped["learning_rate"]
     with pytest.raises(ConfigError, match="tuned"):  # no shipped file: stop before any run
         exp2.Args(out=str(tmp_path), algorithms=("dqn", "vdn"), tuned=True)
