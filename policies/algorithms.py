@@ -34,7 +34,7 @@ COMMON_SPACE: SearchSpace = MappingProxyType(
 
 DQN_SECTION = (
     *("buffer_size", "batch_size", "learning_starts", "train_every", "target_update_every"),
-    *("epsilon_start", "epsilon_end", "epsilon_fraction"),
+    *("epsilon_start", "epsilon_end", "epsilon_fraction", "target_tau", "learning_rate_decay"),
 )
 """The `LearnerConfig` fields of DQN, Double DQN and VDN."""
 DQN_SPACE: SearchSpace = MappingProxyType(

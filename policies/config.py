@@ -55,6 +55,14 @@ class LearnerConfig:
     train_every: int = 1
     target_update_every: int = 500
     """Steps between copies of the online network into the target network."""
+    target_tau: float = 0.0
+    """0: the target network is a copy of the online one, renewed every
+    ``target_update_every`` steps. In (0, 1]: after every update the target moves this share
+    of the way to the online network (Polyak averaging), and ``target_update_every`` is not
+    used."""
+    learning_rate_decay: float = 1.0
+    """DQN, Double DQN, VDN: the learning rate at the run's last step as a share of
+    ``learning_rate``, reached linearly from the first step (1: constant)."""
     epsilon_start: float = 1.0
     epsilon_end: float = 0.05
     epsilon_fraction: float = 0.3
@@ -135,6 +143,8 @@ class LearnerConfig:
         check_number("epsilon_end", self.epsilon_end, 0.0, 1.0)
         check_number("epsilon_fraction", self.epsilon_fraction, 0.0, 1.0)
         check_number("max_grad_norm", self.max_grad_norm, 0.0, open_low=True)
+        check_number("target_tau", self.target_tau, 0.0, 1.0)
+        check_number("learning_rate_decay", self.learning_rate_decay, 0.0, 1.0, open_low=True)
         check_flag("start_from_stay", self.start_from_stay)
         check_choice("baseline", self.baseline, REINFORCE_BASELINES)
         self._check_beyond_the_study()
@@ -219,6 +229,6 @@ def check_network_size(
     check_memory("hidden", config.hidden, 16.0 * weights, "network", error=error)
 
 
-ADDED_LATER = {"validation_weeks": 0}
+ADDED_LATER = {"validation_weeks": 0, "target_tau": 0.0, "learning_rate_decay": 1.0}
 """Fields that came after runs were stored, with their defaults: `LearnerConfig.as_dict`
 leaves them out at their default, as every run made before them had it."""

@@ -179,9 +179,32 @@ class DQNLearner(ZoneLearner):
         self.buffer.add(state, actions, reward * c.reward_scale, next_state, next_mask)
         self.steps += 1
         if self.steps >= c.learning_starts and self.steps % c.train_every == 0:
+            if c.learning_rate_decay != 1.0:
+                self._decay_learning_rate()
             self._update()
-        if self.steps % c.target_update_every == 0:
+            if c.target_tau > 0.0:
+                self._move_target(c.target_tau)
+        if c.target_tau == 0.0 and self.steps % c.target_update_every == 0:
             self.target.load_state_dict(self.network.state_dict())
+
+    def _decay_learning_rate(self) -> None:
+        """The learning rate falls linearly over the run's steps, from ``learning_rate`` to
+        ``learning_rate_decay`` of it: a function of the step count alone, so a resumed run
+        takes the same steps."""
+        c = self.config
+        progress = min(1.0, self.steps / max(1, self.total_steps))
+        rate = c.learning_rate * (1.0 - (1.0 - c.learning_rate_decay) * progress)
+        for group in self.optimizer.param_groups:
+            group["lr"] = rate
+
+    def _move_target(self, tau: float) -> None:
+        """Polyak averaging: the target's weights move ``tau`` of the way to the online
+        network's."""
+        with torch.no_grad():
+            for target, online in zip(
+                self.target.parameters(), self.network.parameters(), strict=True
+            ):
+                target.lerp_(online, tau)
 
     def _update(self) -> None:
         batch = self.buffer.sample(self.config.batch_size, self.rng)

@@ -24,6 +24,7 @@ from savmarl.policies import PolicyContext, make_policy
 from savmarl.policies.checkpoint import load_checkpoint
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.learners import (
+    DQNLearner,
     discounted_returns,
     dqn_targets,
     reinforce_advantages,
@@ -132,6 +133,10 @@ def test_shared_weights_see_the_zone_identity_and_independent_weights_are_separa
         ("device", "tpu"),
         ("baseline", "yes"),
         ("seed", -1),
+        ("target_tau", 1.5),
+        ("target_tau", -0.1),
+        ("learning_rate_decay", 0.0),
+        ("learning_rate_decay", 2.0),
     ],
 )
 def test_invalid_hyperparameters_are_rejected_before_training(field, value):
@@ -232,6 +237,66 @@ def test_learners_beat_stay_and_random_on_the_one_way_city(algorithm, sharing, e
     learned = evaluate(make_policy(algorithm, PolicyContext(scenario, table, checkpoint)), scenario)
     # "clearly": at least 80% of the way from random to optimal
     assert learned >= random + 0.8 * (optimal - random), (learned, stay, random, optimal)
+
+
+# ---------------------------------------------------------------- stable learning
+def _dqn_learner(**options) -> DQNLearner:
+    config = LearnerConfig(weeks=2, episode_hours=10, learning_starts=4, batch_size=4,
+                           hidden=(8,), **options)  # fmt: skip
+    return DQNLearner(3, 2, config)
+
+
+def _observe(learner: DQNLearner, steps: int, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    mask = np.ones((3, 2), np.int8)
+    for _ in range(steps):
+        state = rng.random(learner.state_dim).astype(np.float32)
+        actions = learner.act(state, mask)
+        learner.observe(state, mask, actions, float(rng.normal()), state, mask, False)
+
+
+def _weights(network: torch.nn.Module) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in network.parameters()]
+
+
+def test_polyak_targets_move_a_share_of_the_way_after_every_update():
+    learner = _dqn_learner(target_tau=0.25, target_update_every=1)
+    _observe(learner, 5)  # 2 updates (steps 4 and 5)
+    before, online_before = _weights(learner.target), _weights(learner.network)
+    _observe(learner, 1, seed=1)
+    online = _weights(learner.network)
+    assert any(not torch.equal(a, b) for a, b in zip(online_before, online, strict=True))
+    for old, new, now in zip(before, _weights(learner.target), online, strict=True):
+        torch.testing.assert_close(new, old + 0.25 * (now - old))
+    # hard copies, the default, renew the target only every target_update_every steps
+    hard = _dqn_learner(target_update_every=100)
+    start = _weights(hard.target)
+    _observe(hard, 20)
+    assert all(torch.equal(a, b) for a, b in zip(start, _weights(hard.target), strict=True))
+
+
+def test_the_learning_rate_decays_linearly_to_its_share_at_the_runs_end():
+    learner = _dqn_learner(learning_rate=1e-2, learning_rate_decay=0.1)
+    rates = []
+    for _ in range(20):  # the run's 2 weeks of 10 steps
+        _observe(learner, 1)
+        rates.append(learner.optimizer.param_groups[0]["lr"])
+    assert rates[0] == 1e-2  # no update yet before learning_starts
+    assert all(a >= b for a, b in zip(rates, rates[1:], strict=False))
+    assert rates[-1] == pytest.approx(1e-3)
+    assert rates[9] == pytest.approx(1e-2 * (1 - 0.9 * 10 / 20))
+    constant = _dqn_learner(learning_rate=1e-2)
+    _observe(constant, 20)
+    assert constant.optimizer.param_groups[0]["lr"] == 1e-2
+
+
+def test_the_stability_options_leave_the_ids_of_older_runs_alone():
+    assert {"target_tau", "learning_rate_decay"}.isdisjoint(LearnerConfig().as_dict())
+    changed = LearnerConfig(target_tau=0.01, learning_rate_decay=0.5).as_dict()
+    assert (changed["target_tau"], changed["learning_rate_decay"]) == (0.01, 0.5)
+    assert LearnerConfig.from_dict(changed) == LearnerConfig(
+        target_tau=0.01, learning_rate_decay=0.5
+    )
 
 
 # ---------------------------------------------------------------- numerical safety
