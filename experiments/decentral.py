@@ -6,7 +6,7 @@ per zone), parameter-shared zone agents (one network applied to every zone) and 
 per-zone learners (one network per zone). Report the mean and 95% interval over seeds and
 each decentralised variant's improvement over the centralised planner.
 
-    savmarl experiment decentral --out runs/decentral [--algorithms dqn,reinforce] [--seeds 5]
+    savmarl experiment decentral --out runs/decentral [--algorithms dqn] [--seeds 5]
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from savmarl.experiments.common import (
     run_arms,
 )
 from savmarl.policies import fixed_policies
-from savmarl.policies.algorithms import ALGORITHM_NAMES
+from savmarl.policies.algorithms import ALGORITHM_NAMES, STUDY_ALGORITHMS
 from savmarl.validation import check_choice
 from savmarl.vocabulary import ACTION_KINDS, SHARING
 
@@ -55,9 +55,11 @@ SHARING_NAMES = {
 class Args(ExperimentArgs):
     """decentral's options."""
 
-    algorithms: tuple[str, ...] = field(default=("dqn",), metadata={"choices": ALGORITHM_NAMES})
-    """The learners: dqn by default; ddqn, reinforce, ppo (its actor shared as each variant
-    says, one critic of the global state) and vdn too."""
+    algorithms: tuple[str, ...] = field(
+        default=STUDY_ALGORITHMS, metadata={"choices": ALGORITHM_NAMES}
+    )
+    """The learners: the study's three (dqn, ddqn, reinforce) by default; ppo (its actor
+    shared as each variant says, one critic of the global state) and vdn too."""
     sharing: tuple[str, ...] = field(default=SHARING, metadata={"choices": SHARING})
     """The variants; the centralised planner, the reference, is always included."""
     actions: str = field(default="nearest", metadata={"choices": ACTION_KINDS})

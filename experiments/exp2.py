@@ -6,6 +6,7 @@ learners train on; report the study's protocol (best of two seeds) and the mean 
 interval over all seeds, with each method's improvement over imbalance.
 
     savmarl experiment exp2 --out runs/exp2 [--seeds 5] [--weeks 100] [--workers 2]
+    savmarl experiment exp2 --sharing centralised,shared --out runs/exp2   # zone agents too
 """
 
 from __future__ import annotations
@@ -28,9 +29,11 @@ from savmarl.experiments.common import (
     prepare,
     run_arms,
 )
+from savmarl.experiments.decentral import label
 from savmarl.policies import POLICIES, fixed_policies
-from savmarl.policies.algorithms import ALGORITHM_NAMES, STUDY_ALGORITHMS
+from savmarl.policies.algorithms import ALGORITHM_NAMES, STUDY_ALGORITHMS, check_supported
 from savmarl.validation import check_choice
+from savmarl.vocabulary import SHARING
 
 if TYPE_CHECKING:  # the report's modules and the runs load the envs: imported where used
     from savmarl.experiments.report import ReportSpec
@@ -64,6 +67,10 @@ class Args(ExperimentArgs):
     (the headroom's references; a planner that draws nothing, as the oracle, plays once)."""
     k: int = 4
     """Zones per nearest action (the study's 4)."""
+    sharing: tuple[str, ...] = field(default=("centralised",), metadata={"choices": SHARING})
+    """How each learner covers the zones: the study's centralised planner by default; with
+    shared (parameter-shared zone agents) or independent too, each learner trains once per
+    variant, labelled "DQN, shared zone agents" and the like."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -71,6 +78,12 @@ class Args(ExperimentArgs):
             raise ConfigError("seeds", self.seeds, f"at least {BEST_SEEDS} (the best of 2)")
         for algorithm in self.algorithms:
             check_choice("algorithms", algorithm, ALGORITHM_NAMES)
+        if not self.sharing:
+            raise ConfigError("sharing", self.sharing, f"one or more of {SHARING}")
+        for sharing in self.sharing:
+            check_choice("sharing", sharing, SHARING)
+            for algorithm in self.algorithms:
+                check_supported(algorithm, sharing=sharing)
         check_baselines("baselines", self.baselines)
         if REFERENCE not in self.baselines:
             object.__setattr__(self, "baselines", (REFERENCE, *self.baselines))
@@ -87,18 +100,21 @@ def build_arms(args: Args) -> list[Arm]:
     def baseline(policy: str, seed: int, weeks: int | None = None) -> Arm:
         return baseline_arm(args, policy, seed, weeks, k=args.k)
 
-    def learner(algorithm: str, seed: int) -> Arm:
+    def learner(algorithm: str, sharing: str, seed: int) -> Arm:
         spec = RunSpec(
-            "train", algorithm, env=args.learning_env(algorithm, k=args.k), seed=seed,
-            weeks=args.weeks, scenario=args.scenario, learner=args.learner_settings(algorithm),
+            "train", algorithm, sharing=sharing, env=args.learning_env(algorithm, k=args.k),
+            seed=seed, weeks=args.weeks, scenario=args.scenario,
+            learner=args.learner_settings(algorithm),
         )  # fmt: skip
-        return Arm(NAMES[algorithm], spec)
+        # the study's planner keeps the study's label; a zone-agent variant says which it is
+        name = NAMES[algorithm] if sharing == "centralised" else label(algorithm, sharing)
+        return Arm(name, spec)
 
     seeds = range(args.seeds)
     others = [p for p in args.baselines if p != REFERENCE]  # REFERENCE is its own label
     return (
         [baseline(REFERENCE, s) for s in seeds]
-        + [learner(a, s) for a in args.algorithms for s in seeds]
+        + [learner(a, v, s) for a in args.algorithms for v in args.sharing for s in seeds]
         + [baseline(p, s) for p in others for s in seeds]
         + [
             baseline(p, s, weeks=0)

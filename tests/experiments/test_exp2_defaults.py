@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from savmarl.errors import ConfigError
 from savmarl.experiments import decentral, exp1, exp2
 from savmarl.experiments.runs import RunSpec
 
@@ -54,3 +55,25 @@ def test_other_validation_weeks_and_settings_are_kept():
     specs = training_specs(exp2, set=("learner.validation_weeks=2", "learner.gamma=0.5"))
     for spec in specs:
         assert dict(spec.learner) == {"validation_weeks": 2, "gamma": 0.5}
+
+
+def test_exp2_trains_each_learner_as_shared_zone_agents_too_where_asked():
+    assert {spec.sharing for spec in training_specs(exp2)} == {"centralised"}  # the study's
+    args = exp2.Args(out="unused", scenario=TINY3, seeds=2, weeks=2,
+                     sharing=("centralised", "shared"))  # fmt: skip
+    trained = [arm for arm in exp2.build_arms(args) if arm.spec.kind == "train"]
+    pairs = {(arm.spec.method, arm.spec.sharing): arm.label for arm in trained}
+    for algorithm, name in (("dqn", "DQN"), ("ddqn", "DDQN"), ("reinforce", "REINFORCE")):
+        assert pairs[algorithm, "centralised"] == name  # the study's labels stay
+        assert pairs[algorithm, "shared"] == f"{name}, shared zone agents"
+    assert len(trained) == 3 * 2 * 2  # 3 learners x 2 variants x 2 seeds
+    with pytest.raises(ConfigError, match="sharing"):
+        exp2.Args(out="unused", scenario=TINY3, sharing=("everyone",))
+
+
+def test_decentral_compares_the_studys_three_learners_by_default():
+    specs = training_specs(decentral)
+    assert {(s.method, s.sharing) for s in specs} == {
+        (a, v) for a in ("dqn", "ddqn", "reinforce")
+        for v in ("centralised", "shared", "independent")
+    }  # fmt: skip

@@ -409,8 +409,8 @@ def test_exp1_quick(tmp_path, run_store):
 def test_decentral_quick(tmp_path, run_store):
     out = tmp_path / "decentral"
     result = savmarl(
-        "experiment", "decentral", "--quick", "--weeks", "1", "--out", str(out),
-        "--runs", str(run_store), "--no-progress",
+        "experiment", "decentral", "--quick", "--weeks", "1", "--algorithms", "dqn",
+        "--out", str(out), "--runs", str(run_store), "--no-progress",
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     summary = check_outputs(out, 8, 1, ("learning_curves.png", "component_costs.png"))
