@@ -171,3 +171,32 @@ def plot_fleet_kpis(
         figure.suptitle(title)
     figure.tight_layout()
     return write_bytes_atomic(path, figure_bytes(figure))
+
+
+def plot_evaluation_curves(
+    panels: dict[str, dict[str, Sequence[tuple[int, float]]]],
+    path: str | os.PathLike,
+    *,
+    ylabel: str = "greedy evaluation cost ($k/week, lower is better)",
+    title: str = "",
+) -> Path:
+    """One panel per configuration: each run's training-time greedy evaluations, as (after
+    training week, cost in dollars) points, one line per run (named by its label)."""
+    plt = pyplot()
+    figure, axes = plt.subplots(
+        1, len(panels), figsize=(5.6 * len(panels), 4.0), squeeze=False, sharey=True
+    )
+    for ax, (name, runs) in zip(axes.flat, panels.items(), strict=True):
+        for run, points in runs.items():
+            weeks = [week for week, _ in points]
+            ax.plot(weeks, [cost / 1000 for _, cost in points], marker="o", markersize=3,
+                    label=run)  # fmt: skip
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("training week")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel(ylabel)
+    if title:
+        figure.suptitle(title, fontsize=10)
+    figure.tight_layout()
+    return write_bytes_atomic(path, figure_bytes(figure))
