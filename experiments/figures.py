@@ -183,10 +183,12 @@ def plot_evaluation_curves(
     """One panel per configuration: each run's training-time greedy evaluations, as (after
     training week, cost in dollars) points, one line per run (named by its label)."""
     plt = pyplot()
+    columns = min(len(panels), 2)
+    rows = math.ceil(len(panels) / columns)
     figure, axes = plt.subplots(
-        1, len(panels), figsize=(5.6 * len(panels), 4.0), squeeze=False, sharey=True
+        rows, columns, figsize=(6.4 * columns, 4.0 * rows), squeeze=False, sharey=True
     )
-    for ax, (name, runs) in zip(axes.flat, panels.items(), strict=True):
+    for ax, (name, runs) in zip(axes.flat, panels.items(), strict=False):
         for run, points in runs.items():
             weeks = [week for week, _ in points]
             ax.plot(weeks, [cost / 1000 for _, cost in points], marker="o", markersize=3,
@@ -195,7 +197,10 @@ def plot_evaluation_curves(
         ax.set_xlabel("training week")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    axes[0, 0].set_ylabel(ylabel)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(ylabel)
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.set_visible(False)
     if title:
         figure.suptitle(title, fontsize=10)
     figure.tight_layout()
