@@ -205,12 +205,12 @@ class ExperimentArgs:
 
 def tuned_settings(scenario: str, algorithm: str) -> Settings:
     """The learner settings shipped as tuned for ``algorithm`` on the built-in ``scenario``."""
-    from savmarl.policies.settings import read_settings, shipped_configs
+    from savmarl.policies.settings import BEST_PREFIX, read_settings, shipped_configs
 
     name = f"{scenario}-{algorithm}"
     shipped = shipped_configs()
     if name not in shipped:
-        tuned = [n for n in shipped if n != "study"]
+        tuned = [n for n in shipped if n != "study" and not n.startswith(BEST_PREFIX)]
         raise ConfigError(
             "tuned", f"{algorithm} on {scenario}",
             f"a learner and scenario with shipped tuned settings ({', '.join(tuned)})",
