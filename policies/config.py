@@ -56,7 +56,7 @@ class LearnerConfig:
     target_update_every: int = 500
     """Steps between copies of the online network into the target network."""
     target_tau: float = 0.0
-    """0: the target network is a copy of the online one, renewed every
+    """DQN, Double DQN, VDN. 0: the target network is a copy of the online one, renewed every
     ``target_update_every`` steps. In (0, 1]: after every update the target moves this share
     of the way to the online network (Polyak averaging), and ``target_update_every`` is not
     used."""
