@@ -11,7 +11,7 @@ import pytest
 
 from savmarl.cli import build_parser
 from savmarl.cli.train import resolve_run
-from savmarl.policies.algorithms import ALGORITHM_NAMES
+from savmarl.policies.algorithms import ALGORITHM_NAMES, ALGORITHMS
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.settings import (
     LEARNING_ENV,
@@ -68,7 +68,10 @@ def test_explicit_options_override_the_best_configuration():
 @pytest.mark.parametrize("algorithm", ALGORITHM_NAMES)
 def test_an_algorithm_without_a_best_configuration_trains_on_the_library_defaults(algorithm):
     config = resolved(algorithm)
+    # an algorithm that learns on one network only (the graph learners) gets that one
+    networks = ALGORITHMS[algorithm].networks
+    only = {"network": networks[0]} if len(networks) == 1 else {}
     expected = LEARNING_LEARNER.merged(read_settings(best_config(algorithm)))
-    assert config == expected.learner_config(algorithm=algorithm)
+    assert config == expected.learner_config(algorithm=algorithm, **only)
     if best_config(algorithm) is None:
-        assert config == LearnerConfig(algorithm=algorithm, validation_weeks=5)
+        assert config == LearnerConfig(algorithm=algorithm, validation_weeks=5, **only)
