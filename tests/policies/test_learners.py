@@ -119,7 +119,7 @@ def test_shared_weights_see_the_zone_identity_and_independent_weights_are_separa
 @pytest.mark.parametrize(
     ("field", "value"),
     [
-        ("algorithm", "a2c"),
+        ("algorithm", "td3"),
         ("sharing", "mixed"),
         ("weeks", 0),
         ("gamma", 1.5),
