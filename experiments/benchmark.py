@@ -212,6 +212,7 @@ def plan(args: Args) -> list[Entry]:
     from savmarl.experiments.runs import RunSpec
     from savmarl.policies import policy_class
     from savmarl.policies.config import LearnerConfig
+    from savmarl.policies.settings import best_config, read_settings
 
     default_network = LearnerConfig().network  # set only where it differs: the same run ids
     entries = []
@@ -231,7 +232,11 @@ def plan(args: Args) -> list[Entry]:
         for algorithm in args.algorithms:
             decision, network, sharing = learner_choice(algorithm, options.learning_env())
             env = options.learning_env(algorithm, decision=decision)
-            settings = dict(options.learner_settings(algorithm))
+            # the algorithm's best verified configuration where one ships (what `savmarl
+            # train ALGORITHM` trains), the experiment's own settings over it
+            best = dict(read_settings(best_config(algorithm)).learner_values())
+            sharing = best.pop("sharing", sharing)
+            settings = {**best, **dict(options.learner_settings(algorithm))}
             # evaluated once, after the last training episode, on every held-out episode
             settings.update(eval_every=args.weeks, eval_weeks=args.seeds)
             if network != default_network:

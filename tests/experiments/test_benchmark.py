@@ -148,6 +148,17 @@ def test_learners_take_a_decision_and_network_their_entry_learns(monkeypatch):
     assert [s.seed for s in learners["dqn"].specs] == [0, 1]
 
 
+def test_learners_train_from_their_shipped_best_configuration():
+    # best-dqn ships shared zone agents, best-sac its network and reward scale; ppo has none
+    args = Args(out="unused", scenarios=(CITY,), seeds=1, weeks=1,
+                algorithms=("dqn", "sac", "ppo"), policies=("stay", "oracle"))  # fmt: skip
+    specs = {e.policy: e.specs[0] for e in plan(args) if e.kind == "learner"}
+    assert specs["dqn"].sharing == "shared" and specs["ppo"].sharing == "centralised"
+    sac = dict(specs["sac"].learner)
+    assert sac["hidden"] == (32, 32) and sac["reward_scale"] == 0.001
+    assert "hidden" not in dict(specs["ppo"].learner)
+
+
 @pytest.mark.parametrize(
     ("options", "field"),
     [
