@@ -42,7 +42,10 @@ from savmarl.sim.metrics import CRUISES, EMPTY_KM, KPIS, SUM, Kpi
 STORED = Path(__file__).resolve().parents[1] / "fixtures" / "v0.1.0"
 COMPLETE = STORED / "complete"
 INTERRUPTED = STORED / "interrupted"
-RUN = ["train", "dqn", "--seed", "1", "--quiet", "--set", "learner.episode_hours=4",
+# the stored runs' command, with the defaults of the release that made them stated: the
+# centralised planner and no validation weeks (`savmarl train dqn` now trains best-dqn)
+RUN = ["train", "dqn", "--seed", "1", "--quiet", "--sharing", "centralised",
+       "--set", "learner.validation_weeks=0", "--set", "learner.episode_hours=4",
        "--set", "learner.eval_weeks=1", "--set", "learner.eval_every=1",
        "--set", "learner.buffer_size=64", "--set", "learner.learning_starts=2",
        "--set", "learner.hidden=[16]"]  # fmt: skip
