@@ -19,7 +19,7 @@ from collections.abc import Callable
 from typing import Any
 
 from savmarl.policies.algorithms import ALGORITHM_NAMES
-from savmarl.vocabulary import DECISIONS, NETWORKS
+from savmarl.vocabulary import DECISIONS, NETWORKS, SHARING
 
 
 def _timed(owner: type, name: str, into: dict[str, float], key: str) -> Callable[[], None]:
@@ -60,8 +60,9 @@ def _timed_apart(
 
 
 def measure(
-    algorithm: str, weeks: int, scenario_name: str, decision: str, network: str
-) -> dict[str, Any]:
+    algorithm: str, weeks: int, scenario_name: str, decision: str, network: str,
+    sharing: str = "centralised",
+) -> dict[str, Any]:  # fmt: skip
     """The figures the module docstring lists."""
     import torch
 
@@ -76,7 +77,7 @@ def measure(
     torch.set_num_threads(1)
     scenario = load_scenario(scenario_name)
     bench = run_bench(scenario, weeks=1)
-    config = LearnerConfig(algorithm=algorithm, weeks=weeks, network=network)
+    config = LearnerConfig(algorithm=algorithm, weeks=weeks, network=network, sharing=sharing)
     env = EnvConfig(decision=decision)
     learner_class = type(learner_for_env(make_env(scenario, config, env), config))
     timers = {"env_step_s": 0.0, "act_s": 0.0, "observe_s": 0.0}
@@ -98,7 +99,7 @@ def measure(
     simulated = bench.seconds_per_week * weeks
     return {
         "scenario": scenario.name, "algorithm": algorithm, "weeks": weeks,
-        "decision": decision, "network": network,
+        "decision": decision, "network": network, "sharing": sharing,
         "bench_seconds_per_week": bench.seconds_per_week, "bench_seconds_for_weeks": simulated,
         "train_wall_s": wall, "train_cpu_s": cpu, "ratio": wall / simulated, **timers,
         "other_s": wall - sum(timers.values()), **apart,
@@ -114,8 +115,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="atlanta21")
     parser.add_argument("--decision", default="destination", choices=DECISIONS)
     parser.add_argument("--network", default="mlp", choices=NETWORKS)
+    parser.add_argument("--sharing", default="centralised", choices=SHARING)
     args = parser.parse_args(argv)
-    figures = measure(args.algorithm, args.weeks, args.scenario, args.decision, args.network)
+    figures = measure(
+        args.algorithm, args.weeks, args.scenario, args.decision, args.network, args.sharing
+    )
     print(json.dumps(figures, indent=1))
     return 0
 
