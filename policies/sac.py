@@ -42,8 +42,7 @@ from torch import nn
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.graph_rl import GraphCritic, GraphDirichletLearner
 from savmarl.policies.learning import check_finite, make_adam
-
-_ARRAYS = ("states", "shares", "rewards", "next_states")
+from savmarl.policies.replay import TransitionRing
 
 
 # ---------------------------------------------------------------- losses
@@ -86,7 +85,7 @@ def temperature_loss(
 
 
 # ---------------------------------------------------------------- replay
-class ShareReplay:
+class ShareReplay(TransitionRing):
     """A ring of (state, shares, reward, next state) transitions, checkpointable.
 
     `savmarl.policies.replay.ReplayBuffer` keeps integer actions and next masks for the
@@ -94,62 +93,21 @@ class ShareReplay:
     """
 
     def __init__(self, capacity: int, state_dim: int, n_zones: int) -> None:
-        self.capacity = capacity
-        self.states = np.zeros((capacity, state_dim), np.float32)
-        self.shares = np.zeros((capacity, n_zones), np.float32)
-        self.rewards = np.zeros(capacity, np.float32)
-        self.next_states = np.zeros((capacity, state_dim), np.float32)
-        self.size = 0
-        self.position = 0
-
-    def __len__(self) -> int:
-        return self.size
+        super().__init__(
+            capacity,
+            {
+                "states": ((state_dim,), np.float32),
+                "shares": ((n_zones,), np.float32),
+                "rewards": ((), np.float32),
+                "next_states": ((state_dim,), np.float32),
+            },
+        )
 
     def add(
         self, state: np.ndarray, shares: np.ndarray, reward: float, next_state: np.ndarray
     ) -> None:
         """Store one transition, overwriting the oldest when full."""
-        i = self.position
-        self.states[i], self.shares[i] = state, shares
-        self.rewards[i], self.next_states[i] = reward, next_state
-        self.position = (i + 1) % self.capacity
-        self.size = min(self.size + 1, self.capacity)
-
-    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """A uniform batch drawn with ``rng``."""
-        index = rng.integers(0, self.size, batch_size)
-        return {name: getattr(self, name)[index] for name in _ARRAYS}
-
-    def state_dict(self) -> dict[str, Any]:
-        """The filled part and the write position, as tensors (weights-only loading)."""
-        arrays = {n: torch.from_numpy(getattr(self, n)[: self.size].copy()) for n in _ARRAYS}
-        return {"capacity": self.capacity, "size": self.size, "position": self.position, **arrays}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what `state_dict` saved; other capacities, shapes or dtypes, or
-        non-finite values, are a `ValueError`."""
-        if state["capacity"] != self.capacity:
-            raise ValueError(f"replay buffer capacity {state['capacity']} != {self.capacity}")
-        size, position = state["size"], state["position"]
-        for name, value in (("size", size), ("position", position)):
-            if not isinstance(value, int) or not 0 <= value <= self.capacity:
-                raise ValueError(f"replay buffer {name} {value!r} is not in 0..{self.capacity}")
-        arrays = {}
-        for name in _ARRAYS:
-            value = state[name]
-            value = value.numpy() if isinstance(value, torch.Tensor) else np.asarray(value)
-            target = getattr(self, name)
-            if value.shape != (size, *target.shape[1:]) or value.dtype != target.dtype:
-                raise ValueError(
-                    f"replay buffer {name} of shape {value.shape} and dtype {value.dtype}, "
-                    f"expected {(size, *target.shape[1:])} and {target.dtype}"
-                )
-            if not np.isfinite(value).all():
-                raise ValueError(f"replay buffer {name} holds NaN or infinite values")
-            arrays[name] = value
-        for name, value in arrays.items():
-            getattr(self, name)[:size] = value
-        self.size, self.position = size, position
+        self._store(states=state, shares=shares, rewards=reward, next_states=next_state)
 
 
 # ---------------------------------------------------------------- the learner
