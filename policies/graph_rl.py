@@ -37,8 +37,6 @@ neighbours a fixed (n, E) matrix product, which is deterministic on every device
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import torch
 from torch import nn
@@ -275,6 +273,8 @@ class GraphDirichletLearner(TorchLearner):
     exceeds 1, and the mean is what the sampled policy gives on average.
     """
 
+    checked_sizes = ("state_dim", "decision")
+
     def __init__(
         self,
         n_zones: int,
@@ -344,15 +344,3 @@ class GraphDirichletLearner(TorchLearner):
     def last_entropy(self) -> float:
         """The last update's mean Dirichlet entropy (nan before the first update)."""
         return float("nan") if self._entropy is None else float(self._entropy)
-
-    # --- checkpoints
-    def state_dict(self) -> dict[str, Any]:
-        """The common state, the sizes and the decision it was built for."""
-        return {**super().state_dict(), "state_dim": self.state_dim, "decision": self.decision}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what `state_dict` saved; a checkpoint of other sizes is a `ValueError`."""
-        for key, mine in (("state_dim", self.state_dim), ("decision", self.decision)):
-            if state.get(key) != mine:
-                raise ValueError(f"learner.{key} is {state.get(key)!r}, expected {mine!r}")
-        super().load_state_dict(state)

@@ -105,6 +105,10 @@ class TorchLearner:
 
     fused_adam: ClassVar[bool] = True
     """Whether the optimiser is the fused Adam (`make_adam`)."""
+    checked_sizes: ClassVar[tuple[str, ...]] = ()
+    """Attributes saved beside the state (after this class's entries) and compared on loading,
+    where a checkpoint built for other values is a `ValueError` naming the first that differs:
+    ``("state_dim", "decision")`` for the learners whose networks depend on them."""
 
     def __init__(
         self, n_zones: int, n_actions: int, config: LearnerConfig, state_dim: int | None = None
@@ -187,10 +191,15 @@ class TorchLearner:
             "rng": self.rng.bit_generator.state,
             "steps": self.steps,
             "updates": self.updates,
+            **{key: getattr(self, key) for key in self.checked_sizes},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what `state_dict` saved."""
+        """Restore what `state_dict` saved; other `checked_sizes` are a `ValueError`."""
+        for key in self.checked_sizes:
+            mine = getattr(self, key)
+            if state.get(key) != mine:
+                raise ValueError(f"learner.{key} is {state.get(key)!r}, expected {mine!r}")
         self.network.load_state_dict(state["network"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.rng.bit_generator.state = state["rng"]

@@ -34,8 +34,6 @@ The surrogate, GAE and the distributions' densities are plain functions, checked
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import torch
 from torch import nn
@@ -301,6 +299,7 @@ class PPOLearner(TorchLearner):
     fused_adam = False
     """torch's per-tensor Adam, as PPO has always had: the fused kernel moves the loss in its
     last bits, so the shipped tuned PPO's results would change with it."""
+    checked_sizes = ("state_dim", "decision")
 
     def __init__(
         self,
@@ -547,15 +546,3 @@ class PPOLearner(TorchLearner):
     def last_entropy(self) -> float:
         """The last minibatch's mean policy entropy (nan before the first update)."""
         return float("nan") if self._entropy is None else float(self._entropy)
-
-    # --- checkpoints
-    def state_dict(self) -> dict[str, Any]:
-        """Network, optimiser, generator, counters and the sizes it was built for."""
-        return {**super().state_dict(), "state_dim": self.state_dim, "decision": self.decision}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore what `state_dict` saved; a checkpoint of other sizes is a `ValueError`."""
-        for key, mine in (("state_dim", self.state_dim), ("decision", self.decision)):
-            if state.get(key) != mine:
-                raise ValueError(f"learner.{key} is {state.get(key)!r}, expected {mine!r}")
-        super().load_state_dict(state)
