@@ -12,6 +12,12 @@ the n-step returns of the rollout, `savmarl.policies.ppo.gae`) and takes one gra
 
 with the advantages A standardised over the rollout (the step's size then does not follow
 the reward's scale). Actor and critic share the optimiser; their gradients are clipped apart.
+
+Under ``simplex_head="logistic_normal"`` the desired shares are drawn as PPO's are under it
+(`savmarl.policies.ppo`): the softmax over the zones of Gaussian logits, the actor's outputs
+their means and one learnt spread for all; the greedy policy is the softmax of the means. A
+Dirichlet ties its mean and its spread, so a policy gradient that moves the mean narrows it
+too; the logistic normal moves them apart.
 """
 
 from __future__ import annotations
@@ -24,7 +30,16 @@ import torch
 from savmarl.policies.config import LearnerConfig
 from savmarl.policies.graph_rl import GraphCritic, GraphDirichletLearner
 from savmarl.policies.learning import make_adam
-from savmarl.policies.ppo import dirichlet_entropy, dirichlet_log_prob, gae
+from savmarl.policies.ppo import (
+    INITIAL_SPREAD,
+    dirichlet_entropy,
+    dirichlet_log_prob,
+    gae,
+    logistic_normal_entropy,
+    logistic_normal_log_prob,
+    masked_softmax,
+    sample_logistic_normal,
+)
 
 
 def a2c_loss(
@@ -63,6 +78,15 @@ class A2CLearner(GraphDirichletLearner):
             n_zones, n_actions, config, state_dim=state_dim, graph=graph, decision=decision
         )
         c = config
+        self.logistic = c.simplex_head == "logistic_normal"
+        """Whether the desired shares draw from a logistic normal, not a Dirichlet."""
+        if self.logistic:
+            # the means start at 0, every zone's share the same; one spread for all, learnt
+            # as an actor weight (the Dirichlet's actor keeps the keys it always had)
+            with torch.no_grad():
+                self.network.output_layer().bias.zero_()
+            spread = torch.tensor(float(np.log(INITIAL_SPREAD)), device=self.device)
+            self.network.register_parameter("log_std", torch.nn.Parameter(spread))
         self.critic = self.seeded(
             lambda: GraphCritic(n_zones, self.state_dim, graph, c.hidden, c.graph_layers),
             offset=1,
@@ -75,6 +99,28 @@ class A2CLearner(GraphDirichletLearner):
         # the running rollout; it ends with every episode, where checkpoints are taken
         self._rollout: list[tuple[np.ndarray, np.ndarray, float, np.ndarray, bool]] = []
 
+    # --- acting
+    def _means_of(self, state: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.network(self._tensor(state[None])).double().cpu().numpy()
+
+    def act(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Desired shares drawn with the learner's generator from the Dirichlet, or the
+        logistic normal."""
+        if not self.logistic:
+            return super().act(state, mask)
+        std = float(torch.exp(self.network.log_std.detach().double()))
+        means = self._means_of(state)
+        return sample_logistic_normal(means, std, np.ones_like(means, np.int8), self.rng)[0]
+
+    def greedy(self, state: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The Dirichlet's mean, or the softmax of the logistic normal's means."""
+        if not self.logistic:
+            return super().greedy(state, mask)
+        means = self._means_of(state)
+        return masked_softmax(means, np.ones_like(means, np.int8))[0]
+
+    # --- learning
     def observe(
         self,
         state: np.ndarray,
@@ -104,11 +150,16 @@ class A2CLearner(GraphDirichletLearner):
             np.array(rewards), values.detach().double().cpu().numpy(),
             next_values.double().cpu().numpy(), np.array(ends), c.gamma, c.gae_lambda,
         )  # fmt: skip
-        alpha = self.alphas(states_t).unsqueeze(1)  # (B, 1, n): one Dirichlet over the zones
-        groups = torch.ones_like(alpha, dtype=torch.int8)
         weights = self._tensor(np.stack(shares), torch.float64).unsqueeze(1)
-        log_probs = dirichlet_log_prob(alpha, groups, weights)
-        entropies = dirichlet_entropy(alpha, groups)
+        groups = torch.ones_like(weights, dtype=torch.int8)  # (B, 1, n): one simplex, the zones
+        if self.logistic:
+            means, log_std = self.network(states_t).unsqueeze(1), self.network.log_std
+            log_probs = logistic_normal_log_prob(means, log_std, groups, weights)
+            entropies = logistic_normal_entropy(log_std, groups).expand(len(weights))
+        else:
+            alpha = self.alphas(states_t).unsqueeze(1)
+            log_probs = dirichlet_log_prob(alpha, groups, weights)
+            entropies = dirichlet_entropy(alpha, groups)
         loss = a2c_loss(
             log_probs, entropies, values.double(), self._tensor(advantages, torch.float64),
             self._tensor(returns, torch.float64), c.value_coef, c.entropy_coef,

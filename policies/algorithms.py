@@ -54,6 +54,7 @@ PPO_SECTION = (
 """The `LearnerConfig` fields of PPO."""
 A2C_SECTION = (
     *("rollout_hours", "gae_lambda", "entropy_coef", "value_coef", "network", "graph_layers"),
+    "simplex_head",
 )
 """The `LearnerConfig` fields of A2C."""
 SAC_SECTION = (

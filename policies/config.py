@@ -114,8 +114,8 @@ class LearnerConfig:
     graph_neighbours: int = 4
     """PPO with ``network="graph"``: a zone's edges go to its nearest zones by travel time."""
     simplex_head: str = "dirichlet"
-    """PPO under ``distribution`` and ``rebalance``: how a simplex (a zone's weights, the idle
-    fleet's shares) is drawn: ``"dirichlet"`` (softplus concentrations) or
+    """PPO under ``distribution`` and ``rebalance``, and A2C: how a simplex (a zone's weights,
+    the idle fleet's shares) is drawn: ``"dirichlet"`` (softplus concentrations) or
     ``"logistic_normal"`` (Gaussian logits through a softmax, one learnt spread)."""
     # SAC over Dirichlet desired distributions (savmarl.policies.sac); docs/learners.md
     tau: float = 0.005
@@ -217,7 +217,8 @@ class LearnerConfig:
 
 
 SIMPLEX_HEADS = ("dirichlet", "logistic_normal")
-"""PPO's heads for the decisions whose action is a simplex (`LearnerConfig.simplex_head`)."""
+"""PPO's and A2C's heads for the decisions whose action is a simplex
+(`LearnerConfig.simplex_head`)."""
 
 MAX_WEEKS = 10_000
 """Training, evaluation and validation weeks at most (as ``--weeks``): a run keeps every week's

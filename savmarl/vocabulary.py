@@ -33,10 +33,12 @@ PROTOCOL_NAMES = ("rl4amod",)
 """The env's protocol presets (`savmarl.envs.protocols.PROTOCOLS`, which holds what each sets):
 ``"rl4amod"``, RL4AMOD's macro protocol."""
 
-OBSERVATIONS = ("study", "extended")
+OBSERVATIONS = ("study", "extended", "forecast")
 """``"study"``: the study's 3n state (demand, fleet and free-parking shares per zone);
 ``"extended"``: per zone idle, incoming and busy vehicles, queued clients, free parking and the
-coming hour's expected requests, plus the clock (docs/envs.md)."""
+coming hour's expected requests, plus the clock; ``"forecast"``: the extended one with, per
+zone, the vehicles free and the requests expected over the next six steps and the zone's
+relative fare (docs/envs.md)."""
 
 MASK_MODES = ("dict", "info")
 """Where an env hands out the action mask: inside a Dict observation, or in the info."""

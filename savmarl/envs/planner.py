@@ -7,7 +7,10 @@ kept free of gymnasium, pettingzoo and torch so every adapter shares one definit
   expected demand, its share of the fleet (vehicles parked there or on a leg ending there, busy
   or not), and its free parking as a share of its spaces (0 for a zone without spaces).
   ``"extended"`` (6n + 5, float32): the channels of `EXTENDED_CHANNELS`, n entries each, then
-  the clock of `CLOCK_FEATURES`; see `extended_observation`.
+  the clock of `CLOCK_FEATURES`; see `extended_observation`. ``"forecast"``
+  ((7 + 2 `FORECAST_STEPS`) n + 5, float32): the extended channels, then the vehicles free and
+  the requests expected in each zone over the next `FORECAST_STEPS` steps and each zone's
+  relative fare; see `forecast_observation`.
 * **Actions**: an action table maps each zone's action index to a destination zone.
   ``"all"``: action j is zone j. ``"nearest"``: the zone's k nearest zones by travel time
   (averaged over the day), the zone itself first.
@@ -19,6 +22,9 @@ Everything is the coming step's (`Simulator.step_minutes`; an hour at the defaul
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,6 +43,9 @@ CLOCK_FEATURES = (
     "hour_of_day_sin", "hour_of_day_cos", "hour_of_week_sin", "hour_of_week_cos", "weekend",
 )  # fmt: skip
 """The global entries that close the extended observation."""
+FORECAST_STEPS = 6
+"""How many coming steps the forecast observation looks ahead (RL4AMOD's graph features look
+six steps ahead)."""
 WEEKEND_START = 5 * 24
 """Hour of week at which the weekend starts (hour 0 is Monday 00:00)."""
 
@@ -182,6 +191,73 @@ def extended_observation(sim: Simulator) -> np.ndarray:
     return np.concatenate(parts).astype(np.float32)
 
 
+def forecast_observation(sim: Simulator) -> np.ndarray:
+    """((7 + 2 `FORECAST_STEPS`) n + 5,) float32: the extended observation's six channels, then
+    per zone, for each of the next ``H = FORECAST_STEPS`` steps (k = 1 .. H, step 1 the coming
+    one):
+
+    * ``free_by_step_k``: vehicles free there by the end of step k, in units of
+      `vehicle_unit`: parked there now, idle ones driving there (they are free on arrival), and
+      those due to drop a client there by then (a vehicle driving to a pick-up is counted
+      nowhere: when it frees up depends on its client);
+    * ``requests_step_k``: the scenario's expected requests of step k by origin, in units of
+      `vehicle_unit`: the rate of the hour step k lies in times ``step_minutes / 60``;
+
+    then ``relative_fare``: the expected fare of a request from the zone in the coming step as
+    a multiple of the scenario's mean fare over the coming step's requests (0 for a zone with
+    no request then, and everywhere on a scenario without fares); then the clock.
+
+    Everything is what the simulator's state and the scenario's rates say now, never the
+    clients still to come, so the observation can be played as it is by a deployed policy.
+    It gives a learner the timing of supply and demand that `flow_mpc`'s plan over the coming
+    hours sees.
+    """
+    scenario = sim.scenario
+    n = scenario.n_zones
+    unit = vehicle_unit(scenario)
+    extended = extended_observation(sim)
+    s = sim.state
+    state, zone = s.vehicle_state, s.vehicle_zone
+    step = sim.step_minutes
+    # the step (0 .. H - 1) by whose end each vehicle is free; H where it is later or unknown
+    due = np.full(len(state), FORECAST_STEPS, dtype=np.int64)
+    due[(state == PARKED) | (state == CRUISING) | (state == RELOCATING)] = 0
+    serving = state == IN_SERVICE
+    remaining = s.vehicle_float[serving, LEG_END] - sim.time_min
+    # due before the end of step k + 1 (the extended observation's "incoming" is step 1's)
+    due[serving] = np.clip(np.floor(remaining / step), 0, FORECAST_STEPS).astype(np.int64)
+    counted = due < FORECAST_STEPS
+    cells = due[counted] * n + zone[counted]
+    by_step = np.bincount(cells, minlength=FORECAST_STEPS * n).reshape(FORECAST_STEPS, n)
+    free_by = np.cumsum(by_step, axis=0) / unit
+    per_hour = sim.steps_per_hour
+    ahead = (sim.step_index + np.arange(FORECAST_STEPS)) // per_hour
+    hours = (sim.start_hour + ahead) % HOURS_PER_WEEK
+    requests = scenario.demand_per_hour[hours].sum(axis=2) * (step / 60) / unit
+    fares = relative_fares(scenario, sim.hour_of_week)
+    parts = [extended[: 6 * n], free_by.ravel(), requests.ravel(), fares, extended[6 * n :]]
+    return np.concatenate(parts).astype(np.float32)
+
+
+def relative_fares(scenario: Scenario, hour_of_week: int) -> np.ndarray:
+    """(n,) the expected fare of a request from each zone in hour ``hour_of_week``, over the
+    mean fare of all that hour's requests; 0 where a zone has none, and everywhere without
+    fares."""
+    n = scenario.n_zones
+    fares = scenario.fare_per_trip
+    rates = scenario.demand_per_hour[hour_of_week]
+    total = float(rates.sum())
+    if fares is None or total <= 0:
+        return np.zeros(n)
+    earned = rates * fares[hour_of_week % 24]
+    mean = float(earned.sum()) / total
+    if mean <= 0:
+        return np.zeros(n)
+    origins = rates.sum(axis=1)
+    per_origin = np.divide(earned.sum(axis=1), origins, out=np.zeros(n), where=origins > 0)
+    return per_origin / mean
+
+
 def extended_bounds(scenario: Scenario, step_minutes: int = 60) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of `extended_observation` on ``scenario`` at steps of ``step_minutes``,
     entry by entry.
@@ -200,10 +276,59 @@ def extended_bounds(scenario: Scenario, step_minutes: int = 60) -> tuple[np.ndar
     return low.astype(np.float32), high.astype(np.float32)
 
 
+def forecast_bounds(scenario: Scenario, step_minutes: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of `forecast_observation` on ``scenario`` at steps of ``step_minutes``: the
+    extended bounds, at most the fleet (n units) free by any step, the busiest origin-hour's
+    requests in any step, and the largest relative fare of any hour."""
+    n = scenario.n_zones
+    low, high = extended_bounds(scenario, step_minutes)
+    busiest = high[5 * n]  # the extended observation's bound on a step's expected requests
+    top_fare = max(float(relative_fares(scenario, hour).max()) for hour in range(HOURS_PER_WEEK))
+    ahead_high = np.concatenate(
+        [np.full(FORECAST_STEPS * n, float(n)), np.full(FORECAST_STEPS * n, busiest),
+         np.full(n, top_fare)]
+    )  # fmt: skip
+    low = np.concatenate([low[: 6 * n], np.zeros(len(ahead_high)), low[6 * n :]])
+    high = np.concatenate([high[: 6 * n], ahead_high, high[6 * n :]])
+    return low.astype(np.float32), high.astype(np.float32)
+
+
+def study_bounds(scenario: Scenario, step_minutes: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of `planner_observation`: every entry is a share in [0, 1]."""
+    size = 3 * scenario.n_zones
+    return np.zeros(size, np.float32), np.ones(size, np.float32)
+
+
+@dataclass(frozen=True)
+class ObservationKind:
+    """One of `OBSERVATIONS`: how the simulator is observed, the bounds, and the layout."""
+
+    observe: Callable[[Simulator], np.ndarray]
+    bounds: Callable[[Scenario, int], tuple[np.ndarray, np.ndarray]]
+    per_zone: int
+    """Entries per zone, blocks of n entries that come first."""
+    clock: bool
+    """Whether `CLOCK_FEATURES` close it."""
+
+
+OBSERVATION_KINDS = {
+    "study": ObservationKind(planner_observation, study_bounds, 3, clock=False),
+    "extended": ObservationKind(
+        extended_observation, extended_bounds, len(EXTENDED_CHANNELS), clock=True
+    ),
+    "forecast": ObservationKind(
+        forecast_observation, forecast_bounds, len(EXTENDED_CHANNELS) + 2 * FORECAST_STEPS + 1,
+        clock=True,
+    ),
+}  # fmt: skip
+"""Each of `OBSERVATIONS` by name."""
+
+
 def observation_size(n_zones: int, observation: str) -> int:
     """Length of the global observation of kind ``observation`` for ``n_zones`` zones."""
     check_choice("observation", observation, OBSERVATIONS)
-    return 3 * n_zones if observation == "study" else 6 * n_zones + len(CLOCK_FEATURES)
+    kind = OBSERVATION_KINDS[observation]
+    return kind.per_zone * n_zones + (len(CLOCK_FEATURES) if kind.clock else 0)
 
 
 def observation_bounds(
@@ -212,14 +337,9 @@ def observation_bounds(
     """(low, high) float32 of the global observation of kind ``observation`` at steps of
     ``step_minutes``."""
     check_choice("observation", observation, OBSERVATIONS)
-    if observation == "study":
-        size = 3 * scenario.n_zones
-        return np.zeros(size, np.float32), np.ones(size, np.float32)
-    return extended_bounds(scenario, step_minutes)
+    return OBSERVATION_KINDS[observation].bounds(scenario, step_minutes)
 
 
 def global_observation(sim: Simulator, observation: str) -> np.ndarray:
     """The global observation of kind ``observation`` (see `OBSERVATIONS`)."""
-    if observation == "study":
-        return planner_observation(sim)
-    return extended_observation(sim)
+    return OBSERVATION_KINDS[observation].observe(sim)

@@ -1,5 +1,5 @@
-"""The "study" and "extended" observations: values worked out on a hand-built city, exact
-spaces in every env view."""
+"""The "study", "extended" and "forecast" observations: values worked out on a hand-built
+city, exact spaces in every env view."""
 
 from __future__ import annotations
 
@@ -15,8 +15,11 @@ from savmarl.envs import EnvConfig
 from savmarl.envs.planner import (
     CLOCK_FEATURES,
     EXTENDED_CHANNELS,
+    FORECAST_STEPS,
     extended_bounds,
     extended_observation,
+    forecast_bounds,
+    forecast_observation,
     observation_size,
 )
 from savmarl.sim import Simulator
@@ -95,7 +98,65 @@ def test_extended_bounds_are_the_fleet_the_unbounded_queue_and_the_busiest_hour(
     np.testing.assert_array_equal(low[6 * n : 6 * n + 4], -1.0)
 
 
-@pytest.mark.parametrize("observation", ["study", "extended"])
+def forecast_blocks(observation: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    h = FORECAST_STEPS
+    ahead = observation[6 * n : (6 + 2 * h + 1) * n]
+    return {
+        "extended": observation[: 6 * n],
+        "free_by": ahead[: h * n].reshape(h, n),
+        "requests": ahead[h * n : 2 * h * n].reshape(h, n),
+        "relative_fare": ahead[2 * h * n :],
+        "clock": observation[(6 + 2 * h + 1) * n :],
+    }
+
+
+def test_forecast_counts_each_vehicle_free_by_the_step_its_leg_ends():
+    sim = Simulator(tidal_line(), step_minutes=10)
+    sim.reset(seed=0)
+    # t=1: a client in zone 0 for zone 2; a vehicle of zone 0 picks up at 3 (2 minutes inside
+    # the zone) and drops off in zone 2 at 23: free by the end of the second coming step.
+    sim.step(np.arange(3), requests((1.0, 0, 2)))
+    got = forecast_blocks(forecast_observation(sim), 3)
+    unit = 2 / 3
+    np.testing.assert_allclose(got["extended"], extended_observation(sim)[: 6 * 3])
+    np.testing.assert_allclose(got["free_by"][0], [1 / unit, 0, 0])  # the one parked
+    for k in range(1, FORECAST_STEPS):
+        np.testing.assert_allclose(got["free_by"][k], [1 / unit, 0, 1 / unit])
+    # steps 1-5 ahead (minutes 10-60) lie in hour 0, which expects nothing; step 6 in hour 1
+    np.testing.assert_allclose(got["requests"][:5], 0)
+    np.testing.assert_allclose(got["requests"][5], [1.5 / 6 / unit, 0, 0.5 / 6 / unit])
+    np.testing.assert_allclose(got["relative_fare"], 0)  # no fares
+    np.testing.assert_allclose(got["clock"], extended_observation(sim)[6 * 3 :])
+
+
+def test_forecast_relative_fare_is_the_zones_expected_fare_over_the_hours_mean():
+    fares = np.zeros((24, 3, 3))
+    fares[1, 0, 1] = 10.0  # 1.5 requests an hour from zone 0
+    fares[1, 2, 0] = 30.0  # 0.5 from zone 2: the hour's mean fare is (15 + 15) / 2 = 15
+    city = dataclasses.replace(tidal_line(), fare_per_trip=fares)
+    sim = Simulator(city)
+    sim.reset(seed=0)
+    sim.step(np.arange(3), requests())
+    got = forecast_blocks(forecast_observation(sim), 3)
+    np.testing.assert_allclose(got["relative_fare"], [10 / 15, 0.0, 30 / 15], rtol=1e-6)
+    low, high = forecast_bounds(city)
+    assert high[(6 + 2 * FORECAST_STEPS) * 3] == pytest.approx(2.0)
+
+
+def test_forecast_bounds_extend_the_extended_ones():
+    city = tidal_line()
+    n, h = 3, FORECAST_STEPS
+    low, high = forecast_bounds(city)
+    ext_low, ext_high = extended_bounds(city)
+    assert low.shape == (observation_size(n, "forecast"),) == ((7 + 2 * h) * n + 5,)
+    np.testing.assert_array_equal(high[: 6 * n], ext_high[: 6 * n])
+    np.testing.assert_array_equal(high[-5:], ext_high[-5:])
+    np.testing.assert_array_equal(low[-5:], ext_low[-5:])
+    np.testing.assert_array_equal(high[6 * n : (6 + h) * n], n)  # the fleet, free by a step
+    np.testing.assert_allclose(high[(6 + h) * n : (6 + 2 * h) * n], 1.5 / (2 / 3))
+
+
+@pytest.mark.parametrize("observation", ["study", "extended", "forecast"])
 def test_every_view_offers_the_observation_within_its_space(observation):
     n = 21  # atlanta21
     size = observation_size(n, observation)

@@ -209,6 +209,27 @@ def test_greedy_is_the_dirichlet_mean_and_act_draws_from_the_learner_s_generator
     )
 
 
+def test_a2c_s_logistic_normal_head_learns_its_spread_and_keeps_it_in_the_checkpoint():
+    learner = _learner("a2c", simplex_head="logistic_normal", rollout_hours=2)
+    state, mask = np.random.default_rng(1).random(6).astype(np.float32), np.ones((2, 2), np.int8)
+    with torch.no_grad():
+        means = learner.network(torch.as_tensor(state[None]))[0].double().numpy()
+    greedy = learner.greedy(state, mask)
+    np.testing.assert_allclose(greedy, np.exp(means) / np.exp(means).sum())
+    drawn = learner.act(state, mask)
+    assert drawn.sum() == pytest.approx(1.0) and not np.allclose(drawn, greedy)
+    spread = float(learner.network.log_std)
+    for _ in range(2):  # one rollout of two steps: one update
+        learner.observe(state, mask, learner.act(state, mask), 1.0, state, mask, False)
+    assert float(learner.network.log_std) != spread
+    saved = learner.state_dict()
+    again = _learner("a2c", simplex_head="logistic_normal", rollout_hours=2)
+    again.load_state_dict(saved)
+    assert float(again.network.log_std) == float(learner.network.log_std)
+    with pytest.raises(RuntimeError, match="log_std"):
+        _learner("a2c").load_state_dict(saved)  # a Dirichlet actor has no spread
+
+
 # ---------------------------------------------------------------- configuration
 @pytest.mark.parametrize(
     ("field", "value", "extra"),
@@ -353,6 +374,7 @@ def test_sac_finds_the_one_way_citys_optimum_quickly(tmp_path):
     _check_learnt(*_learnt(tmp_path, "sac", 12, {"learning_starts": 100}), sampled=False)
 
 
+LOGISTIC = {"simplex_head": "logistic_normal"}
 A2C_SHORTFALL = pytest.mark.xfail(
     reason="known shortfall (docs/learners.md): A2C's mean stops about half of the way from "
     "uniform (2 of the 3 vehicles uphill) in 100-300 weeks",
@@ -372,6 +394,8 @@ A2C_SHORTFALL = pytest.mark.xfail(
             {"sharing": "shared", "rollout_hours": 4, "learning_rate": 3e-3},
             marks=A2C_SHORTFALL,
         ),
+        ("a2c", 100, {"rollout_hours": 4, "learning_rate": 3e-3, **LOGISTIC}),
+        ("a2c", 100, {"sharing": "shared", "rollout_hours": 4, "learning_rate": 3e-3, **LOGISTIC}),
     ],
 )
 def test_they_find_the_one_way_citys_optimum(tmp_path, algorithm, weeks, options):
