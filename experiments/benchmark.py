@@ -132,6 +132,12 @@ class Args:
     """Progress bars and one line per bound on stderr."""
     tensorboard: bool = False
     """Event files for TensorBoard of each learner's run, in its folder's tb/."""
+    config: str | None = field(default=None, metadata={"metavar": "FILE.toml"})
+    """Learner and env settings of every learner's runs, over its best configuration: a TOML
+    file of [learner] and [env] tables, or a shipped one by name (docs/learners.md)."""
+    set: tuple[str, ...] = field(default=(), metadata={"metavar": "KEY=VALUE", "append": True})
+    """One setting over the file's and the best configuration's, e.g.
+    learner.reward_scale=1 or env.observation=forecast (repeatable)."""
 
     def __post_init__(self) -> None:
         check_integer("seeds", self.seeds, 1, 1000)
@@ -188,7 +194,7 @@ def scenario_args(args: Args, scenario: str) -> ExperimentArgs:
     return ExperimentArgs(
         out=args.out, scenario=scenario, seeds=args.seeds, weeks=args.weeks,
         workers=args.workers, progress=args.progress, tensorboard=args.tensorboard,
-        runs=str(args.run_dir), protocol=SCENARIOS[scenario],
+        runs=str(args.run_dir), protocol=SCENARIOS[scenario], config=args.config, set=args.set,
     )  # fmt: skip
 
 
@@ -231,10 +237,13 @@ def plan(args: Args) -> list[Entry]:
             entries.append(Entry(scenario, policy, kind, (spec,), decision))
         for algorithm in args.algorithms:
             decision, network, sharing = learner_choice(algorithm, options.learning_env())
-            env = options.learning_env(algorithm, decision=decision)
             # the algorithm's best verified configuration where one ships (what `savmarl
-            # train ALGORITHM` trains), the experiment's own settings over it
-            best = dict(read_settings(best_config(algorithm)).learner_values())
+            # train ALGORITHM` trains), the experiment's own settings (--config, --set) over it
+            shipped = read_settings(best_config(algorithm))
+            given_env = options.settings.env_values()
+            best_env = {k: v for k, v in shipped.env_values().items() if k not in given_env}
+            env = options.learning_env(algorithm, decision=decision, **best_env)
+            best = dict(shipped.learner_values())
             sharing = best.pop("sharing", sharing)
             settings = {**best, **dict(options.learner_settings(algorithm))}
             # evaluated once, after the last training episode, on every held-out episode
@@ -521,10 +530,15 @@ def report(args: Args, summary: dict[str, Any], entries: list[Entry], figure: st
         if unbounded else "The bound was solved on every scenario."
     )  # fmt: skip
     learners = ", ".join(args.algorithms) or "none"
+    given = ([f"`--config {args.config}`"] if args.config else []) + [
+        f"`--set {item}`" for item in args.set
+    ]
+    settings_note = f" Over each learner's best configuration: {', '.join(given)}." if given else ""
     return f"""# The benchmark: every learner and baseline against stay, the oracle and the bound
 
 Budget: {args.seeds} seed(s), learners ({learners}) trained {args.weeks} episode(s) a seed
-(a week under the study's protocol, 20 steps under RL4AMOD's), then evaluated greedily once.
+(a week under the study's protocol, 20 steps under RL4AMOD's), then evaluated greedily
+once.{settings_note}
 Seed s is held-out episode s (env seed 2**32 + s), which no training episode uses; every policy
 meets its clients, and its bound is solved on them. Mean ± 95% interval over seeds; every share
 and saving is taken per seed, then averaged.

@@ -159,9 +159,32 @@ def test_learners_train_from_their_shipped_best_configuration():
     assert "hidden" not in dict(specs["ppo"].learner)
 
 
+def test_config_and_set_go_over_the_best_configuration_env_included(monkeypatch, tmp_path):
+    from savmarl.policies import settings
+
+    best = tmp_path / "best-sac.toml"
+    best.write_text(
+        '[learner]\nhidden = [16]\nreward_scale = 0.001\n[env]\nobservation = "forecast"\n'
+    )
+    monkeypatch.setattr(settings, "best_config", lambda algorithm: str(best))
+
+    def sac_spec(**options):
+        args = Args(out="unused", scenarios=(CITY,), seeds=1, weeks=1, algorithms=("sac",),
+                    policies=("stay", "oracle"), **options)  # fmt: skip
+        return next(e.specs[0] for e in plan(args) if e.kind == "learner")
+
+    shipped = sac_spec()
+    assert shipped.env.observation == "forecast"
+    assert dict(shipped.learner)["hidden"] == (16,)
+    given = sac_spec(set=("learner.reward_scale=1", "env.observation=extended"))
+    assert given.env.observation == "extended"
+    assert dict(given.learner)["reward_scale"] == 1 and dict(given.learner)["hidden"] == (16,)
+
+
 @pytest.mark.parametrize(
     ("options", "field"),
     [
+        (["--set", "learner.no_such_field=1"], "no_such_field"),
         (["--policies", "stay,equal_distribution"], "policies"),
         (["--scenarios", "atlanta99"], "--scenarios"),
         (["--seeds", "0"], "--seeds"),
