@@ -37,6 +37,19 @@ from savmarl.vocabulary import MATCHINGS, PATIENCES
 _NO_DRAWS = np.zeros(0)
 
 
+# The scenario's arrays the kernel reads. numba compiles one kernel per signature and types a
+# read-only array apart from a writable one: the kernel always gets them read-only, so one
+# compiled kernel serves every scenario, whether validated (read-only) or unpickled (writable).
+_KERNEL_INPUTS = ("_tt", "_tte", "_dist", "_spaces", "_fee", "_fare")
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only, C-contiguous view of ``array`` (no copy where it is contiguous already)."""
+    view = np.ascontiguousarray(array).view()
+    view.setflags(write=False)
+    return view
+
+
 def _p95(values: np.ndarray) -> float:
     """The 95th percentile by linear interpolation (numpy's default method), by partial sort.
 
@@ -101,20 +114,17 @@ class Simulator:
         self._zone_only = matching == "zone"
         self._lose_at_step_end = patience == "step"
         self._steps_per_hour = 60 // self.step_minutes
-        tt = np.ascontiguousarray(scenario.travel_time_min)
+        tt = _read_only(scenario.travel_time_min)
         empty = scenario.empty_travel_time_min
-        tte = tt if empty is None else np.ascontiguousarray(empty)
+        tte = tt if empty is None else _read_only(empty)
         self._tt = tt
         self._tte = tte
-        self._dist = np.ascontiguousarray(scenario.distance_km)
-        self._spaces = np.ascontiguousarray(scenario.parking_spaces)
-        self._fee = np.ascontiguousarray(scenario.parking_fee_per_hour)
+        self._dist = _read_only(scenario.distance_km)
+        self._spaces = _read_only(scenario.parking_spaces)
+        self._fee = _read_only(scenario.parking_fee_per_hour)
         n = scenario.n_zones
         fares = scenario.fare_per_trip
-        if fares is None:
-            fares = np.zeros((HOURS_PER_DAY, n, n))
-            fares.setflags(write=False)  # read-only as a scenario's: one compiled kernel for both
-        self._fare = np.ascontiguousarray(fares)
+        self._fare = _read_only(np.zeros((HOURS_PER_DAY, n, n)) if fares is None else fares)
         self._vehicle_cost = float(scenario.vehicle_cost_per_min)
         # zones by empty travel time to each origin (matching) and from each zone (parking)
         self._order_to = np.ascontiguousarray(
@@ -312,6 +322,12 @@ class Simulator:
         self.totals["served"] += metrics.served
         self.totals["abandoned"] += metrics.abandoned
         return metrics
+
+    def __setstate__(self, state: dict) -> None:
+        # an unpickled or deep-copied array is writable: read-only again, for the one kernel
+        self.__dict__.update(state)
+        for name in _KERNEL_INPUTS:
+            setattr(self, name, _read_only(getattr(self, name)))
 
     def fork(self) -> Simulator:
         """A copy of this simulation's state that owns no generator: for what-if rollouts.
