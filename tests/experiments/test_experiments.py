@@ -34,6 +34,10 @@ from savmarl.policies.seeds import week_seed
 from tests.commands import in_process
 
 PNG = b"\x89PNG\r\n\x1a\n"
+# The quick experiments below check the commands' plumbing, which one validation week per
+# evaluation exercises as the default 5 do (test_exp2_defaults checks that default): fewer weeks
+# to play. Every run compared with exp2_quick takes the same setting.
+ONE_VALIDATION_WEEK = ("--set", "learner.validation_weeks=1")
 
 
 def savmarl(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -342,7 +346,10 @@ def exp2_quick(tmp_path_factory, run_store) -> Path:
     """An uninterrupted ``exp2 --quick`` run, the reference of the resume and worker tests
     (which run theirs in their own run folders: they test the computing)."""
     out = tmp_path_factory.mktemp("exp2") / "out"
-    result = savmarl("experiment", "exp2", "--quick", "--out", str(out), "--runs", str(run_store))
+    result = savmarl(
+        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--out", str(out), "--runs",
+        str(run_store),
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert "report:" in result.stdout
     assert "runs" in result.stderr and "100%" in result.stderr  # the progress bars
@@ -383,6 +390,7 @@ def test_exp1_quick(tmp_path, run_store):
         "experiment",
         "exp1",
         "--quick",
+        *ONE_VALIDATION_WEEK,
         "--weeks",
         "1",
         "--algorithms",
@@ -409,7 +417,8 @@ def test_exp1_quick(tmp_path, run_store):
 def test_decentral_quick(tmp_path, run_store):
     out = tmp_path / "decentral"
     result = savmarl(
-        "experiment", "decentral", "--quick", "--weeks", "1", "--algorithms", "dqn",
+        "experiment", "decentral", "--quick", *ONE_VALIDATION_WEEK, "--weeks", "1",
+        "--algorithms", "dqn",
         "--out", str(out), "--runs", str(run_store), "--no-progress",
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -498,7 +507,9 @@ def test_a_bad_option_in_a_subprocess_has_no_traceback(tmp_path):
 @pytest.mark.slow  # about 30-60 s: `make test-all` runs it
 def test_workers_give_the_serial_results(exp2_quick, tmp_path):
     out = tmp_path / "pool"
-    result = savmarl("experiment", "exp2", "--quick", "--workers", "2", "--out", str(out))
+    result = savmarl(
+        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--workers", "2", "--out", str(out)
+    )
     assert result.returncode == 0, result.stderr
     for name in ("results.csv", "summary.json", "report.md"):
         assert (out / name).read_bytes() == (exp2_quick / name).read_bytes(), name
@@ -514,6 +525,7 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path
         "experiment",
         "exp2",
         "--quick",
+        *ONE_VALIDATION_WEEK,
         "--out",
         str(out),
         "--no-progress",
@@ -545,7 +557,9 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path
     assert complete  # the baselines before it completed
     assert not (out / "results.csv").exists()
 
-    result = savmarl("experiment", "exp2", "--quick", "--out", str(out), "--no-progress")
+    result = savmarl(
+        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--out", str(out), "--no-progress"
+    )
     assert result.returncode == 0, result.stderr
     for name, mtime in complete.items():  # completed runs were not redone
         assert (runs / name / "done.json").stat().st_mtime_ns == mtime
@@ -553,7 +567,9 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path
         assert (out / name).read_bytes() == (exp2_quick / name).read_bytes(), name
     assert not temporary_files(out)
 
-    again = savmarl("experiment", "exp2", "--quick", "--out", str(out), "--no-progress")
+    again = savmarl(
+        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--out", str(out), "--no-progress"
+    )
     assert again.returncode == 0, again.stderr  # a finished experiment redoes nothing
     assert (out / "results.csv").read_bytes() == (exp2_quick / "results.csv").read_bytes()
 

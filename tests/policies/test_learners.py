@@ -354,7 +354,7 @@ def _train_command(out, weeks: int, algorithm: str) -> list[str]:
     return [
         sys.executable, "-m", "savmarl.cli", "train", algorithm, "--weeks", str(weeks),
         "--seed", "3", "--out", str(out), "--quiet", "--set", "eval_every=2",
-        "--set", "eval_weeks=1",
+        "--set", "eval_weeks=1", "--set", "validation_weeks=1",
     ]  # fmt: skip
 
 
@@ -385,7 +385,7 @@ def test_a_killed_training_run_resumes_bit_for_bit(tmp_path, algorithm):
     done_when_killed = _weeks_done(killed)
     assert 3 <= done_when_killed < weeks
     subprocess.run(_train_command(killed, weeks, algorithm), check=True, timeout=600)
-    for name in ("weeks.csv", "evaluation.csv"):
+    for name in ("weeks.csv", "evaluation.csv", "validation.csv"):
         with open(whole / name) as a, open(killed / name) as b:
             assert list(csv.reader(a)) == list(csv.reader(b)), name
     with open(whole / "evaluation.csv") as handle:  # after weeks 2, 4 and 5
