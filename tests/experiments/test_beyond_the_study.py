@@ -12,9 +12,9 @@ from tests.policies.test_learners import one_way_city
 def test_exp2_and_decentral_take_ppo_and_vdn(tmp_path):
     city = str(save_scenario(one_way_city(), tmp_path / "one_way"))
     runs = str(tmp_path / "runs")  # the two experiments share the learners' runs
-    # one validation week per evaluation: the arms' plumbing is the same as under the default 5
+    # one evaluation and one validation week: the arms' plumbing is as under the default 5 each
     common = ["--quick", "--weeks", "1", "--scenario", city, "--runs", runs, "--no-progress",
-              "--set", "learner.validation_weeks=1"]  # fmt: skip
+              "--set", "learner.eval_weeks=1", "--set", "learner.validation_weeks=1"]  # fmt: skip
     exp2 = tmp_path / "exp2"
     options = ["--algorithms", "ppo,vdn", "--baselines", "stay", "--k", "2", "--out", str(exp2)]
     assert main(["experiment", "exp2", *common, *options]) == 0

@@ -34,10 +34,10 @@ from savmarl.policies.seeds import week_seed
 from tests.commands import in_process
 
 PNG = b"\x89PNG\r\n\x1a\n"
-# The quick experiments below check the commands' plumbing, which one validation week per
-# evaluation exercises as the default 5 do (test_exp2_defaults checks that default): fewer weeks
-# to play. Every run compared with exp2_quick takes the same setting.
-ONE_VALIDATION_WEEK = ("--set", "learner.validation_weeks=1")
+# The quick experiments below check the commands' plumbing, which one evaluation week and one
+# validation week per evaluation exercise as the default 5 of each do (test_exp2_defaults checks
+# those defaults): fewer weeks to play. Every run compared with exp2_quick takes the same.
+ONE_WEEK_EVALUATIONS = ("--set", "learner.eval_weeks=1", "--set", "learner.validation_weeks=1")
 
 
 def savmarl(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -347,7 +347,7 @@ def exp2_quick(tmp_path_factory, run_store) -> Path:
     (which run theirs in their own run folders: they test the computing)."""
     out = tmp_path_factory.mktemp("exp2") / "out"
     result = savmarl(
-        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--out", str(out), "--runs",
+        "experiment", "exp2", "--quick", *ONE_WEEK_EVALUATIONS, "--out", str(out), "--runs",
         str(run_store),
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -390,7 +390,7 @@ def test_exp1_quick(tmp_path, run_store):
         "experiment",
         "exp1",
         "--quick",
-        *ONE_VALIDATION_WEEK,
+        *ONE_WEEK_EVALUATIONS,
         "--weeks",
         "1",
         "--algorithms",
@@ -417,7 +417,7 @@ def test_exp1_quick(tmp_path, run_store):
 def test_decentral_quick(tmp_path, run_store):
     out = tmp_path / "decentral"
     result = savmarl(
-        "experiment", "decentral", "--quick", *ONE_VALIDATION_WEEK, "--weeks", "1",
+        "experiment", "decentral", "--quick", *ONE_WEEK_EVALUATIONS, "--weeks", "1",
         "--algorithms", "dqn",
         "--out", str(out), "--runs", str(run_store), "--no-progress",
     )  # fmt: skip
@@ -508,7 +508,7 @@ def test_a_bad_option_in_a_subprocess_has_no_traceback(tmp_path):
 def test_workers_give_the_serial_results(exp2_quick, tmp_path):
     out = tmp_path / "pool"
     result = savmarl(
-        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--workers", "2", "--out", str(out)
+        "experiment", "exp2", "--quick", *ONE_WEEK_EVALUATIONS, "--workers", "2", "--out", str(out)
     )
     assert result.returncode == 0, result.stderr
     for name in ("results.csv", "summary.json", "report.md"):
@@ -525,7 +525,7 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path
         "experiment",
         "exp2",
         "--quick",
-        *ONE_VALIDATION_WEEK,
+        *ONE_WEEK_EVALUATIONS,
         "--out",
         str(out),
         "--no-progress",
@@ -558,7 +558,7 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path
     assert not (out / "results.csv").exists()
 
     result = savmarl(
-        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--out", str(out), "--no-progress"
+        "experiment", "exp2", "--quick", *ONE_WEEK_EVALUATIONS, "--out", str(out), "--no-progress"
     )
     assert result.returncode == 0, result.stderr
     for name, mtime in complete.items():  # completed runs were not redone
@@ -568,7 +568,7 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(exp2_quick, tmp_path
     assert not temporary_files(out)
 
     again = savmarl(
-        "experiment", "exp2", "--quick", *ONE_VALIDATION_WEEK, "--out", str(out), "--no-progress"
+        "experiment", "exp2", "--quick", *ONE_WEEK_EVALUATIONS, "--out", str(out), "--no-progress"
     )
     assert again.returncode == 0, again.stderr  # a finished experiment redoes nothing
     assert (out / "results.csv").read_bytes() == (exp2_quick / "results.csv").read_bytes()
