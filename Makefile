@@ -23,12 +23,13 @@ demo: $(STAMP)
 	@echo "which is stay's row; REINFORCE's 2 weeks leave it worse than stay. The study's budgets:"
 	@echo "docs/experiments/"
 
-# both cores (pytest-xdist), and the 15 slowest tests printed at the end
+# both cores (pytest-xdist; tests sharing a module fixture stay on one worker, tests/conftest.py),
+# and the 15 slowest tests printed at the end
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 --durations=15
+	$(BIN)/python -m pytest -n 2 --dist loadgroup --durations=15
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -n 2 --durations=15 -m "not clients"
+	$(BIN)/python -m pytest -n 2 --dist loadgroup --durations=15 -m "not clients"
 
 # The RL libraries of examples/, each example trained for a handful of steps (pytest -m clients).
 # Their venvs are apart from .venv: RLlib pins gymnasium==1.2.2 and gets one of its own. torch
