@@ -19,7 +19,9 @@ def _uses_module_fixture(item: pytest.Item) -> bool:
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist reads the groups
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if not config.pluginmanager.hasplugin("xdist"):  # the RL clients' venvs have no xdist
+        return
     for item in items:
         if _uses_module_fixture(item):
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
