@@ -125,8 +125,10 @@ class EnvConfig:
     ``"cost_per_vehicle"`` (minus the step's dollars per vehicle of the fleet) or ``"profit"``
     (the step's fares minus its costs; only on a scenario with fares)."""
     observation: str = "study"
-    """``"study"`` (the study's 3n state, which the baselines read) or ``"extended"`` (counts,
-    queues, expected requests and the clock; what the learners see by default)."""
+    """``"study"`` (the study's 3n state, which the baselines read), ``"extended"`` (counts,
+    queues, expected requests and the clock; what the learners see by default) or
+    ``"forecast"`` (the extended one with six steps of free vehicles and expected requests
+    ahead, and each zone's relative fare)."""
     mask_mode: str = field(default="dict", metadata=NOT_LEARNT)
     """``"dict"``: Dict observations with an ``action_mask``; ``"info"``: mask in the info."""
     episode_hours: int = field(default=HOURS_PER_WEEK, metadata=NOT_LEARNT)

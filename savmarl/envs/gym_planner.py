@@ -19,7 +19,8 @@ class FleetPlannerEnv(gym.Env):
     The Gymnasium form of `savmarl.envs.parallel.FleetPlannerParallelEnv`: same core, same
     dynamics, reward and info. Takes a scenario, and an `EnvConfig` or its fields as keyword
     arguments (``mask_mode`` is always ``"info"``). Observation: the global state of
-    ``observation`` (the study's ``Box(0, 1, (3n,), float32)`` or the extended (6n + 5,) Box);
+    ``observation`` (the study's ``Box(0, 1, (3n,), float32)``, the extended (6n + 5,) or the
+    forecast (19n + 5,) Box);
     action ``MultiDiscrete([A] * n)``. The mask comes in three forms: ``info["action_mask"]``
     holds one (A,) int8 mask per zone, the tuple ``action_space.sample(mask=...)`` takes;
     ``info["action_mask_array"]`` is the same as one (n, A) int8 array, which vector envs batch;

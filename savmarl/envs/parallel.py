@@ -39,7 +39,8 @@ class _FleetEnvBase(ParallelEnv):
         return self._action_spaces[agent]
 
     def state(self) -> np.ndarray:
-        """The global state (``config.observation``: the study's 3n or the extended 6n + 5),
+        """The global state (``config.observation``: the study's 3n, the extended 6n + 5 or the
+        forecast 19n + 5),
         for centralised critics; bounded by ``state_space``; an error before `reset`."""
         return self.core.global_observation()
 
@@ -129,7 +130,9 @@ class FleetParallelEnv(_FleetEnvBase):
     entries): with ``observation="study"``, ``Box(0, 1, (4n,), float32)`` (each zone's share of
     the coming step's expected demand, its share of the fleet, its free-parking share); with
     ``observation="extended"``, a (7n + 5,) Box of per-zone counts, queues, expected requests
-    and the clock (docs/envs.md). With ``mask_mode="dict"`` the observation is
+    and the clock; with ``observation="forecast"``, a (20n + 5,) Box that adds six steps of
+    free vehicles and expected requests ahead and the relative fare (docs/envs.md). With
+    ``mask_mode="dict"`` the observation is
     ``Dict(observation=..., action_mask=Box(0, 1, (A,), int8))``; with ``mask_mode="info"`` the
     mask is ``info["action_mask"]``.
 
@@ -231,7 +234,8 @@ class FleetPlannerParallelEnv(_FleetEnvBase):
 
     * ``possible_agents == ["planner"]``.
     * Observation: the global state, ``state_space`` (the study's ``Box(0, 1, (3n,), float32)``
-      or the extended (6n + 5,) Box, by ``observation``). With ``mask_mode="dict"``,
+      or the extended (6n + 5,) or forecast (19n + 5,) Box, by ``observation``). With
+      ``mask_mode="dict"``,
       ``Dict(observation=..., action_mask=Tuple(n x Box(0, 1, (A,), int8)))``, the per-zone
       masks in the tuple form that ``MultiDiscrete.sample(mask=...)`` takes; with
       ``mask_mode="info"``, ``info["action_mask"]`` is the same tuple and
