@@ -246,8 +246,11 @@ def plan(args: Args) -> list[Entry]:
             best = dict(shipped.learner_values())
             sharing = best.pop("sharing", sharing)
             settings = {**best, **dict(options.learner_settings(algorithm))}
-            # evaluated once, after the last training episode, on every held-out episode
-            settings.update(eval_every=args.weeks, eval_weeks=args.seeds)
+            # evaluated on every held-out episode once, after the last training episode, or
+            # every eval_every episodes where --config or --set asks (with validation
+            # episodes, the network they choose is the one reported)
+            every = options.settings.learner_values().get("eval_every", args.weeks)
+            settings.update(eval_every=every, eval_weeks=args.seeds)
             if network != default_network:
                 settings["network"] = network
             specs = []
@@ -267,7 +270,8 @@ def objective_of(env: EnvConfig) -> str:
 
 def held_out_values(entry: Entry, run_dir: Path, objective: str, seeds: int) -> np.ndarray:
     """Per seed ``s``, the policy's cost or profit on held-out episode ``s``: a learner's
-    from its run of seed ``s``, after its last training episode; a baseline's from its run."""
+    from its run of seed ``s``, of the network it reports (its last, or the one its validation
+    episodes chose); a baseline's from its run."""
     from savmarl.experiments.runs import EVALUATION, read_done
     from savmarl.policies.records import read_evaluations_csv
 

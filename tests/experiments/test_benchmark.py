@@ -176,6 +176,8 @@ def test_config_and_set_go_over_the_best_configuration_env_included(monkeypatch,
     shipped = sac_spec()
     assert shipped.env.observation == "forecast"
     assert dict(shipped.learner)["hidden"] == (16,)
+    assert dict(shipped.learner)["eval_every"] == 1  # once, after the last episode
+    assert dict(sac_spec(set=("learner.eval_every=5",)).learner)["eval_every"] == 5
     given = sac_spec(set=("learner.reward_scale=1", "env.observation=extended"))
     assert given.env.observation == "extended"
     assert dict(given.learner)["reward_scale"] == 1 and dict(given.learner)["hidden"] == (16,)
