@@ -538,11 +538,18 @@ def report(args: Args, summary: dict[str, Any], entries: list[Entry], figure: st
         f"`--set {item}`" for item in args.set
     ]
     settings_note = f" Over each learner's best configuration: {', '.join(given)}." if given else ""
+    from savmarl.policies.settings import read_settings
+
+    every = read_settings(args.config, args.set).learner_values().get("eval_every")
+    evaluated = (
+        f"every {every} episodes, the network the validation episodes chose reported"
+        if every is not None else "once"
+    )  # fmt: skip
     return f"""# The benchmark: every learner and baseline against stay, the oracle and the bound
 
 Budget: {args.seeds} seed(s), learners ({learners}) trained {args.weeks} episode(s) a seed
 (a week under the study's protocol, 20 steps under RL4AMOD's), then evaluated greedily
-once.{settings_note}
+{evaluated}.{settings_note}
 Seed s is held-out episode s (env seed 2**32 + s), which no training episode uses; every policy
 meets its clients, and its bound is solved on them. Mean ± 95% interval over seeds; every share
 and saving is taken per seed, then averaged.
