@@ -21,6 +21,7 @@ the oracle") and of the bound's, and the saving over ``stay``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -49,6 +50,7 @@ if TYPE_CHECKING:  # the runs load the envs (numba): imported where they are use
     from savmarl.envs.core import EnvConfig
     from savmarl.experiments.common import ExperimentArgs
     from savmarl.experiments.runs import RunSpec
+    from savmarl.policies.settings import Settings
 
 SCENARIOS: dict[str, str | None] = {
     "atlanta21": None,
@@ -163,6 +165,19 @@ class Args:
             )  # fmt: skip
         if STAY not in self.policies:
             object.__setattr__(self, "policies", (STAY, *self.policies))
+        object.__setattr__(self, "set", tuple(self.set))
+        if "eval_weeks" in self.settings.learner_values():
+            raise ConfigError(
+                "learner.eval_weeks", self.settings.learner_values()["eval_weeks"],
+                "left out: the held-out episodes are 0 .. --seeds - 1",
+            )  # fmt: skip
+
+    @functools.cached_property
+    def settings(self) -> Settings:
+        """The ``--config`` file's settings with each ``--set`` over them, read once."""
+        from savmarl.policies.settings import read_settings
+
+        return read_settings(self.config, self.set)
 
     @property
     def run_dir(self) -> Path:
@@ -240,7 +255,7 @@ def plan(args: Args) -> list[Entry]:
             # the algorithm's best verified configuration where one ships (what `savmarl
             # train ALGORITHM` trains), the experiment's own settings (--config, --set) over it
             shipped = read_settings(best_config(algorithm))
-            given_env = options.settings.env_values()
+            given_env = args.settings.env_values()
             best_env = {k: v for k, v in shipped.env_values().items() if k not in given_env}
             env = options.learning_env(algorithm, decision=decision, **best_env)
             best = dict(shipped.learner_values())
@@ -249,7 +264,7 @@ def plan(args: Args) -> list[Entry]:
             # evaluated on every held-out episode once, after the last training episode, or
             # every eval_every episodes where --config or --set asks (with validation
             # episodes, the network they choose is the one reported)
-            every = options.settings.learner_values().get("eval_every", args.weeks)
+            every = args.settings.learner_values().get("eval_every", args.weeks)
             settings.update(eval_every=every, eval_weeks=args.seeds)
             if network != default_network:
                 settings["network"] = network
@@ -538,9 +553,7 @@ def report(args: Args, summary: dict[str, Any], entries: list[Entry], figure: st
         f"`--set {item}`" for item in args.set
     ]
     settings_note = f" Over each learner's best configuration: {', '.join(given)}." if given else ""
-    from savmarl.policies.settings import read_settings
-
-    every = read_settings(args.config, args.set).learner_values().get("eval_every")
+    every = args.settings.learner_values().get("eval_every")
     evaluated = (
         f"every {every} episodes, the network the validation episodes chose reported"
         if every is not None else "once"

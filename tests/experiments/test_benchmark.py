@@ -187,6 +187,7 @@ def test_config_and_set_go_over_the_best_configuration_env_included(monkeypatch,
     ("options", "field"),
     [
         (["--set", "learner.no_such_field=1"], "no_such_field"),
+        (["--set", "learner.eval_weeks=2"], "learner.eval_weeks"),
         (["--policies", "stay,equal_distribution"], "policies"),
         (["--scenarios", "atlanta99"], "--scenarios"),
         (["--seeds", "0"], "--seeds"),
