@@ -36,6 +36,7 @@ from savmarl.policies.sac import (
 )
 from savmarl.policies.training import train
 from tests.cities import line_city
+from tests.policies.resuming import whole_and_resumed
 from tests.policies.test_learners import one_way_city
 from tests.policies.test_ppo import REFERENCES, Sampling, weekly
 
@@ -298,20 +299,7 @@ def test_an_interrupted_run_resumes_with_identical_numbers(tmp_path, algorithm, 
         algorithm=algorithm, network="graph", weeks=4, episode_hours=12, hidden=(8, 8),
         eval_every=2, eval_weeks=1, **options,
     )  # fmt: skip
-    whole = train(scenario, config, env=REBALANCE, checkpoint=tmp_path / "whole.pt")
-
-    class Interrupted(Exception):
-        pass
-
-    def stop_after_two(record) -> None:
-        if record.week == 1:
-            raise Interrupted
-
-    with pytest.raises(Interrupted):
-        train(scenario, config, env=REBALANCE, checkpoint=tmp_path / "cut.pt",
-              on_week=stop_after_two)  # fmt: skip
-    assert len(load_checkpoint(tmp_path / "cut.pt")["weeks"]) == 2
-    resumed = train(scenario, config, env=REBALANCE, checkpoint=tmp_path / "cut.pt")
+    whole, resumed = whole_and_resumed(tmp_path, scenario, config, REBALANCE, 2)
     assert [repr(w) for w in resumed.weeks] == [repr(w) for w in whole.weeks]
     assert [repr(e) for e in resumed.evaluations] == [repr(e) for e in whole.evaluations]
     saved = [load_checkpoint(tmp_path / name)["learner"] for name in ("whole.pt", "cut.pt")]

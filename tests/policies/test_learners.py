@@ -35,6 +35,7 @@ from savmarl.policies.networks import ZoneNetwork
 from savmarl.policies.replay import ReplayBuffer
 from savmarl.policies.settings import LEARNING_ENV
 from savmarl.policies.training import train
+from tests.policies.resuming import whole_and_resumed
 
 
 # ---------------------------------------------------------------- targets and losses
@@ -290,24 +291,13 @@ def test_the_learning_rate_decays_linearly_to_its_share_at_the_runs_end():
     assert constant.optimizer.param_groups[0]["lr"] == 1e-2
 
 
-class _Stop(Exception):
-    pass
-
-
 def test_a_run_with_polyak_targets_and_a_decay_resumes_to_the_same_weights(tmp_path):
     config = LearnerConfig(weeks=3, episode_hours=24, learning_starts=10, batch_size=8,
                            hidden=(8,), target_tau=0.05, learning_rate_decay=0.2,
                            eval_weeks=0)  # fmt: skip
     scenario = one_way_city()
-    whole = train(scenario, config, env=ALL_ZONES, checkpoint=tmp_path / "whole.pt")
-
-    def stop_after_the_first_week(record) -> None:
-        raise _Stop
-
+    whole, resumed = whole_and_resumed(tmp_path, scenario, config, ALL_ZONES, 1)
     cut = tmp_path / "cut.pt"
-    with pytest.raises(_Stop):
-        train(scenario, config, env=ALL_ZONES, checkpoint=cut, on_week=stop_after_the_first_week)
-    resumed = train(scenario, config, env=ALL_ZONES, checkpoint=cut)
     assert [r.loss for r in resumed.weeks] == [r.loss for r in whole.weeks]
     ends = [load_checkpoint(path)["learner"] for path in (tmp_path / "whole.pt", cut)]
     for part in ("network", "target"):

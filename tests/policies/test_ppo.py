@@ -36,6 +36,7 @@ from savmarl.policies.ppo import (
 from savmarl.policies.training import train
 from savmarl.policies.vdn import joint_values, vdn_targets
 from tests.cities import line_city
+from tests.policies.resuming import whole_and_resumed
 from tests.policies.test_learners import FixedDestinations, one_way_city
 
 
@@ -260,19 +261,7 @@ def test_an_interrupted_run_resumes_with_identical_numbers(tmp_path, algorithm, 
         algorithm=algorithm, weeks=4, episode_hours=12, rollout_hours=5, minibatch_size=4,
         ppo_epochs=2, **options,
     )  # fmt: skip
-    whole = train(scenario, config, env=env, checkpoint=tmp_path / "whole.pt")
-
-    class Interrupted(Exception):
-        pass
-
-    def stop_after_two(record) -> None:
-        if record.week == 1:
-            raise Interrupted
-
-    with pytest.raises(Interrupted):
-        train(scenario, config, env=env, checkpoint=tmp_path / "cut.pt", on_week=stop_after_two)
-    assert len(load_checkpoint(tmp_path / "cut.pt")["weeks"]) == 2
-    resumed = train(scenario, config, env=env, checkpoint=tmp_path / "cut.pt")
+    whole, resumed = whole_and_resumed(tmp_path, scenario, config, env, 2)
     # repr: the records hold nan (epsilon), which equals nothing; repr shows floats exactly
     assert [repr(w) for w in resumed.weeks] == [repr(w) for w in whole.weeks]
     saved = [load_checkpoint(tmp_path / name)["learner"] for name in ("whole.pt", "cut.pt")]
