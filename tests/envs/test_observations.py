@@ -16,6 +16,7 @@ from savmarl.envs.planner import (
     CLOCK_FEATURES,
     EXTENDED_CHANNELS,
     FORECAST_STEPS,
+    OBSERVATION_KINDS,
     extended_bounds,
     extended_observation,
     forecast_bounds,
@@ -23,6 +24,7 @@ from savmarl.envs.planner import (
     observation_size,
 )
 from savmarl.sim import Simulator
+from savmarl.vocabulary import OBSERVATIONS
 from tests.cities import line_city, requests
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")  # upstream style advice
@@ -186,6 +188,10 @@ def test_every_view_offers_the_observation_within_its_space(observation):
         observations, *_ = parallel.step({f"zone_{i}": int(a) for i, a in enumerate(actions)})
         planned, *_ = planner.step({"planner": actions})
         alone, *_ = gym_env.step(actions)
+
+
+def test_every_observation_of_the_vocabulary_has_its_kind():
+    assert tuple(OBSERVATION_KINDS) == OBSERVATIONS
 
 
 def test_the_envs_default_stays_the_studys_observation():
