@@ -239,3 +239,16 @@ def check_supported(
 
 
 _PLURAL = {"decision": "decisions", "sharing": "sharing", "network": "networks"}
+
+
+def check_own_fields(name: str, given: dict[str, object]) -> None:
+    """One `ConfigError` for the first of the ``given`` learner fields that belongs to other
+    algorithms' sections and not to ``name``'s: ``name`` would never read it."""
+    entry = algorithm(name)
+    for field, value in given.items():
+        owners = [n for n, a in ALGORITHMS.items() if field in a.section]
+        if owners and field not in entry.section:
+            raise ConfigError(
+                f"learner.{field}", value,
+                f"left out: {name} does not read it (a setting of {', '.join(owners)})",
+            )  # fmt: skip

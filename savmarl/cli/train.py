@@ -24,7 +24,7 @@ from savmarl.io import (
     remove_stale_temporaries,
     write_json_atomic,
 )
-from savmarl.policies.algorithms import ALGORITHM_NAMES, ALGORITHMS
+from savmarl.policies.algorithms import ALGORITHM_NAMES, ALGORITHMS, check_own_fields
 from savmarl.scenario import load_scenario
 from savmarl.vocabulary import ACTION_KINDS, DECISIONS, NETWORKS, REWARDS, SHARING
 
@@ -138,7 +138,10 @@ def resolve_run(
     }
     named_env.update(step_values(args))
     named = Settings(tuple(named_learner.items()), tuple(named_env.items()))
-    settings = from_file.merged(named).merged(read_settings(None, args.set or ()))
+    given = read_settings(None, args.set or ())
+    # a file may serve several algorithms (--config study); a --set is meant for this one
+    check_own_fields(args.algorithm, dict(given.learner_values()))
+    settings = from_file.merged(named).merged(given)
     settings = Settings(*only_choices(args.algorithm, settings)).merged(settings)
     if settings.learner_values().get("algorithm", args.algorithm) != args.algorithm:
         raise ConfigError(

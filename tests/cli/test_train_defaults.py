@@ -75,3 +75,20 @@ def test_an_algorithm_without_a_best_configuration_trains_on_the_library_default
     assert config == expected.learner_config(algorithm=algorithm, **only)
     if best_config(algorithm) is None:
         assert config == LearnerConfig(algorithm=algorithm, validation_weeks=5, **only)
+
+
+def test_a_set_of_another_algorithm_s_field_is_refused_and_a_shared_file_is_not():
+    from savmarl.errors import ConfigError
+
+    assert resolved("ppo", "--set", "learner.ppo_epochs=3").ppo_epochs == 3
+    assert resolved("a2c", "--set", "learner.simplex_head=logistic_normal").simplex_head == (
+        "logistic_normal"
+    )
+    for algorithm, setting in (("sac", "learner.ppo_epochs=3"),
+                               ("sac", "learner.simplex_head=logistic_normal"),
+                               ("dqn", "learner.update_hours=24")):  # fmt: skip
+        field = setting.split("=")[0]
+        with pytest.raises(ConfigError, match=f"{field}.*{algorithm} does not read it"):
+            resolved(algorithm, "--set", setting)
+    # the study's file holds REINFORCE's fields and serves DQN too
+    assert resolved("dqn", "--config", "study").update_hours == 168
